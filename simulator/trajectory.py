@@ -1,0 +1,96 @@
+"""Trajectories of one run and their CSV files in the reference layout.
+
+CSV columns ``time,pos_meas1,pos_meas2,vel_meas1,vel_meas2,tau_con1,tau_con2``: despite the names, the state
+columns hold the **true** state X and the torque columns the **applied** torque U (pulses included); rows are
+truncated to the shortest record, i.e. N rows (5000 for stage v2: t = 0 ... 9.998), exactly as the reference's
+``save_trajectory`` writes ``sim_swingup.csv``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from simulator.errors import TrajectoryError
+
+CSV_COLUMNS = ("time", "pos_meas1", "pos_meas2", "vel_meas1", "vel_meas2", "tau_con1", "tau_con2")
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """One simulated run.
+
+    T [N+1] s (time before each step, then the final time); X [N+1, 4] true states; U [N, 2] applied torques
+    (after responsiveness, noise, clipping, plus pulses); X_meas [N, 4] what the controller saw; U_con [N, 2] what the
+    controller returned. A trajectory read from CSV has N rows in every array (no final state) and no X_meas/U_con.
+    """
+
+    T: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    X_meas: np.ndarray | None = None
+    U_con: np.ndarray | None = None
+
+    def rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(T, X, U) truncated to the shortest length, as the reference saves and scores them."""
+        n = min(len(self.T), len(self.X), len(self.U))
+        return self.T[:n], self.X[:n], self.U[:n]
+
+    def save_csv(self, path: str | Path) -> None:
+        T, X, U = self.rows()
+        table = np.column_stack([T, X, U])
+        write_atomic(path, _format_csv(table))
+
+    @classmethod
+    def load_csv(cls, path: str | Path) -> Trajectory:
+        return read_trajectory_csv(path)
+
+
+def _format_csv(table: np.ndarray) -> str:
+    lines = [",".join(CSV_COLUMNS)]
+    lines += [",".join(repr(float(v)) for v in row) for row in table]
+    return "\n".join(lines) + "\n"
+
+
+def read_trajectory_csv(path: str | Path) -> Trajectory:
+    """Read a reference-layout trajectory CSV (the header names the columns; extra columns are ignored)."""
+    path = Path(path)
+    try:
+        with open(path) as fh:
+            header = [h.strip() for h in fh.readline().strip().split(",")]
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except OSError as err:
+        raise TrajectoryError(f"{path}: cannot read trajectory ({err.strerror or err})") from None
+    except ValueError as err:
+        raise TrajectoryError(f"{path}: not a numeric CSV ({str(err).splitlines()[0]})") from None
+    missing = [c for c in CSV_COLUMNS if c not in header]
+    if missing:
+        raise TrajectoryError(f"{path}: missing column '{missing[0]}' (expected {','.join(CSV_COLUMNS)})")
+    if data.shape[0] < 2 or data.shape[1] != len(header):
+        raise TrajectoryError(f"{path}: expected at least 2 rows of {len(header)} values, got shape {data.shape}")
+    if not np.all(np.isfinite(data)):
+        raise TrajectoryError(f"{path}: contains non-finite values")
+    col = {name: data[:, header.index(name)] for name in CSV_COLUMNS}
+    T = col["time"]
+    X = np.column_stack([col["pos_meas1"], col["pos_meas2"], col["vel_meas1"], col["vel_meas2"]])
+    U = np.column_stack([col["tau_con1"], col["tau_con2"]])
+    return Trajectory(T=T, X=X, U=U)
+
+
+def write_atomic(path: str | Path, text: str | bytes) -> None:
+    """Write a file atomically (temporary file in the same folder, then rename): never half-written."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mode = "wb" if isinstance(text, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
