@@ -84,4 +84,7 @@ class LinearFeedback(BatchController):
         pass
 
     def get_control_batch(self, t: float, x: np.ndarray) -> np.ndarray:
-        return self.u0 - (x - self.goal) @ self.K.T
+        e = x - self.goal
+        # explicit sums, not a matmul: BLAS kernels change with the batch size and would break batch == single
+        u = self.u0 - e[:, :1] * self.K[:, 0] - e[:, 1:2] * self.K[:, 1] - e[:, 2:3] * self.K[:, 2] - e[:, 3:] * self.K[:, 3]
+        return u
