@@ -232,7 +232,7 @@ def simulate_batch(
         if any_meas:
             xm = xm + meas_sigma * Zm[k]
         Xm[k] = xm
-        u = driver(t, np.ascontiguousarray(xm.T)).T
+        u = driver(t, Xm[k].T).T  # (n, 4) view of the record: column j contiguous
         Uc[k] = u
         nu = u_last + resp_k * (u - u_last)
         if any_unoise:

@@ -32,6 +32,7 @@ class Stage:
     integrator: str
     robots: tuple[str, ...]
     raw: dict[str, Any]
+    source: str = "v2"  # what load_stage was given (a name or a yml path): enough to load it again elsewhere
 
     def robot_parameters(self, robot: str) -> ModelParameters:
         """The nominal plant of ``robot`` in this stage."""
@@ -98,6 +99,7 @@ def load_stage(name_or_path: str | Path = "v2") -> Stage:
             integrator=str(raw.get("integrator", "rk4")),
             robots=tuple(raw["robots"]),
             raw=raw,
+            source=str(path.resolve()) if path.suffix in (".yml", ".yaml") and path.exists() else str(name_or_path),
         )
     except (KeyError, TypeError, ValueError) as err:
         raise StageError(f"stage file {name_or_path}: missing or malformed entry ({err})") from None
