@@ -88,7 +88,7 @@ def load_controller_spec(spec: str, robot: str, params: ModelParameters | None =
     if not hasattr(module, attr):
         raise ControllerSpecError(f"'{path}' has no object named '{attr}'")
     obj = getattr(module, attr)
-    if callable(getattr(obj, "get_control", None)):
+    if not isinstance(obj, type) and callable(getattr(obj, "get_control", None)):
         return obj
     if callable(obj):
         try:

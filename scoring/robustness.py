@@ -9,7 +9,8 @@ interrupted benchmark resumes where it stopped (see :mod:`scoring.runner`).
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

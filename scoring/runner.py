@@ -15,8 +15,9 @@ import hashlib
 import json
 import multiprocessing
 import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -104,6 +105,22 @@ def _worker_chunk(spec: str, robot: str, params: dict, stage_name: str, seed: in
 
 
 # ------------------------------------------------------------------------------------------------ driver
+class _ProgressTicker:
+    """Moves the run progress bar while one in-process chunk is being stepped."""
+
+    def __init__(self, bar: Any, size: int, n_steps: int):
+        self.bar, self.size, self.n_steps, self.shown = bar, size, n_steps, 0
+
+    def __call__(self, step: int) -> None:
+        new = int(self.size * step / self.n_steps)
+        self.bar.update(new - self.shown)
+        self.shown = new
+
+    def finish(self) -> None:
+        self.bar.update(self.size - self.shown)
+        self.shown = self.size
+
+
 def run_robustness(
     spec: str,
     robot: str,
@@ -152,18 +169,12 @@ def run_robustness(
         if jobs <= 1 or len(todo) <= 1:
             if controller is None:
                 controller = _get_controller(spec, robot, params, stage.name)
+            n_steps = len(stage.time_grid()) - 1
             for k in todo:
                 chunk_runs = [runs[i] for i in parts[k]]
-                n_steps = len(stage.time_grid()) - 1
-                last = [0]
-
-                def tick(step: int, size=len(chunk_runs)) -> None:
-                    new = int(size * step / n_steps)
-                    bar.update(new - last[0])
-                    last[0] = new
-
+                tick = _ProgressTicker(bar, len(chunk_runs), n_steps)
                 rows = simulate_chunk(controller, chunk_runs, stage, seed, progress=tick)
-                bar.update(len(chunk_runs) - last[0])
+                tick.finish()
                 finish(k, rows)
         else:
             ctx = multiprocessing.get_context("spawn")

@@ -5,7 +5,8 @@ The torque ``u`` is held constant over the step (zero-order hold). Works on any 
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 Rhs = Callable[[Any, Any], Any]
 

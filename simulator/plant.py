@@ -13,7 +13,8 @@ the type of the state.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -222,7 +223,7 @@ def linear_matrices(x, u, params) -> tuple[np.ndarray, np.ndarray]:
     q1, q2, qd1, qd2 = (x[..., i] for i in range(4))
     u1, u2 = u[..., 0], u[..., 1]
     s2, c2 = np.sin(q2), np.cos(q2)
-    s12, c12 = np.sin(q1 + q2), np.cos(q1 + q2)
+    c12 = np.cos(q1 + q2)
     h = c.h
     m11 = c.m11 + 2.0 * h * c2
     m12 = c.m12 + h * c2

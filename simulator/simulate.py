@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -80,19 +81,26 @@ class _ControllerDriver:
         self.n = n
         self.failure: list[str | None] = [None] * n
         self.batch = has_batch(controller)
+        self.active = list(range(n))
+        self.instances: list[Any] = []
         if self.batch:
             self.controller = controller
-            controller.reset_batch(n)
-            self.instances: list[Any] = []
-        else:
-            if not callable(getattr(controller, "get_control", None)):
-                raise TypeError("controller has no get_control(t, x) method")
-            self.instances = [controller] if n == 1 else [copy.deepcopy(controller) for _ in range(n)]
-            for inst in self.instances:
-                reset = getattr(inst, "reset", None)
-                if callable(reset):
+            try:
+                controller.reset_batch(n)
+            except Exception as err:  # noqa: BLE001 - a faulty controller fails its runs, not the harness
+                for i in range(n):
+                    self._fail(i, 0.0, f"reset_batch raised {type(err).__name__}: {err}")
+            return
+        if not callable(getattr(controller, "get_control", None)):
+            raise TypeError("controller has no get_control(t, x) method")
+        self.instances = [controller] if n == 1 else [copy.deepcopy(controller) for _ in range(n)]
+        for i, inst in enumerate(self.instances):
+            reset = getattr(inst, "reset", None)
+            if callable(reset):
+                try:
                     reset()
-        self.active = list(range(n))
+                except Exception as err:  # noqa: BLE001
+                    self._fail(i, 0.0, f"reset raised {type(err).__name__}: {err}")
 
     def _fail(self, i: int, t: float, reason: str) -> None:
         if self.failure[i] is None:

@@ -4,10 +4,9 @@ import sys
 import pytest
 import yaml
 
-from simulator.errors import ParameterError
+from simulator.errors import ParameterError, StageError
 from simulator.parameters import KEYS, ModelParameters, identified_parameters
 from simulator.stage import load_stage
-from simulator.errors import StageError
 
 
 def test_identified_parameters_values():

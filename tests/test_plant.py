@@ -69,7 +69,7 @@ def test_kinematics_and_energy_zero_levels():
 def test_energy_conserved_without_torque_and_friction():
     x = np.array([[2.0, -1.0, 0.5, 0.0]])
     e0 = plant.total_energy(x, V2)[0]
-    f = lambda xx, uu: plant.rhs(xx, uu, V2)  # noqa: E731
+    f = lambda xx, uu: plant.rhs(xx, uu, V2)
     u = np.zeros((1, 2))
     for _ in range(5000):  # 10 s of chaotic motion at dt = 2 ms
         x = rk4_step(f, x, u, 0.002)
@@ -79,7 +79,7 @@ def test_energy_conserved_without_torque_and_friction():
 def test_rk4_fourth_order_and_euler_first_order():
     x0 = np.array([[1.0, 0.5, 0.0, 0.0]])
     smooth = FULL.replace(cf1=0.0, cf2=0.0)  # arctan(100 q') friction is too stiff for an order test at q' = 0
-    f = lambda xx, uu: plant.rhs(xx, uu, smooth)  # noqa: E731
+    f = lambda xx, uu: plant.rhs(xx, uu, smooth)
     u = np.array([[0.3, 0.2]])
 
     def run(step, dt, t=0.5):

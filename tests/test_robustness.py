@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 import yaml
 
-from scoring.robustness import (CRITERIA, final_state_success, free_cost, par_list, run_definitions, sub_scores,
-                                wrap_top)
+from scoring.robustness import (
+    CRITERIA,
+    final_state_success,
+    free_cost,
+    par_list,
+    run_definitions,
+    sub_scores,
+    wrap_top,
+)
 from scoring.runner import rows_to_csv, run_robustness
 from simulator.stage import load_stage
 

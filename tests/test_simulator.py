@@ -2,8 +2,15 @@ import numpy as np
 import pytest
 
 from controllers.base import BatchController, LinearFeedback, OpenLoopController, ZeroController
-from simulator.disturbances import (Delay, Disturbances, MeasurementNoise, Responsiveness, TorqueNoise, TorquePulses,
-                                    gaussian_pulses)
+from simulator.disturbances import (
+    Delay,
+    Disturbances,
+    MeasurementNoise,
+    Responsiveness,
+    TorqueNoise,
+    TorquePulses,
+    gaussian_pulses,
+)
 from simulator.parameters import identified_parameters
 from simulator.simulate import SimConfig, simulate, simulate_batch
 from simulator.stage import load_stage

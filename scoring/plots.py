@@ -1,0 +1,223 @@
+"""PNG plots of the benchmark results: the robustness figures of benchmark.md C.6 and a run's time series.
+
+Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas (no pyplot, no display, no global
+state), small and at 100 dpi, and written atomically. Every function returns the path(s) it wrote.
+
+The robustness plots read the per-run table of the sweeps, a pandas DataFrame with one row per simulation and the
+columns ``criterion`` (model, measurement_noise, u_noise, u_responsiveness, delay, perturbation), ``parameter``
+(model: Ir, m1r1, I1, b1, cf1, m2r2, m2, I2, b2, cf2; otherwise sigma, k, delay, profile), ``value``,
+``repetition``, ``success`` (bool) and ``cost`` (free cost, C.2; NaN for a diverged run). "rel. cost" is the cost
+divided by the median cost at the first (smallest) measurement-noise level; when that median is missing, zero
+or not finite, the median of all finite positive costs is used instead, and 1 when there is none.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from simulator.parameters import ModelParameters
+from simulator.trajectory import Trajectory, read_trajectory_csv, write_atomic
+
+DPI = 100
+COST_LIMIT = 5.0  # costlim = [0, 5] of the reference plots
+MODEL_PARAMETERS = ("Ir", "m1r1", "I1", "b1", "cf1", "m2r2", "m2", "I2", "b2", "cf2")
+SCORE_KEYS = ("model", "measurement_noise", "u_noise", "u_responsiveness", "delay", "perturbation")
+SCORE_LABELS = ("model", r"$\dot{q}$ noise", r"$\tau$ noise", r"$\tau$ response", "delay", "pert.")
+SCORE_COLOURS = ("red", "blue", "green", "purple", "orange", "magenta")
+# criterion -> (file, figure title, subplot title, x label)
+SWEEP_PLOTS = {
+    "measurement_noise": ("meas_noise_robustness.png", "State Noise Robustness", "None", "Noise Variance"),
+    "u_noise": ("u_noise_robustness.png", "Torque Noise Robustness", None, "Noise Variance"),
+    "u_responsiveness": (
+        "u_responsivenesses.png",
+        "Motor Responsiveness Robustness",
+        None,
+        "Responsiveness Factor Amplitude",
+    ),
+    "delay": ("delay_robustness.png", "Time Delay Robustness", None, "Time Delay [s]"),
+}
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI)
+    write_atomic(path, buf.getvalue())
+    return path
+
+
+def nominal_value(params: ModelParameters, name: str) -> float:
+    """Nominal value of a model-sweep parameter (``m1r1`` = m1 r1 and ``m2r2`` = m2 r2 in kg m)."""
+    if name == "m1r1":
+        return params.m1 * params.r1
+    if name == "m2r2":
+        return params.m2 * params.r2
+    return float(getattr(params, name))
+
+
+def cost_normaliser(runs: pd.DataFrame) -> float:
+    """Median free cost at the first measurement-noise level, with the fallbacks of the module docstring."""
+    cost = pd.to_numeric(runs["cost"], errors="coerce").to_numpy(float)
+    finite = np.isfinite(cost)
+    mn = (runs["criterion"] == "measurement_noise").to_numpy() & finite
+    if mn.any():
+        values = runs["value"].to_numpy(float)
+        first = mn & (values == values[mn].min())
+        norm = float(np.median(cost[first]))
+        if np.isfinite(norm) and norm > 0.0:
+            return norm
+    positive = cost[finite & (cost > 0.0)]
+    return float(np.median(positive)) if len(positive) else 1.0
+
+
+def _relative(runs: pd.DataFrame, norm: float) -> pd.DataFrame:
+    out = runs[["criterion", "parameter", "value", "success"]].copy()
+    rel = pd.to_numeric(runs["cost"], errors="coerce").to_numpy(float) / norm
+    out["rel"] = np.where(np.isfinite(rel), rel, np.nan)
+    out["success"] = out["success"].astype(bool)
+    return out
+
+
+def _ylim(values: np.ndarray, factor: float) -> tuple[float, float]:
+    """(lower, upper): upper = min(5, factor max) (5 if nothing finite), lower = 0 if upper > 2 else 0.95."""
+    finite = values[np.isfinite(values)]
+    top = min(COST_LIMIT, factor * float(finite.max())) if len(finite) else COST_LIMIT
+    if top <= 0.0:
+        top = 1.0
+    low = 0.0 if top > 2.0 else 0.95
+    return (low if low < top else 0.0), top
+
+
+def _cells(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Left edges and widths of the cells between the midpoints of sorted values x (ends mirrored)."""
+    if len(x) == 1:
+        half = 0.5 * (abs(x[0]) if x[0] != 0.0 else 1.0)
+        return x - half, np.array([2.0 * half])
+    mid = 0.5 * (x[1:] + x[:-1])
+    edges = np.concatenate(([x[0] - (mid[0] - x[0])], mid, [x[-1] + (x[-1] - mid[-1])]))
+    return edges[:-1], np.diff(edges)
+
+
+def _panel(ax, x: np.ndarray, y: np.ndarray, ok: np.ndarray, style: str, factor: float) -> None:
+    """Cost dots/line over green (success) / red (failure) background cells, with the C.6 y-limits."""
+    low, top = _ylim(y, factor)
+    if len(x):
+        left, width = _cells(x)
+        colours = np.where(ok, "green", "red")
+        ax.bar(left, top, width=width, align="edge", color=colours, alpha=0.1, linewidth=0)
+        ax.plot(x, y, style, color="C0", markersize=4)
+    ax.set_ylim(low, top)
+    ax.set_ylabel("rel. cost")
+
+
+def _model_figure(rel: pd.DataFrame, params: ModelParameters, path: Path) -> Path:
+    fig = _figure(8.0, 10.0)
+    axes = fig.subplots(5, 2, squeeze=False)
+    fig.suptitle("Model Robustness")
+    model = rel[rel["criterion"] == "model"]
+    for i, name in enumerate(MODEL_PARAMETERS):
+        ax = axes[i % 5][i // 5]
+        rows = model[model["parameter"] == name].sort_values("value", kind="stable")
+        x = rows["value"].to_numpy(float)
+        _panel(ax, x, rows["rel"].to_numpy(float), rows["success"].to_numpy(bool), "o", 1.1)
+        ax.axvline(nominal_value(params, name), color="grey", linestyle="--")
+        ax.set_xlabel(name, labelpad=1)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.94, wspace=0.25, hspace=0.5)
+    return _save(fig, path)
+
+
+def _sweep_figure(rel: pd.DataFrame, criterion: str, out_dir: Path, success_fraction: float) -> Path:
+    file, title, subtitle, xlabel = SWEEP_PLOTS[criterion]
+    rows = rel[rel["criterion"] == criterion]
+    levels = rows.groupby("value", sort=True).agg(rel=("rel", "median"), ok=("success", "mean"))
+    fig = _figure(6.0, 4.0)
+    ax = fig.subplots()
+    fig.suptitle(title)
+    if subtitle is not None:
+        ax.set_title(subtitle)
+    x = levels.index.to_numpy(float)
+    _panel(ax, x, levels["rel"].to_numpy(float), levels["ok"].to_numpy(float) > success_fraction, "o-", 1.0)
+    ax.set_xlabel(xlabel)
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.13, top=0.84 if subtitle else 0.88)
+    return _save(fig, out_dir / file)
+
+
+def plot_scores(scores: dict[str, float], path: str | Path) -> Path:
+    """``score_plot.png``: bar chart of the six robustness sub-scores (fractions in [0, 1])."""
+    fig = _figure(6.0, 4.0)
+    ax = fig.subplots()
+    values = [float(scores.get(k, np.nan)) for k in SCORE_KEYS]
+    ax.bar(np.arange(len(values)), np.nan_to_num(values), color=SCORE_COLOURS)
+    ax.set_xticks(np.arange(len(values)), SCORE_LABELS)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_xlabel("Robustness Criteria")
+    ax.set_ylabel("Success Score")
+    if "overall" in scores:
+        ax.set_title(f"overall {float(scores['overall']):.3f}")
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.14, top=0.91)
+    return _save(fig, Path(path))
+
+
+def plot_robustness(
+    runs: pd.DataFrame,
+    scores: dict[str, float],
+    params: ModelParameters,
+    out_dir: str | Path,
+    success_fraction: float = 0.5,
+) -> list[Path]:
+    """The six robustness PNGs of C.6 in ``out_dir``: model_robustness, meas_noise_robustness, u_noise_robustness,
+    u_responsivenesses, delay_robustness and score_plot. ``params`` is the nominal plant (dashed lines);
+    a noise level is green when more than ``success_fraction`` of its repetitions succeed."""
+    out_dir = Path(out_dir)
+    rel = _relative(runs, cost_normaliser(runs))
+    paths = [_model_figure(rel, params, out_dir / "model_robustness.png")]
+    paths += [_sweep_figure(rel, c, out_dir, success_fraction) for c in SWEEP_PLOTS]
+    paths.append(plot_scores(scores, out_dir / "score_plot.png"))
+    return paths
+
+
+def plot_timeseries(
+    traj: Trajectory | str | Path,
+    params: ModelParameters,
+    path: str | Path,
+    height_fraction: float = 0.9,
+) -> Path:
+    """``timeseries.png`` of one run: positions [rad], velocities [rad/s], torques [Nm] and the end-effector
+    height [m] with the "up" line at ``height_fraction (l1 + l2)`` (0.45 m for stage v2), against time [s]."""
+    traj = traj if isinstance(traj, Trajectory) else read_trajectory_csv(traj)
+    T, X, U = traj.rows()
+    h = -params.l1 * np.cos(X[:, 0]) - params.l2 * np.cos(X[:, 0] + X[:, 1])
+    fig = _figure(7.0, 8.0)
+    axes: Sequence = fig.subplots(4, 1, sharex=True)
+    panels = (
+        (X[:, 0:2], ("q1", "q2"), "position [rad]"),
+        (X[:, 2:4], ("dq1", "dq2"), "velocity [rad/s]"),
+        (U, ("u1", "u2"), "torque [Nm]"),
+    )
+    for ax, (data, names, label) in zip(axes, panels):
+        for j, name in enumerate(names):
+            ax.plot(T, data[:, j], label=name, linewidth=1.0)
+        ax.set_ylabel(label)
+        ax.legend(loc="upper right", fontsize="small")
+    line = height_fraction * (params.l1 + params.l2)
+    axes[3].plot(T, h, color="C2", linewidth=1.0, label="end effector")
+    axes[3].axhline(line, color="grey", linestyle="--", label=f"{line:.2f} m")
+    axes[3].set_ylabel("height [m]")
+    axes[3].set_xlabel("time [s]")
+    axes[3].legend(loc="lower right", fontsize="small")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.06, top=0.98, hspace=0.12)
+    return _save(fig, Path(path))
