@@ -88,14 +88,20 @@ def load_controller_spec(spec: str, robot: str, params: ModelParameters | None =
     if not hasattr(module, attr):
         raise ControllerSpecError(f"'{path}' has no object named '{attr}'")
     obj = getattr(module, attr)
-    if not isinstance(obj, type) and callable(getattr(obj, "get_control", None)):
+    if not isinstance(obj, type) and _is_controller(obj):
         return obj
     if callable(obj):
         try:
             made = obj(robot)
         except Exception as err:  # noqa: BLE001
             raise ControllerSpecError(f"'{spec}' raised {type(err).__name__}: {err} when called with '{robot}'") from None
-        if callable(getattr(made, "get_control", None)):
+        if _is_controller(made):
             return made
         raise ControllerSpecError(f"'{spec}' returned {type(made).__name__}, which has no get_control(t, x)")
     raise ControllerSpecError(f"'{spec}' is neither a controller (get_control(t, x)) nor a factory of one")
+
+
+def _is_controller(obj: Any) -> bool:
+    from controllers.base import has_batch
+
+    return callable(getattr(obj, "get_control", None)) or has_batch(obj)

@@ -60,3 +60,23 @@ def test_bad_input_one_line_exit_2(args, message, tmp_path):
     assert proc.returncode == 2
     assert message in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_reference_riccati_deterministic_subscores(conformance):
+    """Published deterministic robustness sub-scores of the Riccati baseline: 11/210, 18/21, 3/21 exactly."""
+    sys.path.insert(0, str(FIXTURES))
+    try:
+        from reference_riccati import make
+    finally:
+        sys.path.remove(str(FIXTURES))
+    from scoring.robustness import run_definitions, sub_scores
+    from scoring.runner import simulate_chunk
+    from simulator.stage import load_stage
+
+    stage = load_stage("v2")
+    params = stage.robot_parameters("pendubot")
+    runs = [r for r in run_definitions(stage, params, 0) if r.criterion in ("model", "u_responsiveness", "delay")]
+    scores = sub_scores(simulate_chunk(make(), runs, stage, 0), stage)
+    assert round(scores["model"], 6) == 0.052381
+    assert round(scores["u_responsiveness"], 6) == 0.857143
+    assert round(scores["delay"], 6) == 0.142857

@@ -1,0 +1,41 @@
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+from controllers.base import OpenLoopController  # noqa: E402
+from simulator.gym_env import DoublePendulumEnv  # noqa: E402
+from simulator.simulate import simulate  # noqa: E402
+from simulator.stage import load_stage  # noqa: E402
+
+
+def test_env_checker_passes():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(DoublePendulumEnv("acrobot"), skip_render_check=True)
+
+
+def test_env_matches_simulator_bitwise():
+    env = DoublePendulumEnv("pendubot")
+    obs, _ = env.reset(seed=0)
+    u = lambda t: 1.5 * np.sin(2 * np.pi * 0.7 * t)  # noqa: E731
+    for k in range(500):
+        obs, r, term, trunc, info = env.step(np.array([u(env.times[k])]))
+        assert not term and np.isfinite(r)
+    p = load_stage("v2").robot_parameters("pendubot")
+    from simulator.simulate import SimConfig
+
+    traj = simulate(OpenLoopController(lambda t: np.array([u(t), 0.0])), p, config=SimConfig(t_final=0.999))
+    np.testing.assert_array_equal(obs, traj.X[500])
+
+
+def test_truncates_after_10_s():
+    env = DoublePendulumEnv("pendubot")
+    env.reset(seed=1)
+    steps = 0
+    while True:
+        _, _, _, trunc, _ = env.step(np.zeros(1))
+        steps += 1
+        if trunc:
+            break
+    assert steps == 5000
