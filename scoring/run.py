@@ -15,6 +15,7 @@ import argparse
 import json
 import math
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -155,6 +156,7 @@ def score_controller(args: argparse.Namespace) -> int:
         rows = run_robustness(args.controller, args.robot, params, stage, args.seed, jobs,
                               checkpoint=out / ".checkpoint", controller=controller, progress_bar=not args.quiet)
         write_atomic(out / "robustness_runs.csv", rows_to_csv(rows))
+        shutil.rmtree(out / ".checkpoint", ignore_errors=True)  # complete: the checkpoints have done their job
         scores["robustness"] = sub_scores(rows, stage)
         failed = [r for r in rows if r["failure"]]
         if failed:
