@@ -7,14 +7,19 @@ torque limits and zeroes the passive joint). Optional:
 * ``reset()`` is called before every run (no state may leak from one run into the next);
 * ``get_control_batch(t, X) -> ndarray (n, 2)`` for ``X`` of shape (n, 4) steps n independent runs in one call;
   a batch controller also implements ``reset_batch(n)``, called before a batch of n runs. Without a batch method
-  the simulator gives each run its own copy of the controller and calls it per run.
+  the simulator gives each run its own copy of the controller and calls it per run;
+* a batch controller that sets the class attribute ``supports_active = True`` also accepts
+  ``get_control_batch(t, X, active=mask)`` with ``mask`` bool (n,): only the rows where ``mask`` is True are
+  used (the others may be anything), so it may skip them. :class:`controllers.switching.SwitchingController`
+  passes the mask of the runs currently using that sub-controller.
 
 Note the argument order: time first, ``get_control(t, x)``.
 """
 
 from __future__ import annotations
 
-from typing import Any, Callable, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 

@@ -1,0 +1,154 @@
+"""LQR stabiliser about the upright equilibrium (baselines.md D.2).
+
+The plant is linearised exactly (:func:`simulator.plant.linear_matrices`) at the goal ``x_g`` (default
+[pi, 0, 0, 0]) with u = 0, in continuous time: x' ~ A (x - x_g) + B u, A [4, 4], B [4, 2]. The passive joint's
+column of B is zero (its actuation is 0), and the full 2x2 R is used, so the gain row of the passive joint is
+zero. The continuous algebraic Riccati equation
+
+    A^T S + S A - S B R^-1 B^T S + Q = 0,    K = R^-1 B^T S,
+
+gives the control law u = -K (y - x_g), whose closed loop x' = (A - B K) x has the eigenvalues E. ``y`` is the
+state with the angles wrapped around the goal (see :func:`wrap_to_goal`). Outside the quadratic bowl
+{(y - x_g)^T S (y - x_g) <= cost_to_go_cut} the controller gives up and outputs ``failure_value``; the result
+is clipped to the plant's torque limits [Nm] (the passive joint's limit is 0).
+
+K and S are computed from the configuration (``lqr.yml``) when the controller is built, never pasted.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from scipy.linalg import solve, solve_continuous_are
+
+from controllers.base import BatchController
+from simulator import plant
+from simulator.errors import HarnessError
+from simulator.parameters import ModelParameters
+
+GOAL = (np.pi, 0.0, 0.0, 0.0)
+
+
+class LQRConfigError(HarnessError, ValueError):
+    """A Q or R weight that is not a valid positive (semi-)definite matrix of the right size."""
+
+
+def weight_matrix(value: Any, n: int, name: str) -> np.ndarray:
+    """A weight given as a diagonal (list of n numbers) or a full n x n matrix, as a float array (n, n)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape == (n,):
+        arr = np.diag(arr)
+    if arr.shape != (n, n) or not np.all(np.isfinite(arr)):
+        raise LQRConfigError(
+            f"{name} must be {n} diagonal entries or a {n}x{n} matrix, got shape {arr.shape}"
+        )
+    return arr
+
+
+def lqr_gains(
+    params: ModelParameters, Q: Any, R: Any, goal: Sequence[float] = GOAL
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous-time LQR at ``goal`` with u = 0: returns (K [2, 4], S [4, 4], E [4]).
+
+    Convention u = -K (x - goal). ``Q`` [4, 4] (or its diagonal) weights the state error, ``R`` [2, 2] (or its
+    diagonal) the torques; S solves the CARE, E are the closed-loop eigenvalues of A - B K (1/s).
+    """
+    Qm = weight_matrix(Q, 4, "Q")
+    Rm = weight_matrix(R, 2, "R")
+    if np.any(np.linalg.eigvalsh(0.5 * (Rm + Rm.T)) <= 0.0):
+        raise LQRConfigError("R must be positive definite")
+    A, B = plant.linear_matrices(np.asarray(goal, dtype=float), np.zeros(2), params)
+    S = solve_continuous_are(A, B, Qm, Rm)
+    S = 0.5 * (S + S.T)
+    K = solve(Rm, B.T @ S, assume_a="sym")
+    E = np.linalg.eigvals(A - B @ K)
+    return K, S, E
+
+
+def wrap_to_goal(X: np.ndarray, goal: Sequence[float] = GOAL) -> np.ndarray:
+    """Angles of X [n, 4] wrapped as the reference LQR does: q1 -> (q1 + pi - g0) mod 2 pi - (pi - g0), i.e.
+    into [g0 - pi, g0 + pi); q2 -> (q2 + pi) mod 2 pi - pi in [-pi, pi); velocities unchanged."""
+    Y = np.array(X, dtype=float, copy=True)
+    g0 = float(goal[0])
+    Y[:, 0] = np.mod(Y[:, 0] + np.pi - g0, 2.0 * np.pi) - (np.pi - g0)
+    Y[:, 1] = np.mod(Y[:, 1] + np.pi, 2.0 * np.pi) - np.pi
+    return Y
+
+
+def quadratic_form(S: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """e_i^T S e_i for every row of E [n, 4] -> [n], written out term by term so that each row's result does
+    not depend on the batch size (bit-identical single and batch evaluation)."""
+    total = np.zeros(len(E))
+    for i in range(4):
+        row = S[i, 0] * E[:, 0] + S[i, 1] * E[:, 1] + S[i, 2] * E[:, 2] + S[i, 3] * E[:, 3]
+        total = total + E[:, i] * row
+    return total
+
+
+def gain_times(K: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """K e for every row: K [2, 4] (shared) or [n, 2, 4] (per row), E [n, 4] -> [n, 2], term by term (see
+    :func:`quadratic_form`)."""
+    K = np.asarray(K)
+    out = np.empty((len(E), 2))
+    for a in range(2):
+        k = K[..., a, :]
+        out[:, a] = k[..., 0] * E[:, 0] + k[..., 1] * E[:, 1] + k[..., 2] * E[:, 2] + k[..., 3] * E[:, 3]
+    return out
+
+
+class LQRController(BatchController):
+    """u = -K (y - goal), clipped to the torque limits; ``failure_value`` outside the cost-to-go cut.
+
+    Parameters: the nominal plant ``params`` (torque limits from it), weights ``Q`` [4, 4] and ``R`` [2, 2]
+    (or diagonals), ``goal`` [4], ``cost_to_go_cut`` (dimensionless, the largest (y-g)^T S (y-g) still
+    controlled) and ``failure_value`` [Nm] (both torques, before clipping; NaN propagates). Attributes K [2,
+    4], S [4, 4], E [4]. Stateless: ``reset_batch`` does nothing.
+    """
+
+    def __init__(
+        self,
+        params: ModelParameters,
+        Q: Any,
+        R: Any,
+        goal: Sequence[float] = GOAL,
+        cost_to_go_cut: float = 1000.0,
+        failure_value: float = 0.0,
+    ):
+        self.params = params
+        self.goal = np.asarray(goal, dtype=float).reshape(4)
+        self.K, self.S, self.E = lqr_gains(params, Q, R, self.goal)
+        self.cost_to_go_cut = float(cost_to_go_cut)
+        self.failure_value = float(failure_value)
+        self.torque_limit = np.asarray(params.torque_limit, dtype=float)
+
+    def reset_batch(self, n: int) -> None:
+        pass
+
+    def error(self, X: np.ndarray) -> np.ndarray:
+        """Wrapped state error y - goal [n, 4] of states X [n, 4]."""
+        return wrap_to_goal(np.asarray(X, dtype=float), self.goal) - self.goal
+
+    def cost_to_go(self, X: np.ndarray) -> np.ndarray:
+        """(y - goal)^T S (y - goal) [n] of states X [n, 4] (angles wrapped as in :func:`wrap_to_goal`)."""
+        return quadratic_form(self.S, self.error(X))
+
+    def get_control_batch(self, t: float, X: np.ndarray) -> np.ndarray:
+        """Torques [n, 2] Nm for states X [n, 4]."""
+        E = self.error(X)
+        u = -gain_times(self.K, E)
+        u[quadratic_form(self.S, E) > self.cost_to_go_cut] = self.failure_value
+        return np.clip(u, -self.torque_limit, self.torque_limit)
+
+
+def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> LQRController:
+    """The registry's LQR: Q, R, goal, cost_to_go_cut and failure_value from ``lqr.yml`` (``config``)."""
+    return LQRController(
+        params,
+        Q=config.get("Q", [0.97, 0.93, 0.39, 0.26]),
+        R=config.get("R", [0.11, 0.11]),
+        goal=config.get("goal", GOAL),
+        cost_to_go_cut=config.get("cost_to_go_cut", 1000.0),
+        failure_value=config.get("failure_value", 0.0),
+    )
