@@ -1,6 +1,6 @@
 """iLQR Riccati gains along a swing-up trajectory, then LQR (baselines.md D.5, ``ilqr_riccati_lqr``).
 
-The trajectory table (reference layout, see :func:`read_gain_table`) holds, at the knots T_n = n dt_ref, the
+The trajectory table (reference layout, see :func:`controllers.ilqr.trajectory_data.read_gain_table`) holds, at the knots T_n = n dt_ref, the
 nominal state X_n [4], torque U_n [2] and the iLQR's feedback gain K_n [2, 4] with the convention
 u = u_ref + K (x - x_ref). The controller uses the **raw** table, without interpolation: at time t [s]
 
@@ -25,62 +25,9 @@ from controllers.lqr import GOAL, gain_times
 from simulator.errors import HarnessError, TrajectoryError
 from simulator.parameters import ModelParameters
 
-TABLE_COLUMNS = (
-    "time",
-    "pos1",
-    "pos2",
-    "vel1",
-    "vel2",
-    "tau1",
-    "tau2",
-    "K11",
-    "K12",
-    "K13",
-    "K14",
-    "K21",
-    "K22",
-    "K23",
-    "K24",
-    "k1",
-    "k2",
-)
-
 
 class TrajectoryUnavailableError(HarnessError, RuntimeError):
     """The project's own swing-up trajectory (controllers.ilqr) is not available."""
-
-
-def read_gain_table(path: str | Path) -> dict[str, np.ndarray]:
-    """A trajectory table in the reference layout
-    ``time,pos1,pos2,vel1,vel2,tau1,tau2,K11..K14,K21..K24,k1,k2``.
-
-    Returns T [N] s, X [N, 4], U [N, 2] Nm, K [N, 2, 4] (u = u_ref + K (x - x_ref)) and k [N, 2] Nm.
-    """
-    path = Path(path)
-    try:
-        with open(path) as fh:
-            header = [h.strip() for h in fh.readline().strip().split(",")]
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except OSError as err:
-        raise TrajectoryError(f"{path}: cannot read trajectory table ({err.strerror or err})") from None
-    except ValueError as err:
-        raise TrajectoryError(f"{path}: not a numeric CSV ({str(err).splitlines()[0]})") from None
-    missing = [c for c in TABLE_COLUMNS if c not in header]
-    if missing:
-        raise TrajectoryError(f"{path}: missing column '{missing[0]}' (expected {','.join(TABLE_COLUMNS)})")
-    if data.shape[0] < 2 or data.shape[1] != len(header) or not np.all(np.isfinite(data)):
-        raise TrajectoryError(
-            f"{path}: expected >= 2 finite rows of {len(header)} values, got shape {data.shape}"
-        )
-    col = {name: data[:, header.index(name)] for name in TABLE_COLUMNS}
-    K = np.stack([np.column_stack([col[f"K{a}{j}"] for j in range(1, 5)]) for a in (1, 2)], axis=1)
-    return {
-        "T": col["time"],
-        "X": np.column_stack([col["pos1"], col["pos2"], col["vel1"], col["vel2"]]),
-        "U": np.column_stack([col["tau1"], col["tau2"]]),
-        "K": K,
-        "k": np.column_stack([col["k1"], col["k2"]]),
-    }
 
 
 def check_trajectory(T: Any, X: Any, U: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -145,6 +92,8 @@ class RiccatiController(BatchController):
 
     @classmethod
     def from_csv(cls, path: str | Path, params: ModelParameters, **kw: Any) -> RiccatiController:
+        from controllers.ilqr.trajectory_data import read_gain_table
+
         return cls.from_table(read_gain_table(path), params, **kw)
 
     def reset_batch(self, n: int) -> None:

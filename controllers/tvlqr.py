@@ -37,8 +37,9 @@ from typing import Any
 import numpy as np
 
 from controllers.base import BatchController
+from controllers.ilqr.trajectory_data import read_gain_table
 from controllers.lqr import GOAL, gain_times, weight_matrix
-from controllers.riccati import check_trajectory, project_trajectory, read_gain_table
+from controllers.riccati import check_trajectory, project_trajectory
 from simulator import plant
 from simulator.parameters import ModelParameters
 

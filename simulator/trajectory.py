@@ -56,29 +56,34 @@ def _format_csv(table: np.ndarray) -> str:
     return "\n".join(lines) + "\n"
 
 
-def read_trajectory_csv(path: str | Path) -> Trajectory:
-    """Read a reference-layout trajectory CSV (the header names the columns; extra columns are ignored)."""
+def read_csv_columns(path: str | Path, columns: tuple[str, ...], what: str = "trajectory") -> dict[str, np.ndarray]:
+    """The named columns of a numeric CSV with a header line (other columns are ignored); at least 2 finite rows.
+    Raises :class:`TrajectoryError` with a one-line message naming the file and the problem."""
     path = Path(path)
     try:
         with open(path) as fh:
             header = [h.strip() for h in fh.readline().strip().split(",")]
             data = np.loadtxt(fh, delimiter=",", ndmin=2)
     except OSError as err:
-        raise TrajectoryError(f"{path}: cannot read trajectory ({err.strerror or err})") from None
+        raise TrajectoryError(f"{path}: cannot read {what} ({err.strerror or err})") from None
     except ValueError as err:
         raise TrajectoryError(f"{path}: not a numeric CSV ({str(err).splitlines()[0]})") from None
-    missing = [c for c in CSV_COLUMNS if c not in header]
+    missing = [c for c in columns if c not in header]
     if missing:
-        raise TrajectoryError(f"{path}: missing column '{missing[0]}' (expected {','.join(CSV_COLUMNS)})")
+        raise TrajectoryError(f"{path}: missing column '{missing[0]}' (expected {','.join(columns)})")
     if data.shape[0] < 2 or data.shape[1] != len(header):
         raise TrajectoryError(f"{path}: expected at least 2 rows of {len(header)} values, got shape {data.shape}")
     if not np.all(np.isfinite(data)):
         raise TrajectoryError(f"{path}: contains non-finite values")
-    col = {name: data[:, header.index(name)] for name in CSV_COLUMNS}
-    T = col["time"]
+    return {name: data[:, header.index(name)].copy() for name in columns}
+
+
+def read_trajectory_csv(path: str | Path) -> Trajectory:
+    """Read a reference-layout trajectory CSV (the header names the columns; extra columns are ignored)."""
+    col = read_csv_columns(path, CSV_COLUMNS)
     X = np.column_stack([col["pos_meas1"], col["pos_meas2"], col["vel_meas1"], col["vel_meas2"]])
     U = np.column_stack([col["tau_con1"], col["tau_con2"]])
-    return Trajectory(T=T, X=X, U=U)
+    return Trajectory(T=col["time"], X=X, U=U)
 
 
 def write_atomic(path: str | Path, text: str | bytes) -> None:

@@ -1,14 +1,14 @@
 """iLQR Riccati gains + LQR (baselines.md D.5), built from the reference trajectory (conformance data, in
 place)."""
 
-import importlib.util
 
 import numpy as np
 import pytest
 
+from controllers.ilqr.trajectory_data import read_gain_table
 from controllers.lqr import GOAL, LQRController
-from controllers.registry import controller_config, make_controller
-from controllers.riccati import RiccatiController, TrajectoryUnavailableError, build, read_gain_table
+from controllers.registry import make_controller
+from controllers.riccati import RiccatiController
 from controllers.switching import SwitchingController, epsilon_box
 from simulator.errors import TrajectoryError
 from simulator.simulate import SimConfig, simulate, simulate_batch
@@ -110,29 +110,10 @@ def test_bad_tables(tmp_path):
         RiccatiController(np.arange(3.0), np.zeros((3, 4)), np.zeros((3, 2)), np.zeros((2, 2, 4)), PENDUBOT)
 
 
-def project_available():
-    try:
-        return importlib.util.find_spec("controllers.ilqr.trajectory_data") is not None
-    except ModuleNotFoundError:
-        return False
-
-
-def test_build_without_the_projects_trajectory_module_raises():
-    if project_available():
-        pytest.skip("controllers.ilqr.trajectory_data exists")
-    with pytest.raises(TrajectoryUnavailableError, match=r"controllers\.ilqr\.trajectory_data"):
-        build("pendubot", PENDUBOT, controller_config("ilqr_riccati", "pendubot"))
-
-
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
 def test_registry_build_swings_up_with_the_projects_trajectory(robot):
     """make_controller('ilqr_riccati', robot): the project's own iLQR gains, then LQR (nominal 10 s)."""
-    if not project_available():
-        pytest.skip("controllers.ilqr.trajectory_data not available")
-    try:
-        controller = make_controller("ilqr_riccati", robot)
-    except TrajectoryError as err:
-        pytest.skip(f"project trajectory missing: {err}")
+    controller = make_controller("ilqr_riccati", robot)
     assert isinstance(controller, SwitchingController) and isinstance(controller.first, RiccatiController)
     traj = simulate(controller, STAGE.robot_parameters(robot), config=SimConfig.from_stage(STAGE))
     assert np.isfinite(controller.switch_times[0]) and in_success_box(traj.X[-1])

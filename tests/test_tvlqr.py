@@ -1,19 +1,17 @@
 """TVLQR + LQR (baselines.md D.4): piecewise-cubic fits, Riccati recursion, and the pendubot swing-up built
 from the reference trajectory (conformance data, read in place)."""
 
-import importlib.util
 
 import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
+from controllers.ilqr.trajectory_data import read_gain_table
 from controllers.lqr import GOAL, LQRController
-from controllers.registry import controller_config, make_controller
-from controllers.riccati import TrajectoryUnavailableError, read_gain_table
+from controllers.registry import make_controller
 from controllers.switching import SwitchingController, epsilon_box
-from controllers.tvlqr import PiecewiseCubic, TVLQRController, build, tvlqr_gains, wrap_error
+from controllers.tvlqr import PiecewiseCubic, TVLQRController, tvlqr_gains, wrap_error
 from simulator import plant
-from simulator.errors import TrajectoryError
 from simulator.simulate import SimConfig, simulate, simulate_batch
 from simulator.stage import load_stage
 
@@ -80,29 +78,10 @@ def test_wrap_error():
     )
 
 
-def project_available():
-    try:
-        return importlib.util.find_spec("controllers.ilqr.trajectory_data") is not None
-    except ModuleNotFoundError:
-        return False
-
-
-def test_build_without_the_projects_trajectory_module_raises():
-    if project_available():
-        pytest.skip("controllers.ilqr.trajectory_data exists")
-    with pytest.raises(TrajectoryUnavailableError):
-        build("pendubot", PENDUBOT, controller_config("tvlqr", "pendubot"))
-
-
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
 def test_registry_build_swings_up_with_the_projects_trajectory(robot):
     """make_controller('tvlqr', robot): TVLQR along the project's iLQR trajectory, then LQR (nominal run)."""
-    if not project_available():
-        pytest.skip("controllers.ilqr.trajectory_data not available")
-    try:
-        controller = make_controller("tvlqr", robot)
-    except TrajectoryError as err:
-        pytest.skip(f"project trajectory missing: {err}")
+    controller = make_controller("tvlqr", robot)
     assert isinstance(controller, SwitchingController) and isinstance(controller.first, TVLQRController)
     p = STAGE.robot_parameters(robot)
     expected_qf = controller.second.S if robot == "pendubot" else np.diag([64.0, 56.0, 13.0, 3.7])

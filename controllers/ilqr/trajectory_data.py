@@ -21,12 +21,26 @@ from typing import Any
 import numpy as np
 
 from simulator.errors import TrajectoryError
-from simulator.trajectory import write_atomic
+from simulator.trajectory import read_csv_columns, write_atomic
 
 COLUMNS = (
     "time", "pos1", "pos2", "vel1", "vel2", "tau1", "tau2",
     "K11", "K12", "K13", "K14", "K21", "K22", "K23", "K24", "k1", "k2",
 )  # fmt: skip
+
+
+def read_gain_table(path: str | Path) -> dict[str, np.ndarray]:
+    """Any trajectory table in this layout (ours or the reference's; extra columns ignored):
+    T [N] s, X [N, 4], U [N, 2] Nm, K [N, 2, 4] (u = u_ref + K (x - x_ref)) and k [N, 2] Nm."""
+    col = read_csv_columns(path, COLUMNS, what="trajectory table")
+    K = np.stack([np.column_stack([col[f"K{a}{j}"] for j in range(1, 5)]) for a in (1, 2)], axis=1)
+    return {
+        "T": col["time"],
+        "X": np.column_stack([col["pos1"], col["pos2"], col["vel1"], col["vel2"]]),
+        "U": np.column_stack([col["tau1"], col["tau2"]]),
+        "K": K,
+        "k": np.column_stack([col["k1"], col["k2"]]),
+    }
 
 
 def data_folder() -> Path:
@@ -80,35 +94,16 @@ def load_trajectory(robot: str, folder: str | Path | None = None) -> dict[str, A
             f"no iLQR trajectory for '{robot}' ({csv_path.name}/.json missing in {csv_path.parent}); {regen}"
         )
     try:
-        with open(csv_path) as fh:
-            header = tuple(h.strip() for h in fh.readline().strip().split(","))
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+        table = read_gain_table(csv_path)
         meta = json.loads(json_path.read_text())
     except (OSError, ValueError) as err:
-        raise TrajectoryError(
-            f"{csv_path}: unreadable iLQR trajectory ({str(err).splitlines()[0]}); {regen}"
-        ) from None
-    if header != COLUMNS:
-        raise TrajectoryError(f"{csv_path}: expected columns {','.join(COLUMNS)}; {regen}")
-    if data.ndim != 2 or data.shape[0] < 2 or data.shape[1] != len(COLUMNS) or not np.isfinite(data).all():
-        raise TrajectoryError(
-            f"{csv_path}: expected >= 2 finite rows of {len(COLUMNS)} values, got {data.shape}"
-        )
-    T = data[:, 0].copy()
+        raise TrajectoryError(f"{str(err).splitlines()[0]}; {regen}") from None
+    T = table["T"]
     steps = np.diff(T)
     dt = float(meta.get("dt", steps[0]))
     if not np.allclose(steps, dt, rtol=0.0, atol=1e-9 * max(1.0, T[-1])):
         raise TrajectoryError(f"{csv_path}: time column is not uniform with step {dt}")
-    x_final = np.asarray(meta.get("final_state", data[-1, 1:5]), dtype=float)
+    x_final = np.asarray(meta.get("final_state", table["X"][-1]), dtype=float)
     if x_final.shape != (4,):
         raise TrajectoryError(f"{json_path}: final_state must have 4 entries")
-    return {
-        "T": T,
-        "X": data[:, 1:5].copy(),
-        "U": data[:, 5:7].copy(),
-        "K": data[:, 7:15].reshape(-1, 2, 4).copy(),
-        "k": data[:, 15:17].copy(),
-        "x_final": x_final,
-        "dt": dt,
-        "meta": meta,
-    }
+    return {**table, "x_final": x_final, "dt": dt, "meta": meta}
