@@ -23,8 +23,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from simulator.simulate import SimConfig, simulate_batch  # noqa: E402
-from simulator.stage import load_stage  # noqa: E402
+from simulator.simulate import SimConfig, simulate_batch
+from simulator.stage import load_stage
 
 
 class Trivial:

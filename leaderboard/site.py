@@ -62,8 +62,8 @@ def build_site(site: Path, results_dir: Path, charts_dir: Path, results: dict[st
     """Write the site; ``results[robot][controller]`` are scores.json contents. Returns the pages written."""
     pages = []
     body = ["<h1>Double pendulum swing-up leaderboard (stage v2)</h1>",
-            '<p class="note">Computed by this harness (seeded, bit-reproducible). Rows marked '
-            '<i>(published v2)</i> are the reference leaderboard\'s published numbers, shown for comparison only.</p>']
+            ('<p class="note">Computed by this harness (seeded, bit-reproducible). Rows marked '
+            '<i>(published v2)</i> are the reference leaderboard\'s published numbers, shown for comparison only.</p>')]
     for robot, res in results.items():
         tables = all_tables(res, published.get(robot, {}))
         links = {name: f"{robot}/{name}.html" for name in res}

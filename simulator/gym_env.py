@@ -16,7 +16,7 @@ Version history: v0 (this one).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -33,7 +33,7 @@ except ImportError as err:  # pragma: no cover - exercised only without the extr
 
 
 class DoublePendulumEnv(gym.Env):
-    metadata = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, robot: str = "pendubot", stage: str = "v2", meas_noise_sigma: float = 0.0):
         self.stage = load_stage(stage)

@@ -3,10 +3,10 @@ import pytest
 
 gym = pytest.importorskip("gymnasium")
 
-from controllers.base import OpenLoopController  # noqa: E402
-from simulator.gym_env import DoublePendulumEnv  # noqa: E402
-from simulator.simulate import simulate  # noqa: E402
-from simulator.stage import load_stage  # noqa: E402
+from controllers.base import OpenLoopController
+from simulator.gym_env import DoublePendulumEnv
+from simulator.simulate import simulate
+from simulator.stage import load_stage
 
 
 def test_env_checker_passes():
@@ -18,9 +18,9 @@ def test_env_checker_passes():
 def test_env_matches_simulator_bitwise():
     env = DoublePendulumEnv("pendubot")
     obs, _ = env.reset(seed=0)
-    u = lambda t: 1.5 * np.sin(2 * np.pi * 0.7 * t)  # noqa: E731
+    u = lambda t: 1.5 * np.sin(2 * np.pi * 0.7 * t)
     for k in range(500):
-        obs, r, term, trunc, info = env.step(np.array([u(env.times[k])]))
+        obs, r, term, _trunc, _info = env.step(np.array([u(env.times[k])]))
         assert not term and np.isfinite(r)
     p = load_stage("v2").robot_parameters("pendubot")
     from simulator.simulate import SimConfig

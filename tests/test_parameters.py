@@ -89,7 +89,7 @@ def test_cli_bad_file_exits_2_without_traceback(tmp_path):
     path = _write(tmp_path, m1=-1.0)
     proc = subprocess.run(
         [sys.executable, "-m", "simulator", "--robot", "pendubot", "--params", str(path), "--out", str(tmp_path / "o")],
-        capture_output=True, text=True,
+        capture_output=True, text=True, check=False,
     )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr

@@ -84,7 +84,7 @@ def test_rk4_fourth_order_and_euler_first_order():
 
     def run(step, dt, t=0.5):
         x = x0.copy()
-        for _ in range(int(round(t / dt))):
+        for _ in range(round(t / dt)):
             x = step(f, x, u, dt)
         return x
 

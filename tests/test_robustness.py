@@ -33,7 +33,7 @@ def test_722_runs_in_reference_order():
     assert all(r.params.m1 == P.m1 for r in m1r1)
     m2 = [r for r in model if r.parameter == "m2"]
     assert all(r.params.r2 == P.r2 for r in m2) and m2[0].params.m2 == pytest.approx(0.75 * P.m2)
-    assert [r.value for r in model if r.parameter == "b1"][0] == -0.1
+    assert next(r.value for r in model if r.parameter == "b1") == -0.1
     assert [r.params.Ir for r in model if r.parameter == "Ir"][-1] == 1e-4
     delays = [r.disturbances.delay.steps(STAGE.dt) for r in runs if r.criterion == "delay"]
     assert delays == list(range(21))

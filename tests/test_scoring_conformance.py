@@ -15,7 +15,8 @@ FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
 
 def run_cli(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, "-m", "scoring.run", *args], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run([sys.executable, "-m", "scoring.run", *args], capture_output=True, text=True, cwd=cwd,
+                          check=False)
 
 
 def test_published_mcpilco_policy_reproduces_published_run(conformance, tmp_path):

@@ -1,0 +1,132 @@
+"""MC-PILCO deployment: numpy policy = torch policy, hold controller, policy files, per-run reset."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from controllers.mcpilco.deploy import PolicyController, build
+from controllers.mcpilco.io import PolicyFileError, load_policy, save_policy
+from controllers.mcpilco.policy import NumpyPolicy, TorchPolicy
+from controllers.registry import controller_config
+from simulator import plant
+from simulator.simulate import SimConfig, simulate, simulate_batch
+from simulator.stage import load_stage
+
+CONFORMANCE = Path(os.environ.get("DPBENCH_CONFORMANCE", Path(__file__).resolve().parents[1].parent / "shared" / "conformance"))
+CONF_POLICY = CONFORMANCE / "pendubot_mcpilco_policy_1_5NM.npz"
+
+
+def _random_policy(seed: int = 3) -> TorchPolicy:
+    return TorchPolicy.random(50, 1.5, torch.Generator().manual_seed(seed))
+
+
+def _states(n: int = 64, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.concatenate([rng.uniform(-7, 7, (n, 2)), rng.uniform(-8, 8, (n, 2))], 1)
+
+
+def test_numpy_policy_matches_torch_policy():
+    pol = _random_policy()
+    X = _states()
+    u_t = pol(torch.as_tensor(X)).detach().numpy()
+    u_n = NumpyPolicy.from_arrays(pol.arrays(), 1.5)(X)
+    np.testing.assert_allclose(u_n, u_t, rtol=1e-12, atol=1e-12)
+    assert np.abs(u_n).max() <= 1.5
+
+
+def test_numpy_policy_follows_published_formula_on_conformance_file():
+    if not CONF_POLICY.is_file():
+        pytest.skip(f"conformance policy not found at {CONF_POLICY} (set DPBENCH_CONFORMANCE)")
+    arrays, _ = load_policy(CONF_POLICY)
+    X = _states(8)
+    ls = np.exp(arrays["log_lengthscales"])
+    ref = []
+    for x in X:
+        s = np.array([x[2], x[3], np.cos(x[0]), np.cos(x[1]), np.sin(x[0]), np.sin(x[1])]) / ls
+        a = sum(w * np.exp(-np.sum((c / ls - s) ** 2)) for w, c in zip(arrays["linear_weights"], arrays["centers"]))
+        ref.append(1.5 * np.tanh(a / 1.5))
+    np.testing.assert_allclose(NumpyPolicy.from_arrays(arrays, 1.5)(X), ref, rtol=1e-10, atol=1e-12)
+    # the published policy lifts the pendubot's end effector above 0.45 m at about 1.14 s (mcpilco.md 4.3)
+    params = load_stage("v2").robot_parameters("pendubot")
+    ctrl = PolicyController(NumpyPolicy.from_arrays(arrays, 1.5), active=0)
+    tr = simulate(ctrl, params, config=SimConfig(t_final=1.5))
+    h = plant.end_effector_height(tr.X, params)
+    assert tr.T[np.argmax(h > 0.45)] == pytest.approx(1.14, abs=0.03)
+
+
+def test_hold_controller_updates_every_10_steps_and_matches_policy():
+    pol = NumpyPolicy.from_arrays(_random_policy().arrays(), 1.5)
+    params = load_stage("v2").robot_parameters("acrobot")
+    tr = simulate(PolicyController(pol, active=1), params, config=SimConfig(t_final=0.4))
+    u = tr.U[:, 1]
+    assert np.all(tr.U[:, 0] == 0.0)
+    for k in range(0, 200, 10):
+        assert np.all(u[k : k + 10] == u[k])
+        assert u[k] == pytest.approx(pol(tr.X[k][None])[0], abs=1e-14)
+
+
+def _save(tmp_path: Path, arrays: dict, name: str = "p.npz") -> Path:
+    path = tmp_path / name
+    save_policy(path, arrays, {"u_max": 1.5})
+    return path
+
+
+def test_policy_file_round_trip_and_deterministic_bytes(tmp_path):
+    arrays = _random_policy().arrays()
+    a, b = _save(tmp_path, arrays, "a.npz"), _save(tmp_path, arrays, "b.npz")
+    assert a.read_bytes() == b.read_bytes()
+    loaded, meta = load_policy(a)
+    for k in arrays:
+        np.testing.assert_array_equal(loaded[k], arrays[k])
+    assert meta["u_max"] == 1.5 and meta["n_basis"] == 50
+    assert json.loads(a.with_suffix(".json").read_text())["features"][2] == "cos q1"
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda d: d.pop("centers"), "missing key"),
+        (lambda d: d.update(log_lengthscales=np.zeros(5)), "log_lengthscales has shape"),
+        (lambda d: d.update(centers=np.zeros((50, 4))), "centers has shape"),
+        (lambda d: d.update(linear_weights=np.zeros(49)), "linear_weights has shape"),
+        (lambda d: d.update(linear_weights=np.full(50, np.nan)), "non-finite"),
+    ],
+)
+def test_policy_file_validation_errors(tmp_path, change, message):
+    arrays = _random_policy().arrays()
+    change(arrays)
+    path = tmp_path / "bad.npz"
+    np.savez(path, **arrays)
+    with pytest.raises(PolicyFileError, match=message) as err:
+        load_policy(path)
+    assert "\n" not in str(err.value)
+    with pytest.raises(PolicyFileError, match="does not exist"):
+        load_policy(tmp_path / "missing.npz")
+
+
+def test_deployed_controller_agrees_with_policy_and_resets_between_runs(tmp_path):
+    arrays = _random_policy(5).arrays()
+    path = _save(tmp_path, arrays)
+    params = load_stage("v2").robot_parameters("pendubot")
+    cfg = dict(controller_config("mcpilco", "pendubot"), policy=str(path), rho=0.1)
+    ctrl = build("pendubot", params, cfg)
+    X = _states(4)
+    ctrl.reset_batch(4)
+    u = ctrl.get_control_batch(0.0, X)
+    far = ~np.asarray(ctrl.active_second)
+    ref = NumpyPolicy.from_arrays(arrays, 1.5)(X)
+    np.testing.assert_allclose(u[far, 0], ref[far], rtol=1e-12)
+    config = SimConfig(t_final=0.6)
+    one = simulate(ctrl, params, config=config)
+    again = simulate(ctrl, params, config=config)
+    both = simulate_batch(ctrl, [params, params], config=config)
+    np.testing.assert_array_equal(one.X, again.X)
+    # a batch of two equals the single run (up to BLAS rounding of the batched features)
+    np.testing.assert_allclose(both.X[0], one.X, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(both.X[1], one.X, rtol=0, atol=1e-12)
