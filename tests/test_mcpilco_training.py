@@ -70,6 +70,8 @@ def test_smoke_learning_loop_is_deterministic_and_improves():
         trial_seconds=0.6,
         n_trials=2,
         steps=(12,),
+        n_starts=2,
+        start_steps=4,
         model=ModelConfig(n_inducing=20, hyper_steps=30),
         opt=OptConfig(n_particles=12, horizon=30, lr=0.05, min_step=1000),
     )

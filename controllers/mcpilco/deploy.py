@@ -1,0 +1,104 @@
+"""Deployment of a trained MC-PILCO policy (registry name ``mcpilco``): the numpy policy with a 50 Hz zero-order
+hold, switched to the project's LQR inside its computed region of attraction (baselines.md D.8, our own ROA).
+
+* :class:`PolicyController`: batch controller; per run a call counter (reset by ``reset_batch``) and the held
+  torque. A new action is computed when the run's counter is a multiple of ``hold`` (10 simulator steps = 50 Hz,
+  counted from the start of each run); the counter only advances on calls where the run uses the policy, so it
+  freezes while the LQR is active (the reference's behaviour). No state is shared between runs or batches.
+* :func:`build`: policy file (``trained_policies/<robot>/policy.npz`` or a path given as ``policy``), the LQR of
+  ``controllers/lqr.yml``, rho from :func:`controllers.roa.region_of_attraction` (times ``rho_factor``: the switch
+  level relative to the computed ROA), and the switch back to the
+  policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top (null: never).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers.base import BatchController
+from controllers.mcpilco.io import load_policy
+from controllers.mcpilco.policy import NumpyPolicy
+from simulator.parameters import ModelParameters
+
+POLICY_DIR = Path(__file__).resolve().parents[2] / "trained_policies"  # the repository's trained_policies/
+
+
+class PolicyController(BatchController):
+    """Zero-order hold of ``fn`` (states [m, 4] -> active torques [m]) on joint ``active`` (0 or 1)."""
+
+    supports_active = True
+
+    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], active: int, hold: int = 10):
+        self.fn = fn
+        self.active_joint = int(active)
+        self.hold = int(hold)
+        self.reset_batch(1)
+
+    def reset_batch(self, n: int) -> None:
+        self.count = np.zeros(n, dtype=np.int64)
+        self.held = np.zeros(n)
+
+    def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        n = len(X)
+        if len(self.count) != n:
+            raise ValueError(f"batch of {n} runs but reset_batch was called for {len(self.count)}")
+        use = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        new = use & (self.count % self.hold == 0)
+        if new.any():
+            self.held[new] = self.fn(X[new])
+        self.count[use] += 1
+        out = np.zeros((n, 2))
+        out[:, self.active_joint] = np.where(use, self.held, 0.0)
+        return out
+
+
+def policy_path(robot: str, config: dict[str, Any]) -> Path:
+    """The configured policy file: ``config['policy']`` (absolute, or relative to the repository root) or the
+    trained policy of ``robot``."""
+    given = config.get("policy")
+    if not given:
+        return POLICY_DIR / robot / "policy.npz"
+    path = Path(given)
+    return path if path.is_absolute() else Path(__file__).resolve().parents[2] / path
+
+
+def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
+    """Policy + LQR switching controller for ``robot`` (config from ``deploy.yml``)."""
+    from controllers.lqr import LQRController
+    from controllers.registry import controller_config
+    from controllers.roa import region_of_attraction
+    from controllers.switching import SwitchingController, in_region
+
+    arrays, meta = load_policy(policy_path(robot, config))
+    u_max = float(config.get("u_max") or meta.get("u_max") or 1.5)
+    active = 0 if params.actuation[0] == 1.0 else 1
+    first = PolicyController(NumpyPolicy.from_arrays(arrays, u_max), active, int(config.get("hold_steps", 10)))
+    if not config.get("use_lqr", True):
+        return first
+    lcfg = controller_config("lqr", robot)
+    lqr = LQRController(
+        params,
+        Q=lcfg["Q"],
+        R=lcfg["R"],
+        goal=lcfg.get("goal", (np.pi, 0.0, 0.0, 0.0)),
+        cost_to_go_cut=lcfg.get("cost_to_go_cut", 1000.0),
+        failure_value=lcfg.get("failure_value", 0.0),
+    )
+    rho = float(config.get("rho") or region_of_attraction(robot, params=params)) * float(config.get("rho_factor", 1.0))
+    to_first = None
+    back = config.get("switch_back_distance")
+    if back is not None:
+        back = float(back)
+
+        def to_first(t: float, X: np.ndarray) -> np.ndarray:
+            return np.abs(np.mod(X[:, 0], 2.0 * np.pi) - np.pi) > back
+
+    ctrl = SwitchingController(first, lqr, in_region(lqr.S, float(rho), lqr.goal), to_first)
+    ctrl.policy_meta = meta
+    ctrl.rho = float(rho)
+    return ctrl

@@ -1,0 +1,205 @@
+"""The MC-PILCO learning loop on the project's own simulator.
+
+1. exploration trial: uniform random torques in [-u_M, u_M], a new value every Ts;
+2. for each trial: model learning (GPs on all data so far) -> policy update (particles, warm-started policy) ->
+   the policy runs on the 500 Hz RK4 simulator (stage-v2 nominal plant) with a zero-order hold of Ts (10 steps);
+   all data are kept.
+
+Data are sampled at the control instants: x_k = X[10 k], u_k the held torque, next state x_{k+1}.
+The returned policy is the one whose *real* trial had the lowest cost (the same saturated cost as in the
+particles, on the 50 Hz samples of the trial), so a late trial that got worse does not replace a better one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch
+
+from controllers.mcpilco.deploy import PolicyController
+from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
+from controllers.mcpilco.particles import OptConfig, optimise_policy
+from controllers.mcpilco.policy import NumpyPolicy, TorchPolicy
+from simulator import plant
+from simulator.simulate import SimConfig, simulate
+from simulator.stage import load_stage
+
+HOLD = 10  # simulator steps per control period
+
+
+@dataclasses.dataclass
+class LoopConfig:
+    """Everything one training run needs. Times in s; ``steps`` = max optimisation steps per trial (the last
+    entry repeats). ``n_starts`` > 1: before the first trial, that many random policies are each optimised for
+    ``start_steps`` steps and the one with the lowest cost (mean of its last 10 steps) is kept (multi-start against
+    the local minima of slow swing-ups)."""
+
+    robot: str = "pendubot"
+    stage: str = "v2"
+    u_max: float = 1.5
+    n_basis: int = 200
+    explore_seconds: float = 3.0
+    trial_seconds: float = 3.0
+    n_trials: int = 5
+    steps: tuple[int, ...] = (600, 400)
+    n_starts: int = 1
+    start_steps: int = 150
+    model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
+    opt: OptConfig = dataclasses.field(default_factory=OptConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+class _Sequence:
+    """Open-loop torques, one value per call (the hold controller calls it once per control period)."""
+
+    def __init__(self, values: np.ndarray):
+        self.values = values
+        self.k = 0
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        v = self.values[min(self.k, len(self.values) - 1)]
+        self.k += 1
+        return np.full(len(X), v)
+
+
+def run_trial(fn: Callable[[np.ndarray], np.ndarray], params, seconds: float) -> dict[str, np.ndarray]:
+    """Run ``fn`` (states [n, 4] -> active torques [n]) on the simulator for ``seconds`` with the 50 Hz hold.
+    Returns the 50 Hz samples: X [K+1, 4], U [K] and the full 500 Hz trajectory (T, X500)."""
+    active = 0 if params.actuation[0] == 1.0 else 1
+    ctrl = PolicyController(fn, active=active, hold=HOLD)
+    traj = simulate(ctrl, params, config=SimConfig(t_final=seconds))
+    K = len(traj.U) // HOLD
+    return {
+        "X": traj.X[: K * HOLD + 1 : HOLD].copy(),
+        "U": traj.U[: K * HOLD : HOLD, active].copy(),
+        "T500": traj.T,
+        "X500": traj.X,
+    }
+
+
+def real_cost(X: np.ndarray, lc: float, H: int) -> float:
+    """The particles' saturated cost summed over the first H 50 Hz samples of a real trial."""
+    Xh = X[:H]
+    d2 = (np.abs(Xh[:, 0]) - math.pi) ** 2 + Xh[:, 1] ** 2
+    return float((1.0 - np.exp(-d2 / lc)).sum())
+
+
+def trial_summary(trial: dict[str, np.ndarray], params) -> dict[str, float]:
+    """Max end-effector height [m] and the first time above 0.9 (l1 + l2) = 0.45 m [s] (nan if never)."""
+    h = plant.end_effector_height(trial["X500"], params)
+    up = np.flatnonzero(h > 0.9 * (params.l1 + params.l2))
+    return {"max_height": float(h.max()), "t_up": float(trial["T500"][up[0]]) if len(up) else float("nan")}
+
+
+def _multi_start(cfg: LoopConfig, model, first: TorchPolicy, gen: torch.Generator, log, prog) -> TorchPolicy:
+    """Optimise ``cfg.n_starts`` random policies (``first`` and new ones) for ``start_steps``; return the best."""
+    short = dataclasses.replace(cfg.opt, max_steps=cfg.start_steps, min_step=cfg.start_steps)
+    best: tuple[float, TorchPolicy] | None = None
+    for k in range(cfg.n_starts):
+        cand = first if k == 0 else TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
+        trace = optimise_policy(model, cand, np.zeros(4), short, gen, prog)
+        score = float(np.mean(trace["J"][-10:]))
+        log(f"start {k + 1}/{cfg.n_starts}: J {trace['J'][0]:.2f} -> {score:.2f}")
+        if best is None or score < best[0]:
+            best = (score, cand)
+    assert best is not None
+    return best[1]
+
+
+def learn(
+    cfg: LoopConfig,
+    seed: int,
+    log: Callable[[str], None] = print,
+    progress: Callable[[int, int, float], None] | None = None,
+) -> dict[str, Any]:
+    """Run the whole loop. ``progress(trial, step, J)`` per optimisation step. Returns the chosen policy arrays
+    (and those of every trial), the history per trial, the interaction time [s] and the wall time [s]."""
+    t_start = time.perf_counter()
+    ss = np.random.SeedSequence(seed)
+    rng = np.random.default_rng(ss.spawn(1)[0])
+    gen = torch.Generator().manual_seed(int(ss.generate_state(1, dtype=np.uint64)[0] % (2**63)))
+    params = load_stage(cfg.stage).robot_parameters(cfg.robot)
+    Ts = cfg.model.Ts
+    data_X: list[np.ndarray] = []
+    data_U: list[np.ndarray] = []
+    data_Xn: list[np.ndarray] = []
+
+    def add(trial: dict[str, np.ndarray]) -> None:
+        data_X.append(trial["X"][:-1])
+        data_U.append(trial["U"])
+        data_Xn.append(trial["X"][1:])
+
+    n_explore = round(cfg.explore_seconds / Ts)
+    explore = run_trial(_Sequence(rng.uniform(-cfg.u_max, cfg.u_max, n_explore)), params, cfg.explore_seconds)
+    add(explore)
+    interaction = cfg.explore_seconds
+    log(f"exploration: {cfg.explore_seconds:.1f} s, max height {trial_summary(explore, params)['max_height']:.3f} m")
+
+    policy = TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
+    model = SpeedIntegrationModel(params, cfg.model)
+    history: list[dict[str, Any]] = []
+    best: tuple[float, dict[str, np.ndarray], int] | None = None
+    trial_arrays: list[dict[str, np.ndarray]] = []
+    for trial_k in range(cfg.n_trials):
+        t0 = time.perf_counter()
+        stats = model.fit(np.concatenate(data_X), np.concatenate(data_U), np.concatenate(data_Xn), rng)
+        t_fit = time.perf_counter() - t0
+        log(f"trial {trial_k + 1}: model n={stats['n']:.0f} prior_rms={stats['prior_rms']:.4g} "
+            f"gp_rms={stats['gp_rms']:.4g} sigma_n=({stats['sigma_n0']:.3g}, {stats['sigma_n1']:.3g}) "
+            f"M={stats['inducing']:.0f} fit {t_fit:.1f} s")
+        steps = cfg.steps[min(trial_k, len(cfg.steps) - 1)]
+        opt_cfg = dataclasses.replace(cfg.opt, max_steps=steps)
+
+        def prog(step: int, J: float, lr: float, k: int = trial_k) -> None:
+            if progress is not None:
+                progress(k + 1, step, J)
+
+        t0 = time.perf_counter()
+        if trial_k == 0 and cfg.n_starts > 1:
+            policy = _multi_start(cfg, model, policy, gen, log, prog)
+        trace = optimise_policy(model, policy, np.zeros(4), opt_cfg, gen, prog)
+        t_opt = time.perf_counter() - t0
+        arrays = policy.arrays()
+        run = run_trial(NumpyPolicy.from_arrays(arrays, cfg.u_max), params, cfg.trial_seconds)
+        add(run)
+        interaction += cfg.trial_seconds
+        cost = real_cost(run["X"], cfg.opt.cost_lc, cfg.opt.horizon)
+        summ = trial_summary(run, params)
+        J = trace["J"]
+        entry = {
+            "trial": trial_k + 1,
+            "model": stats,
+            "steps": len(J),
+            "J_first": J[0] if J else float("nan"),
+            "J_last_mean10": float(np.mean(J[-10:])) if J else float("nan"),
+            "lr_final": trace["lr"][-1] if J else float("nan"),
+            "real_cost": cost,
+            **summ,
+            "fit_seconds": t_fit,
+            "opt_seconds": t_opt,
+        }
+        history.append(entry)
+        trial_arrays.append(arrays)
+        log(f"trial {trial_k + 1}: {len(J)} steps in {t_opt:.0f} s, J {entry['J_first']:.2f} -> "
+            f"{entry['J_last_mean10']:.2f}, real cost {cost:.2f}, max height {summ['max_height']:.3f} m, "
+            f"t_up {summ['t_up']:.2f} s")
+        if best is None or cost < best[0]:
+            best = (cost, arrays, trial_k + 1)
+    assert best is not None
+    log(f"chosen policy: trial {best[2]} (real cost {best[0]:.2f})")
+    return {
+        "arrays": best[1],
+        "chosen_trial": best[2],
+        "trial_arrays": trial_arrays,
+        "history": history,
+        "interaction_seconds": interaction,
+        "wall_seconds": time.perf_counter() - t_start,
+        "params": params,
+    }

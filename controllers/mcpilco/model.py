@@ -1,0 +1,127 @@
+"""Speed-integration GP model of the double pendulum at the control period Ts (MC-PILCO, report eq. 3).
+
+State x = [q1, q2, q1', q2'] (rad, rad/s), one actuated torque u [Nm] (joint 0 pendubot, joint 1 acrobot).
+One GP per joint models the velocity change over one control period, Delta_i = q_i'(t+Ts) - q_i'(t):
+
+* GP input x~ = [q1', q2', sin q1, sin q2, cos q1, cos q2, u]  (sine before cosine; the policy features are in
+  the other order, see ``policy.py``);
+* prior mean m(x, u) = Ts * q''_nominal(x, u) = Ts M(q)^-1 (B u - n(q, q')) from ``simulator.plant`` (torch path,
+  differentiable); the GP models the residual Delta - m;
+* update: q' <- q' + Delta, q <- q + Ts q' + (Ts / 2) Delta, Delta = mean + sqrt(latent var) * eps.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from controllers.mcpilco import gp
+from simulator import plant
+from simulator.parameters import ModelParameters
+
+GP_INPUT_DIM = 7
+
+
+def gp_input(x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """x [N, 4], u [N] -> x~ [N, 7] = [q1', q2', sin q1, sin q2, cos q1, cos q2, u]."""
+    q = x[:, :2]
+    return torch.cat([x[:, 2:], torch.sin(q), torch.cos(q), u[:, None]], 1)
+
+
+@dataclasses.dataclass
+class ModelConfig:
+    """Ts [s]; inducing points per GP; hyper-parameter fitting (max points, Adam steps, lr); inducing threshold."""
+
+    Ts: float = 0.02
+    n_inducing: int = 100
+    hyper_max_points: int = 600
+    hyper_steps: int = 300
+    hyper_lr: float = 0.05
+    inducing_threshold: float = 0.0
+
+
+class SpeedIntegrationModel:
+    """Prior-mean speed-integration model with (optionally) two SoR GPs on the residual velocity changes."""
+
+    def __init__(self, params: ModelParameters, config: ModelConfig | None = None):
+        self.params = params
+        self.config = config or ModelConfig()
+        self.c = plant.constants(params)
+        self.active = 0 if params.actuation[0] == 1.0 else 1
+        self.gp: gp.SoRGP | None = None
+        self.hyper: gp.Hyper | None = None
+
+    # ------------------------------------------------------------------ prior
+    def prior_mean(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """Ts q''_nominal: x [N, 4], u [N] (active torque) -> [2, N]."""
+        zero = torch.zeros_like(u)
+        u1, u2 = (u, zero) if self.active == 0 else (zero, u)
+        a1, a2 = plant.accelerations(x[:, 0], x[:, 1], x[:, 2], x[:, 3], u1, u2, self.c, torch)
+        return self.config.Ts * torch.stack([a1, a2], 0)
+
+    # ------------------------------------------------------------------ learning
+    def fit(self, X: np.ndarray, U: np.ndarray, Xn: np.ndarray, rng: np.random.Generator) -> dict[str, float]:
+        """Learn the GPs from transitions: X [n, 4] states, U [n] active torques, Xn [n, 4] next states.
+
+        Hyper-parameters: exact marginal likelihood on at most ``hyper_max_points`` transitions (a seeded random
+        subset); inducing inputs: greedy max-variance selection over all data; SoR posterior on all data.
+        Returns a few diagnostics (residual RMS before/after, sigma_n, number of points)."""
+        cfg = self.config
+        Xt = torch.as_tensor(X, dtype=torch.float64)
+        Ut = torch.as_tensor(U, dtype=torch.float64)
+        Xnt = torch.as_tensor(Xn, dtype=torch.float64)
+        delta = (Xnt[:, 2:] - Xt[:, 2:]).T  # [2, n]
+        resid = delta - self.prior_mean(Xt, Ut)
+        Z = gp_input(Xt, Ut)
+        n = Z.shape[0]
+        if n > cfg.hyper_max_points:
+            sub = torch.as_tensor(np.sort(rng.choice(n, cfg.hyper_max_points, replace=False)))
+        else:
+            sub = torch.arange(n)
+        hyp = gp.init_hyper(Z[sub], resid[:, sub])
+        trace = gp.fit_hyper(Z[sub], resid[:, sub], hyp, steps=cfg.hyper_steps, lr=cfg.hyper_lr)
+        idx = gp.select_inducing(Z, hyp, cfg.n_inducing, cfg.inducing_threshold)
+        Uind = torch.stack([Z[idx[g]] for g in range(idx.shape[0])], 0)
+        self.hyper = hyp
+        self.gp = gp.SoRGP(Z, resid, hyp, Uind)
+        with torch.no_grad():
+            mean, _ = self.gp.predict(Z)
+        return {
+            "n": float(n),
+            "nll": trace[-1] if trace else float("nan"),
+            "prior_rms": float(torch.sqrt((resid**2).mean())),
+            "gp_rms": float(torch.sqrt(((resid - mean) ** 2).mean())),
+            "sigma_n0": float(hyp.sigma_n()[0]),
+            "sigma_n1": float(hyp.sigma_n()[1]),
+            "inducing": float(Uind.shape[1]),
+        }
+
+    # ------------------------------------------------------------------ prediction
+    def delta(
+        self, x: torch.Tensor, u: torch.Tensor, gp_tensors: tuple[torch.Tensor, ...] | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(mean [2, N], latent variance [2, N] or None without a GP) of the velocity change; ``gp_tensors`` overrides the GP's own
+        (:meth:`gp.SoRGP.tensors`, passed explicitly by compiled rollouts)."""
+        m = self.prior_mean(x, u)
+        if gp_tensors is None:
+            if self.gp is None:
+                return m, None
+            gp_tensors = self.gp.tensors()
+        mean, var = gp.sor_predict(gp_input(x, u), gp_tensors)
+        return m + mean, var
+
+    def step(
+        self,
+        x: torch.Tensor,
+        u: torch.Tensor,
+        eps: torch.Tensor | None,
+        gp_tensors: tuple[torch.Tensor, ...] | None = None,
+    ) -> torch.Tensor:
+        """One sampled transition: x [N, 4], u [N], eps [2, N] standard normal (None: mean only) -> [N, 4]."""
+        mean, var = self.delta(x, u, gp_tensors)
+        d = mean if (eps is None or var is None) else mean + torch.sqrt(var) * eps
+        d = d.T
+        Ts = self.config.Ts
+        return torch.cat([x[:, :2] + Ts * x[:, 2:] + 0.5 * Ts * d, x[:, 2:] + d], 1)

@@ -1,0 +1,203 @@
+"""Particle-based policy optimisation (MC-PILCO policy update): Monte-Carlo rollouts through the GP model with the
+reparameterisation trick, back-propagation through time, Adam, dropout, and the MERL lr/dropout schedule driven by
+a smoothed (EMA) plateau monitor.
+
+Cost (documented choice): saturated distance on the positions with the *unwrapped* first angle,
+
+    c(x) = 1 - exp(-((|q1| - pi)^2 + q2^2) / l_c),   l_c = 3   (report's Sigma_c = diag(1/l_c, 1/l_c), no 1/2)
+
+The |q1| form has a non-zero gradient at the hanging rest state (the cos form 2 - 2 cos(q1 - pi) has none) and keeps
+penalising full turns. J = sum over the H states (t = 0 .. H-1) of the particle mean of c.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from controllers.mcpilco.model import SpeedIntegrationModel
+from controllers.mcpilco.policy import TorchPolicy, policy_apply
+
+
+@dataclasses.dataclass
+class OptConfig:
+    """Policy-optimisation settings (MERL names in brackets).
+
+    particles N, horizon H (states incl. x0), initial variance; cost length l_c; Adam lr and steps; dropout p and
+    its reduction; EMA monitor alpha [alpha_diff_cost], sigma_s [min_diff_cost], n_s [num_min_diff_cost],
+    min_step, lr_reduction_ratio, lr_min; gradient clip factor (x the median of recent gradient norms);
+    ``compile``: torch.compile the particle step (training runs; tests stay eager)."""
+
+    n_particles: int = 200
+    horizon: int = 150
+    x0_var: float = 1e-4
+    cost_lc: float = 3.0
+    lr: float = 0.01
+    max_steps: int = 600
+    p_drop: float = 0.25
+    p_drop_reduction: float = 0.125
+    alpha: float = 0.99
+    min_diff_cost: float = 0.08
+    num_min_diff_cost: int = 200
+    min_step: int = 200
+    lr_reduction_ratio: float = 0.5
+    lr_min: float = 0.0025
+    clip_factor: float = 5.0
+    max_nan_retries: int = 10
+    compile: bool = False
+
+
+def saturated_cost(x: torch.Tensor, lc: float) -> torch.Tensor:
+    """c(x) [N] for x [N, 4]: 1 - exp(-((|q1| - pi)^2 + q2^2) / lc)."""
+    d2 = (torch.abs(x[:, 0]) - math.pi) ** 2 + x[:, 1] ** 2
+    return 1.0 - torch.exp(-d2 / lc)
+
+
+def make_step(model: SpeedIntegrationModel, u_max: float, lc: float, compile: bool = False) -> Callable:
+    """One particle time step as a pure function ``step(x, mask, eps, log_ls, centers, weights, *gp_tensors) ->
+    (x_next, mean cost of x_next)``; with ``compile`` it is ``torch.compile``-d once per model object and shape
+    (about a minute; then ~4x faster than eager on the CPU). The GP tensors are arguments, so refitting the GP
+    does not recompile."""
+    key = (u_max, lc, compile)
+    cache = model.__dict__.setdefault("_step_cache", {})
+    if key in cache:
+        return cache[key]
+
+    def step(x, mask, eps, log_ls, centers, weights, *gp_tensors):
+        u = policy_apply(x, log_ls, centers, weights, u_max, mask)
+        xn = model.step(x, u, eps, gp_tensors if gp_tensors else None)
+        return xn, saturated_cost(xn, lc).mean()
+
+    fn = torch.compile(step, dynamic=False) if compile else step
+    cache[key] = fn
+    return fn
+
+
+def rollout_cost(
+    model: SpeedIntegrationModel,
+    policy: TorchPolicy,
+    x0: torch.Tensor,
+    cfg: OptConfig,
+    gen: torch.Generator,
+    p_drop: float,
+    return_states: bool = False,
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """J = sum_t mean_n c(x_t^n) over H states of N particles; x0 [4]. Random numbers (initial states, model
+    noise, dropout masks) are drawn from ``gen`` up front. Returns (J, states [H, N, 4] if requested)."""
+    N, H = cfg.n_particles, cfg.horizon
+    dt = x0.dtype
+    x = x0[None, :] + math.sqrt(cfg.x0_var) * torch.randn(N, 4, generator=gen, dtype=dt)
+    eps = torch.randn(H - 1, 2, N, generator=gen, dtype=dt)
+    nb = policy.linear_weights.shape[0]
+    if p_drop > 0.0:
+        keep = torch.rand(H - 1, N, nb, generator=gen, dtype=dt) >= p_drop
+        masks = keep.to(dt) / (1.0 - p_drop)
+    else:
+        masks = torch.ones(H - 1, N, nb, dtype=dt)
+    step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile)
+    gpt = model.gp.tensors() if model.gp is not None else ()
+    ll, c, w = policy.parameters()
+    cost = saturated_cost(x, cfg.cost_lc).mean()
+    states = [x] if return_states else None
+    for t in range(H - 1):
+        x, ct = step(x, masks[t], eps[t], ll, c, w, *gpt)
+        cost = cost + ct
+        if states is not None:
+            states.append(x)
+    return cost, (torch.stack(states, 0) if states is not None else None)
+
+
+class PlateauMonitor:
+    """MERL's early-stopping filter on the cost differences (spec mcpilco.md section 3)."""
+
+    def __init__(self, alpha: float):
+        self.alpha = alpha
+        self.es1 = 0.0
+        self.es2 = 0.0
+        self.r = 0.0
+        self.last: float | None = None
+
+    def update(self, J: float) -> float:
+        a = self.alpha
+        if self.last is not None:
+            dJ = J - self.last
+            es1_old = self.es1
+            self.es1 = a * self.es1 + (1 - a) * dJ
+            self.es2 = a * (self.es2 + (1 - a) * (dJ - es1_old) ** 2)
+            self.r = a * self.r + (1 - a) * (self.es1 / math.sqrt(self.es2) if self.es2 > 0 else 0.0)
+        self.last = J
+        return self.r
+
+
+def optimise_policy(
+    model: SpeedIntegrationModel,
+    policy: TorchPolicy,
+    x0: np.ndarray,
+    cfg: OptConfig,
+    gen: torch.Generator,
+    progress: Callable[[int, float, float], None] | None = None,
+) -> dict[str, list[float]]:
+    """Adam on J(theta) with the lr/dropout schedule; updates ``policy`` in place.
+
+    Schedule: after ``min_step`` steps, when |r| < sigma_s for the last n_s steps, lr <- max(ratio lr, lr_min),
+    sigma_s <- max(sigma_s/2, 0.01), p <- max(p - reduction, 0), a fresh Adam; at lr_min the optimisation stops.
+    NaN guard: a non-finite cost or gradient is redrawn up to ``max_nan_retries`` times, then the last finite
+    parameters are restored and Adam is reset. Gradients are clipped at ``clip_factor`` x the median of the last
+    50 norms. ``progress(step, J, lr)`` is called every step. Returns traces of J, lr, p and gradient norm.
+    """
+    x0t = torch.as_tensor(np.asarray(x0, dtype=float))
+    params = policy.parameters()
+    lr, p, sigma_s = cfg.lr, cfg.p_drop, cfg.min_diff_cost
+    opt = torch.optim.Adam(params, lr=lr)
+    monitor = PlateauMonitor(cfg.alpha)
+    below = 0
+    current_min_step = cfg.min_step
+    norms: list[float] = []
+    trace: dict[str, list[float]] = {"J": [], "lr": [], "p": [], "grad_norm": []}
+    good_state = policy.state()
+    for step in range(cfg.max_steps):
+        for _attempt in range(cfg.max_nan_retries):
+            opt.zero_grad()
+            J, _ = rollout_cost(model, policy, x0t, cfg, gen, p)
+            if not torch.isfinite(J):
+                continue
+            J.backward()
+            gnorm = float(torch.sqrt(sum((q.grad**2).sum() for q in params)))
+            if math.isfinite(gnorm):
+                break
+        else:
+            policy.load_state(good_state)
+            opt = torch.optim.Adam(params, lr=lr)
+            continue
+        if len(norms) >= 10:
+            cap = cfg.clip_factor * float(np.median(norms[-50:]))
+            if gnorm > cap:
+                for q in params:
+                    q.grad.mul_(cap / gnorm)
+        norms.append(gnorm)
+        opt.step()
+        good_state = policy.state()
+        Jf = float(J.detach())
+        trace["J"].append(Jf)
+        trace["lr"].append(lr)
+        trace["p"].append(p)
+        trace["grad_norm"].append(gnorm)
+        if progress is not None:
+            progress(step, Jf, lr)
+        r = monitor.update(Jf)
+        below = below + 1 if abs(r) < sigma_s else 0
+        if step >= current_min_step and below >= cfg.num_min_diff_cost:
+            if lr > cfg.lr_min + 1e-12:
+                lr = max(cfg.lr_reduction_ratio * lr, cfg.lr_min)
+                sigma_s = max(sigma_s / 2.0, 0.01)
+                p = max(p - cfg.p_drop_reduction, 0.0)
+                current_min_step = step + cfg.num_min_diff_cost
+                below = 0
+                opt = torch.optim.Adam(params, lr=lr)
+            else:
+                break
+    return trace
