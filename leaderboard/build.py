@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m leaderboard.build", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--robots", nargs="+", default=["pendubot", "acrobot"])
-    ap.add_argument("--controllers", nargs="+", default=None, help="default: every registered controller")
+    ap.add_argument("--controllers", nargs="+", default=None,
+                    help="(re)score only these (default: every registered controller); the tables keep the others' stored results")
     ap.add_argument("--out", default=str(ROOT / "leaderboard"))
     ap.add_argument("--jobs", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0)
@@ -117,11 +118,16 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, dict[str, dict]] = {}
     for robot in args.robots:
         results[robot] = {}
-        for name in names:
+        for name in CONTROLLERS:
+            folder = out / "results" / robot / name
+            if name not in names:  # not asked for: its stored result (if any) still belongs in the tables
+                if (folder / "scores.json").is_file():
+                    results[robot][name] = json.loads((folder / "scores.json").read_text())
+                continue
             if not is_available(name):
                 print(f"[{robot}/{name}] not implemented yet, left out")
                 continue
-            scores = score_one(name, robot, out / "results" / robot / name, args.seed, args.jobs, stage.name, args.force)
+            scores = score_one(name, robot, folder, args.seed, args.jobs, stage.name, args.force)
             if scores is not None:
                 results[robot][name] = scores
     md_parts = []

@@ -97,8 +97,13 @@ def test_build_reuses_unchanged_results(tmp_path, capsys):
     assert (tmp_path / "tables" / "pendubot_summary.md").read_text().count("| lqr |") == 1
     assert (tmp_path / "site" / "index.html").is_file() and (tmp_path / "charts" / "pendubot_perf_vs_rob.png").is_file()
     capsys.readouterr()
+    other = tmp_path / "results" / "pendubot" / "tvlqr"
+    other.mkdir(parents=True)
+    (other / "scores.json").write_text(json.dumps(fake_scores(0.61, 0.79)))
     assert build.main(args) == 0
     assert "unchanged, reusing stored result" in capsys.readouterr().out
+    summary = (tmp_path / "tables" / "pendubot_summary.md").read_text()
+    assert "| tvlqr | 0.610 | 0.790 | 0.700 |" in summary  # stored results of controllers not rebuilt stay listed
     assert json.loads((tmp_path / "results" / "pendubot" / "lqr" / "scores.json").read_text()) == first
 
 
