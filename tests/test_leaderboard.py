@@ -79,6 +79,7 @@ def test_site_in_headless_chromium(tmp_path):
         assert not errors, errors
         dom = proc.stdout
         assert f'data-images="{n_images}/{n_images}"' in dom, re.findall(r"data-images=\"[^\"]*\"", dom)
+        assert 'data-styled="1"' in dom  # the shared stylesheet loaded
     dom = run_chromium((site / "index.html").as_uri(), tmp_path, "--dump-dom").stdout
     row = re.search(r'<table id="pendubot-summary">.*?</table>', dom, re.DOTALL).group(0)
     assert ">alpha</a></td><td>0.512</td><td>0.701</td><td>0.607</td>" in row
