@@ -100,7 +100,6 @@ class NumpyPolicy:
     def __init__(self, log_lengthscales: np.ndarray, centers: np.ndarray, linear_weights: np.ndarray, u_max: float):
         self.inv_ls = np.exp(-np.asarray(log_lengthscales, dtype=float))
         self.cs = np.asarray(centers, dtype=float) * self.inv_ls  # [Nb, 6]
-        self.cs_sq = (self.cs * self.cs).sum(1)
         self.w = np.asarray(linear_weights, dtype=float)
         self.u_max = float(u_max)
 
@@ -110,6 +109,10 @@ class NumpyPolicy:
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         s = features_numpy(np.atleast_2d(np.asarray(X, dtype=float))) * self.inv_ls
-        d2 = (s * s).sum(1)[:, None] + self.cs_sq[None, :] - 2.0 * s @ self.cs.T
-        a = np.exp(-np.maximum(d2, 0.0)) @ self.w
+        # squared distances feature by feature and a reduction along the basis axis: every row is computed the
+        # same way whatever the batch size (no matrix product, whose BLAS kernel depends on it)
+        d2 = (s[:, None, 0] - self.cs[None, :, 0]) ** 2
+        for j in range(1, s.shape[1]):
+            d2 = d2 + (s[:, None, j] - self.cs[None, :, j]) ** 2
+        a = np.sum(np.exp(-d2) * self.w, axis=1)
         return self.u_max * np.tanh(a / self.u_max)
