@@ -6,7 +6,7 @@ common:
   use_lqr: true                # switch to controllers/lqr.yml's LQR inside the region of attraction
   rho: null                    # null: controllers.roa.region_of_attraction(robot)
   # switch to the LQR when (y-g)^T S (y-g) < rho_factor * rho (1: exactly the computed ROA). 4 = twice its radius:
-  # measured with the trained policies (python -m scoring.run, seed 0), performance / robustness:
+  # measured with the policies of commit 82ef1d4 (python -m scoring.run, seed 0), performance / robustness:
   #   pendubot  factor 1: 0.481 / 0.581   factor 4: 0.506 / 0.638   factor 8: 0.217 / 0.439
   #   acrobot   factor 1: 0.377 / 0.209   factor 4: 0.370 / 0.392   factor 8: 0.361 / 0.438 (16: nominal run fails)
   rho_factor: 4.0
