@@ -2,7 +2,7 @@
 
 ``index.html`` holds both robots' tables and comparison charts; ``<robot>/<controller>.html`` one controller's
 robustness bar chart, robustness plots, time series and swing-up animation. Images are linked relatively from the
-results folder. A tiny inline script records in ``body[data-images]`` how many images loaded and in ``body[data-styled]``
+results folder. A tiny shared script (``site.js``) records in ``body[data-images]`` how many images loaded and in ``body[data-styled]``
 whether the stylesheet applied (used by the browser test; harmless otherwise).
 """
 
@@ -25,20 +25,21 @@ text-align:right}th:first-child,td:first-child{text-align:left}th{background:#f3
 font-style:italic}img{max-width:100%;border:1px solid #e3e7ec;margin:4px}.charts{display:flex;flex-wrap:wrap;gap:8px}
 .note{color:#555;font-size:.85rem}a{color:#0b61c4}
 """
-SCRIPT = """<script>
-window.addEventListener('load', function () {
+SCRIPT = """window.addEventListener('load', function () {
   var imgs = Array.prototype.slice.call(document.images);
   var ok = imgs.filter(function (i) { return i.complete && i.naturalWidth > 0; }).length;
   document.body.setAttribute('data-images', ok + '/' + imgs.length);
   document.body.setAttribute('data-styled', getComputedStyle(document.body).maxWidth === '1200px' ? '1' : '0');
 });
-</script>"""
+"""
 
 
-def _page(title: str, body: str, css: str) -> str:
+def _page(title: str, body: str, root: str) -> str:
+    """An HTML page; ``root`` is the relative path from the page to the site folder ('' or '../')."""
     return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\"><title>{html.escape(title)}</title>"
-            f"<link rel=\"stylesheet\" href=\"{css}\"></head>\n<body>\n{body}\n{SCRIPT}\n</body></html>\n")
+            f"<link rel=\"stylesheet\" href=\"{root}style.css\"></head>\n<body>\n{body}\n"
+            f"<script src=\"{root}site.js\"></script>\n</body></html>\n")
 
 
 def _table(header: Sequence[str], rows: Sequence[Sequence[str]], links: dict[str, str] | None = None,
@@ -81,7 +82,8 @@ def build_site(site: Path, results_dir: Path, charts_dir: Path, results: dict[st
             pages.append(_controller_page(site, results_dir, robot, name, scores))
     index = site / "index.html"
     write_atomic(site / "style.css", STYLE.lstrip())
-    write_atomic(index, _page("Double pendulum leaderboard", "\n".join(body), "style.css"))
+    write_atomic(site / "site.js", SCRIPT)
+    write_atomic(index, _page("Double pendulum leaderboard", "\n".join(body), ""))
     return [index, *pages]
 
 
@@ -101,5 +103,5 @@ def _controller_page(site: Path, results_dir: Path, robot: str, name: str, score
     body.append('<div class="charts">' + "".join(
         f'<img src="{_rel(folder / img, page.parent)}" alt="{img}">' for img in images if (folder / img).exists())
         + "</div>")
-    write_atomic(page, _page(f"{name} / {robot}", "\n".join(body), "../style.css"))
+    write_atomic(page, _page(f"{name} / {robot}", "\n".join(body), "../"))
     return page
