@@ -29,6 +29,18 @@ class Controller(Protocol):
     def get_control(self, t: float, x: np.ndarray) -> np.ndarray: ...
 
 
+#: what a controller may raise that fails its runs instead of the harness: any Exception, and ``SystemExit``
+#: (``sys.exit()`` inside ``get_control``). ``KeyboardInterrupt`` is not among them: Ctrl-C still interrupts.
+CONTROLLER_FAULTS: tuple[type[BaseException], ...] = (Exception, SystemExit)
+
+
+def fault_text(err: BaseException) -> str:
+    """One-line reason of a controller fault (``sys.exit(3)`` for SystemExit, else ``Type: message``)."""
+    if isinstance(err, SystemExit):
+        return f"sys.exit({err.code!r}) called"
+    return f"{type(err).__name__}: {err}".splitlines()[0] if str(err) else type(err).__name__
+
+
 def has_batch(controller: Any) -> bool:
     """True if the controller steps many runs at once (``get_control_batch`` and ``reset_batch``)."""
     return callable(getattr(controller, "get_control_batch", None)) and callable(

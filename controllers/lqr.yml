@@ -7,3 +7,9 @@ common:
   failure_value: 0.0         # Nm
 pendubot: {}
 acrobot: {}
+types:                       # the type of every option (checked for --set KEY=VALUE)
+  Q: floats
+  R: floats
+  goal: floats
+  cost_to_go_cut: float
+  failure_value: float

@@ -4,19 +4,29 @@
 ``common`` merged with the robot's own section) and calls the module's ``build(robot, params, config)``.
 A user's own controller is given as ``path/to/file.py:NAME``: NAME is an object with ``get_control(t, x)`` or a
 callable taking the robot name and returning one.
+
+Options: each YAML declares the type of every option beside the defaults, in a ``types:`` mapping (a null default
+still has a type), e.g. ``policy: path``, ``rho_factor: float``, ``Qf: floats|lqr``. Base types: ``float``,
+``int``, ``bool``, ``str``, ``path`` (an existing file; relative to the current folder when given by the user),
+``floats`` (a list of numbers), ``mapping``; any other word of a ``|`` union is a literal value. Overrides
+(``--set KEY=VALUE`` on the command line, ``overrides={...}`` in Python) are checked against these types.
 """
 
 from __future__ import annotations
 
+import copy
 import importlib
 import importlib.util
+import math
 import sys
+from collections.abc import Iterable, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import yaml
 
+from controllers.base import CONTROLLER_FAULTS, fault_text
 from simulator.errors import HarnessError
 from simulator.parameters import ModelParameters
 
@@ -36,16 +46,124 @@ class ControllerSpecError(HarnessError, ValueError):
     """Unknown controller name or an unusable ``file.py:NAME`` spec."""
 
 
-def controller_config(name: str, robot: str) -> dict[str, Any]:
-    """The defaults YAML of a registered controller, ``common`` merged with the ``robot`` section."""
+def _defaults_yaml(name: str) -> dict[str, Any]:
     module = CONTROLLERS[name][0]
     package, _, leaf = module.rpartition(".")
     try:
         text = resources.files(package).joinpath(f"{leaf}.yml").read_text()
     except FileNotFoundError:
         return {}
-    raw = yaml.safe_load(text) or {}
-    return {**(raw.get("common") or {}), **(raw.get(robot) or {})}
+    return yaml.safe_load(text) or {}
+
+
+def controller_config(name: str, robot: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The defaults YAML of a registered controller, ``common`` merged with the ``robot`` section, then the
+    (already checked, see :func:`check_overrides`) ``overrides``."""
+    raw = _defaults_yaml(name)
+    return {**(raw.get("common") or {}), **(raw.get(robot) or {}), **dict(overrides or {})}
+
+
+# ------------------------------------------------------------------------------------------------ option types
+BASE_TYPES = ("float", "int", "bool", "str", "path", "floats", "mapping")
+
+
+def option_types(name: str) -> dict[str, str]:
+    """``{option: type}`` declared in the controller's YAML (``types:``)."""
+    return {str(k): str(v) for k, v in (_defaults_yaml(name).get("types") or {}).items()}
+
+
+def option_defaults(name: str) -> dict[str, Any]:
+    """Every option with its default, across ``common`` and the robot sections (a robot's value wins)."""
+    raw = _defaults_yaml(name)
+    merged = dict(raw.get("common") or {})
+    for robot in ("pendubot", "acrobot"):
+        merged.update(raw.get(robot) or {})
+    return merged
+
+
+def _coerce(value: Any, type_spec: str) -> Any:
+    """``value`` as ``type_spec`` (a ``|`` union), or raise ValueError naming what was expected."""
+    for kind in (k.strip() for k in type_spec.split("|")):
+        if kind not in BASE_TYPES:
+            if value == kind:
+                return kind
+            continue
+        if kind == "float" and isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+            return float(value)
+        if kind == "int" and isinstance(value, int) and not isinstance(value, bool):
+            return int(value)
+        if kind == "bool" and isinstance(value, bool):
+            return value
+        if kind == "str" and isinstance(value, str):
+            return value
+        if kind == "path" and isinstance(value, (str, Path)) and str(value):
+            path = Path(value).expanduser()
+            if not path.is_file():
+                raise ValueError(f"file '{value}' does not exist")
+            return str(path.resolve())
+        if kind == "floats" and isinstance(value, (list, tuple)) and value and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value
+        ):
+            return [float(v) for v in value]
+        if kind == "mapping" and isinstance(value, dict):
+            return dict(value)
+    raise ValueError(f"expected {type_spec.replace('|', ' or ')}, got {value!r}")
+
+
+def _parse_text(text: str, type_spec: str) -> Any:
+    """A ``--set`` value as YAML (``1`` a number, ``[1, 2]`` or ``1,2`` a list, ``{a: 1}`` a mapping)."""
+    try:
+        parsed = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+    if "floats" in type_spec and isinstance(parsed, str) and "," in text:
+        try:
+            parsed = yaml.safe_load(f"[{text}]")
+        except yaml.YAMLError:
+            pass
+    return parsed
+
+
+def check_overrides(name: str, overrides: Mapping[str, Any] | Iterable[str] | None) -> dict[str, Any]:
+    """Validated option values of controller ``name``: a mapping (Python API) or ``KEY=VALUE`` strings (CLI, the
+    value parsed as YAML unless the type is a string or path). Raises :class:`ControllerSpecError` (one line)."""
+    if not overrides:
+        return {}
+    if name not in CONTROLLERS and not is_file_spec(name):
+        make_controller(name, "pendubot")  # raises: unknown controller
+    if name not in CONTROLLERS:
+        raise ControllerSpecError(f"--set is for registered controllers ({', '.join(CONTROLLERS)}), not '{name}'")
+    types, defaults = option_types(name), option_defaults(name)
+    items: list[tuple[str, Any, bool]] = []
+    if isinstance(overrides, Mapping):
+        items = [(str(k), v, False) for k, v in overrides.items()]
+    else:
+        for text in overrides:
+            key, sep, value = str(text).partition("=")
+            if not sep or not key.strip():
+                raise ControllerSpecError(f"--set {text!r}: expected KEY=VALUE")
+            items.append((key.strip(), value, True))
+    out: dict[str, Any] = {}
+    for key, value, from_text in items:
+        if key not in types:
+            raise ControllerSpecError(f"--set {key}: unknown option of '{name}' (valid: {', '.join(sorted(types))})")
+        type_spec = types[key]
+        if value is None or (from_text and value.strip().lower() in ("null", "none", "~")):
+            if defaults.get(key) is not None:
+                raise ControllerSpecError(f"--set {key}: expected {type_spec.replace('|', ' or ')}, got null")
+            out[key] = None
+            continue
+        if from_text:
+            try:
+                out[key] = _coerce(_parse_text(value, type_spec), type_spec)
+                continue
+            except ValueError:
+                pass  # a string-like type may still take the raw text (a path named '1', a literal)
+        try:
+            out[key] = _coerce(value, type_spec)
+        except ValueError as err:
+            raise ControllerSpecError(f"--set {key}: {err}") from None
+    return out
 
 
 def is_available(name: str) -> bool:
@@ -53,8 +171,11 @@ def is_available(name: str) -> bool:
     return name in CONTROLLERS and importlib.util.find_spec(CONTROLLERS[name][0]) is not None
 
 
-def make_controller(name: str, robot: str, params: ModelParameters | None = None, stage: str = "v2") -> Any:
-    """Build a registered controller for ``robot`` with the stage's nominal plant (or ``params``)."""
+def make_controller(name: str, robot: str, params: ModelParameters | None = None, stage: str = "v2",
+                    overrides: Mapping[str, Any] | Iterable[str] | None = None) -> Any:
+    """Build a registered controller for ``robot`` with the stage's nominal plant (or ``params``) and its YAML
+    defaults changed by ``overrides`` (see :func:`check_overrides`). A plant for which the controller cannot be
+    built (e.g. an unsolvable LQR) raises :class:`ControllerSpecError`."""
     if name not in CONTROLLERS:
         raise ControllerSpecError(f"unknown controller '{name}' (valid: {', '.join(CONTROLLERS)}, or path/file.py:NAME)")
     if not is_available(name):
@@ -63,19 +184,54 @@ def make_controller(name: str, robot: str, params: ModelParameters | None = None
         from simulator.stage import load_stage
 
         params = load_stage(stage).robot_parameters(robot)
+    config = controller_config(name, robot, check_overrides(name, overrides))
     module = importlib.import_module(CONTROLLERS[name][0])
-    return module.build(robot, params, controller_config(name, robot))
+    try:
+        return module.build(robot, params, config)
+    except HarnessError:
+        raise
+    except Exception as err:  # noqa: BLE001 - e.g. an LQR without a solution for this plant: a one-line error
+        text = f"{type(err).__name__}: {err}".splitlines()[0]
+        raise ControllerSpecError(f"controller '{name}' cannot be built for this {robot} plant ({text})") from None
 
 
-def load_controller_spec(spec: str, robot: str, params: ModelParameters | None = None, stage: str = "v2") -> Any:
-    """A registered name, or ``path/to/file.py:NAME`` (an object with get_control, or a factory of the robot)."""
-    if ":" not in spec or not spec.split(":", 1)[0].endswith(".py"):
-        return make_controller(spec, robot, params=params, stage=stage)
-    path_text, attr = spec.rsplit(":", 1)
-    path = Path(path_text)
+def data_files(spec: str, robot: str, overrides: Mapping[str, Any] | Iterable[str] | None = None) -> list[Path]:
+    """The data files a controller declares it reads (hashed into the checkpoint fingerprint): a registered
+    module's ``data_files(robot, config)``, or a user file's module-level ``DATA_FILES`` (paths relative to it)."""
+    if is_file_spec(spec):
+        module = _import_user_file(Path(spec.rsplit(":", 1)[0]))
+        folder = Path(spec.rsplit(":", 1)[0]).resolve().parent
+        declared = getattr(module, "DATA_FILES", ()) or ()
+        if isinstance(declared, (str, Path)) or not all(isinstance(f, (str, Path)) for f in declared):
+            raise ControllerSpecError(f"'{spec}': DATA_FILES must be a list of file paths")
+        return [(folder / f).resolve() for f in declared]
+    if not is_available(spec):
+        return []
+    module = importlib.import_module(CONTROLLERS[spec][0])
+    fn = getattr(module, "data_files", None)
+    if fn is None:
+        return []
+    return [Path(f) for f in fn(robot, controller_config(spec, robot, check_overrides(spec, overrides)))]
+
+
+def is_file_spec(spec: str) -> bool:
+    """True for ``path/to/file.py:NAME`` (a user's file), False for a registered name."""
+    return ":" in spec and spec.split(":", 1)[0].endswith(".py")
+
+
+_USER_MODULES: dict[str, Any] = {}  # resolved path + mtime + size -> module (a file is executed once per process)
+
+
+def _import_user_file(path: Path) -> Any:
+    """Import a user's controller file once per process; any fault at import (``sys.exit`` included) is a
+    one-line :class:`ControllerSpecError`."""
     if not path.is_file():
         raise ControllerSpecError(f"controller file '{path}' does not exist")
-    mod_name = f"_user_controller_{abs(hash(str(path.resolve())))}"
+    stat = path.stat()
+    key = f"{path.resolve()}:{stat.st_mtime_ns}:{stat.st_size}"
+    if key in _USER_MODULES:
+        return _USER_MODULES[key]
+    mod_name = f"_user_controller_{abs(hash(key))}"
     module_spec = importlib.util.spec_from_file_location(mod_name, path)
     if module_spec is None or module_spec.loader is None:
         raise ControllerSpecError(f"cannot import controller file '{path}'")
@@ -83,22 +239,82 @@ def load_controller_spec(spec: str, robot: str, params: ModelParameters | None =
     sys.modules[mod_name] = module
     try:
         module_spec.loader.exec_module(module)
-    except Exception as err:  # noqa: BLE001 - a user's file: report, do not crash
-        raise ControllerSpecError(f"importing '{path}' failed: {type(err).__name__}: {err}") from None
+    except CONTROLLER_FAULTS as err:  # a user's file: report, do not crash (sys.exit at import included)
+        sys.modules.pop(mod_name, None)
+        raise ControllerSpecError(f"importing '{path}' failed: {fault_text(err)}") from None
+    _USER_MODULES[key] = module
+    return module
+
+
+def load_controller_spec(spec: str, robot: str, params: ModelParameters | None = None, stage: str = "v2",
+                         overrides: Mapping[str, Any] | Iterable[str] | None = None) -> Any:
+    """A registered name, or ``path/to/file.py:NAME`` (an object with get_control, or a factory of the robot).
+
+    A plain (unbatched) controller is deep-copied once per run by the simulator; one that cannot be copied is
+    built once per run by its factory where the spec names one, and is otherwise a one-line error."""
+    if not is_file_spec(spec):
+        return make_controller(spec, robot, params=params, stage=stage, overrides=overrides)
+    check_overrides(spec, overrides)  # a user's file takes none: raises if any are given
+    path_text, attr = spec.rsplit(":", 1)
+    path = Path(path_text)
+    module = _import_user_file(path)
     if not hasattr(module, attr):
         raise ControllerSpecError(f"'{path}' has no object named '{attr}'")
     obj = getattr(module, attr)
     if not isinstance(obj, type) and _is_controller(obj):
+        _check_copyable(spec, obj, factory=False)
         return obj
     if callable(obj):
-        try:
-            made = obj(robot)
-        except Exception as err:  # noqa: BLE001
-            raise ControllerSpecError(f"'{spec}' raised {type(err).__name__}: {err} when called with '{robot}'") from None
-        if _is_controller(made):
-            return made
-        raise ControllerSpecError(f"'{spec}' returned {type(made).__name__}, which has no get_control(t, x)")
+        made = _call_factory(spec, obj, robot)
+        if not _check_copyable(spec, made, factory=True):
+            return FactoryPerRun(spec, obj, robot, made)
+        return made
     raise ControllerSpecError(f"'{spec}' is neither a controller (get_control(t, x)) nor a factory of one")
+
+
+def _call_factory(spec: str, factory: Any, robot: str) -> Any:
+    try:
+        made = factory(robot)
+    except CONTROLLER_FAULTS as err:
+        raise ControllerSpecError(f"'{spec}' raised {fault_text(err)} when called with '{robot}'") from None
+    if not _is_controller(made):
+        raise ControllerSpecError(f"'{spec}' returned {type(made).__name__}, which has no get_control(t, x)")
+    return made
+
+
+def _check_copyable(spec: str, obj: Any, factory: bool) -> bool:
+    """True if ``obj`` can be given one copy per run (batch controllers need none). A plain controller that
+    cannot be deep-copied: False for a factory's product, else :class:`ControllerSpecError`."""
+    from controllers.base import has_batch
+
+    if has_batch(obj):
+        return True
+    try:
+        copy.deepcopy(obj)
+    except CONTROLLER_FAULTS as err:
+        if factory:
+            return False
+        raise ControllerSpecError(
+            f"'{spec}' cannot be deep-copied ({fault_text(err)}), and every run needs its own copy: give a factory "
+            "of the robot name instead (def make(robot): return MyController()), or a batch controller"
+        ) from None
+    return True
+
+
+class FactoryPerRun:
+    """A plain controller that cannot be deep-copied, made by its factory: every copy the simulator takes (one per
+    run) is a fresh instance from the factory."""
+
+    def __init__(self, spec: str, factory: Any, robot: str, instance: Any = None):
+        self._spec, self._factory, self._robot = spec, factory, robot
+        self._inner = _call_factory(spec, factory, robot) if instance is None else instance
+        self.get_control = self._inner.get_control
+        reset = getattr(self._inner, "reset", None)
+        if callable(reset):
+            self.reset = reset
+
+    def __deepcopy__(self, memo: dict) -> FactoryPerRun:
+        return FactoryPerRun(self._spec, self._factory, self._robot)
 
 
 def _is_controller(obj: Any) -> bool:

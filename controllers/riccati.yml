@@ -5,3 +5,6 @@ common:
   epsilon: [0.05, 0.05, 0.1, 0.1]    # switch to LQR when max_i(|wrap_top(x)_i - goal_i| - eps_i) <= 0
 pendubot: {}
 acrobot: {}
+types:                             # the type of every option (checked for --set KEY=VALUE)
+  goal: floats
+  epsilon: floats

@@ -11,3 +11,10 @@ pendubot:
 acrobot:
   Qf: [64.0, 56.0, 13.0, 3.7]
   epsilon: [0.1, 0.1, 0.5, 0.5]
+types:                             # the type of every option (checked for --set KEY=VALUE)
+  goal: floats
+  num_break: int
+  Q: floats
+  R: floats
+  Qf: floats|lqr
+  epsilon: floats

@@ -46,6 +46,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
     ap.add_argument("--params", help="model_parameters.yml replacing the stage's nominal plant")
     ap.add_argument("--stage", default="v2")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="change an option of a registered controller (repeatable; types in the controller's YAML)")
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots and the GIF")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
@@ -55,6 +57,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         ap.error("--jobs must be >= 0")
     if args.seed < 0:
         ap.error("--seed must be >= 0")
+    if args.overrides and args.trajectory:
+        ap.error("--set changes a controller's options; it does not apply to --trajectory")
     return args
 
 
@@ -117,44 +121,128 @@ def comparison_table(robot: str, label: str, scores: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def score_controller(args: argparse.Namespace) -> int:
-    from controllers.registry import load_controller_spec
-    from scoring.performance import score_trajectory
-    from scoring.robustness import sub_scores
-    from scoring.runner import rows_to_csv, run_robustness
-    from simulator.parameters import ModelParameters
-    from simulator.simulate import SimConfig, simulate_batch
-    from simulator.stage import load_stage
+#: the final outputs of a run in --out (removed when a run with another fingerprint starts there)
+FINAL_OUTPUTS = ("trajectory.csv", "scores.json", "robustness_runs.csv", "model_robustness.png",
+                 "meas_noise_robustness.png", "u_noise_robustness.png", "u_responsivenesses.png",
+                 "delay_robustness.png", "score_plot.png", "timeseries.png", "swingup.gif")
+RUN_MARKER = ".run.json"
+
+
+def open_out(out: Path) -> Any:
+    """Create ``out`` and take its lock (held until the process ends): a second concurrent run is an error."""
+    import fcntl
+
+    if out.exists() and not out.is_dir():
+        raise HarnessError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = open(out / ".lock", "a+")  # noqa: SIM115 - held for the whole run
+    except OSError as err:
+        raise HarnessError(f"--out {out}: cannot write there ({err.strerror or err})") from None
+    if not os.access(out, os.W_OK):
+        raise HarnessError(f"--out {out}: cannot write there (permission denied)")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.seek(0)
+        pid = lock.read().strip() or "?"
+        lock.close()
+        raise HarnessError(f"--out {out}: another scoring.run (pid {pid}) is writing there; wait for it or use "
+                           "another --out") from None
+    lock.seek(0)
+    lock.truncate()
+    lock.write(str(os.getpid()))
+    lock.flush()
+    return lock
+
+
+def clear_stale_outputs(out: Path, fp_hash: str, criteria: str) -> None:
+    """Remove the final outputs of an earlier run with another fingerprint (or other criteria) from ``out``, and
+    its checkpoint when the fingerprint differs; record this run's fingerprint."""
     from simulator.trajectory import write_atomic
 
+    marker = out / RUN_MARKER
+    try:
+        old = json.loads(marker.read_text())
+        old = old if isinstance(old, dict) else {}
+    except (OSError, ValueError):
+        old = {}
+    if old.get("fingerprint") != fp_hash or old.get("criteria") != criteria:
+        present = [name for name in FINAL_OUTPUTS if (out / name).exists()]
+        for name in present:
+            (out / name).unlink()
+        if present:
+            print(f"note: removed {len(present)} outputs of an earlier run with other inputs from {out}/",
+                  file=sys.stderr)
+    if old.get("fingerprint") != fp_hash:
+        shutil.rmtree(out / ".checkpoint", ignore_errors=True)
+    write_atomic(marker, json.dumps({"fingerprint": fp_hash, "criteria": criteria}) + "\n")
+
+
+def load_params(args: argparse.Namespace, stage: Any) -> Any:
+    """The nominal plant: the stage's robot, or ``--params`` (which must fit the robot's actuation)."""
+    from simulator.errors import ParameterError
+    from simulator.parameters import ModelParameters
+
+    default = stage.robot_parameters(args.robot)  # raises with the valid robot names
+    if not args.params:
+        return default
+    params = ModelParameters.load(args.params)
+    if params.actuation != default.actuation:
+        raise ParameterError(
+            f"{args.params}: torque limits tl1={params.tl1:g}, tl2={params.tl2:g} make a {params.robot}, not a "
+            f"{args.robot} (the {args.robot} has tl1={default.tl1:g}, tl2={default.tl2:g})")
+    return params
+
+
+def score_controller(args: argparse.Namespace) -> int:
+    from scoring.runner import Benchmark, fingerprint_hash
+    from simulator.stage import load_stage
+
     stage = load_stage(args.stage)
-    params = ModelParameters.load(args.params) if args.params else stage.robot_parameters(args.robot)
-    if args.params and args.robot not in stage.robots:
-        stage.robot_parameters(args.robot)  # raises with the valid names
+    params = load_params(args, stage)
     label = controller_label(args.controller)
     out = Path(args.out) if args.out else Path("results") / args.robot / label
     jobs = args.jobs or os.cpu_count() or 1
     t_start = time.perf_counter()
-    controller = load_controller_spec(args.controller, args.robot, params=params, stage=stage.name)
-    out.mkdir(parents=True, exist_ok=True)
+    lock = open_out(out)
+    try:
+        with Benchmark(args.controller, args.robot, params, stage, args.seed, jobs, overrides=args.overrides,
+                       progress_bar=not args.quiet) as bench:
+            bench.prepare()
+            clear_stale_outputs(out, fingerprint_hash(bench.fingerprint()), args.criteria)
+            return _score(args, bench, stage, params, label, out, t_start)
+    finally:
+        lock.close()
+
+
+def _score(args: argparse.Namespace, bench: Any, stage: Any, params: Any, label: str, out: Path, t_start: float) -> int:
+    from scoring.performance import score_trajectory
+    from scoring.robustness import sub_scores
+    from scoring.runner import rows_to_csv
+    from simulator.trajectory import write_atomic
+
     scores: dict[str, Any] = {"robot": args.robot, "controller": label, "stage": stage.name, "seed": args.seed,
                               "performance": None, "robustness": None, "average": None}
+    if bench.overrides:
+        scores["set"] = bench.overrides
     notes: list[str] = []
     traj = None
     if args.criteria in ("all", "performance"):
-        nominal = simulate_batch(controller, params, config=SimConfig.from_stage(stage))
-        traj = nominal.trajectory(0)
-        traj.save_csv(out / "trajectory.csv")
-        if nominal.failure[0] is not None:
-            notes.append(f"nominal run failed: {nominal.failure[0]}")
+        nominal, failure = bench.nominal()
+        if nominal is not None:
+            traj = nominal.trajectory(0)
+            traj.save_csv(out / "trajectory.csv")
+        if failure is not None:
+            notes.append(f"nominal run failed: {failure}")
+            scores["nominal_failure"] = failure
             perf = {k: 0.0 for k in PERF_KEYS} | {"swingup_success": 0}
         else:
             perf = score_trajectory(traj, params, stage=stage.name)
         scores["performance"] = {k: perf[k] for k in PERF_KEYS}
     rows = None
     if args.criteria in ("all", "robustness"):
-        rows = run_robustness(args.controller, args.robot, params, stage, args.seed, jobs,
-                              checkpoint=out / ".checkpoint", controller=controller, progress_bar=not args.quiet)
+        rows = bench.robustness(out / ".checkpoint")
         write_atomic(out / "robustness_runs.csv", rows_to_csv(rows))
         shutil.rmtree(out / ".checkpoint", ignore_errors=True)  # complete: the checkpoints have done their job
         scores["robustness"] = sub_scores(rows, stage)
@@ -196,12 +284,16 @@ def score_controller(args: argparse.Namespace) -> int:
 
 def score_file(args: argparse.Namespace) -> int:
     from scoring.performance import score_trajectory
-    from simulator.parameters import ModelParameters
     from simulator.stage import load_stage
+    from simulator.trajectory import read_trajectory_csv
 
     stage = load_stage(args.stage)
-    params = ModelParameters.load(args.params) if args.params else stage.robot_parameters(args.robot)
-    perf = score_trajectory(args.trajectory, params, stage=stage.name)
+    params = load_params(args, stage)
+    traj = read_trajectory_csv(args.trajectory)
+    if traj.T[-1] < 0.99 * stage.t_final:
+        print(f"warning: {args.trajectory} ends at t = {traj.T[-1]:g} s, before the stage's {stage.t_final:g} s: "
+              "scored as it is (the swing-up time is inf and the run counts as not swung up)", file=sys.stderr)
+    perf = score_trajectory(traj, params, stage=stage.name)
     print(json.dumps(_json_safe({k: perf[k] for k in PERF_KEYS}), indent=2))
     return 0
 
@@ -216,6 +308,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted: finished robustness chunks are kept; rerun the same command to resume", file=sys.stderr)
         return 130
+    except Exception as err:  # a bug of ours: one line (DPBENCH_DEBUG=1 shows the traceback)
+        if os.environ.get("DPBENCH_DEBUG"):
+            raise
+        text = f"{type(err).__name__}: {err}".splitlines()[0]
+        print(f"internal error: {text} (please report it; DPBENCH_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

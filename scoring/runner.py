@@ -1,34 +1,49 @@
-"""Executing the robustness runs: chunks, worker processes, checkpoints, progress.
+"""Executing the benchmark: chunks, the embedded worker pool, verified checkpoints, progress.
 
-The 722 runs are split into chunks (a fixed function of the run list, independent of ``jobs``). Each chunk is one
-:func:`~simulator.simulate.simulate_batch` call. With ``jobs > 1`` chunks go to worker processes that build the
-controller themselves from its spec (a registered name or ``file.py:NAME``), so nothing but names, numbers and result
-rows crosses process boundaries. Each finished chunk is written (atomically) to ``<checkpoint>/chunk_XXX.json``;
-a rerun with the same inputs (same fingerprint) reuses them, so an interrupted benchmark resumes where it stopped
-and gives the identical result.
+The 722 robustness runs are split into chunks (a fixed function of the run list, independent of ``jobs``); each
+chunk is one :func:`~simulator.simulate.simulate_batch` call.
+
+* **Workers.** Chunks (and, for a user's ``file.py:NAME`` controller, the nominal run too) go to worker processes
+  of an embedded pool that build the controller themselves from its spec, so nothing but names, numbers and result
+  rows crosses process boundaries. A user's file never runs in the harness's own process, not even with
+  ``jobs == 1``: a controller that ends its process (``os._exit``, a crash) takes only its worker with it. The pool
+  retries that task once in a fresh worker and then records its runs as failed (``worker died, exit N``); the
+  benchmark completes. Registered controllers run in-process with ``jobs == 1``.
+* **Checkpoints.** Each finished chunk is written atomically to ``<checkpoint>/chunk_XXX.json`` with the run's
+  fingerprint (stage file, seed, parameters, controller options, the code of the simulator, the controllers and
+  the user's controller file, and the data files the controller declares), its run indices, row count and a
+  sha256 checksum. On resume a chunk that does not verify is discarded and recomputed with a one-line notice.
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
+import dataclasses
 import hashlib
 import json
 import multiprocessing
+import multiprocessing.connection
 import os
-from collections.abc import Callable, Sequence
+import signal
+import sys
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
-from scoring.robustness import RunDef, noise_rngs, run_definitions, summarise_batch
+from controllers.base import CONTROLLER_FAULTS, fault_text
+from scoring.robustness import RUN_COLUMNS, RunDef, noise_rngs, run_definitions, summarise_batch
+from simulator.errors import HarnessError
 from simulator.parameters import ModelParameters
-from simulator.simulate import SimConfig, simulate_batch
+from simulator.simulate import BatchResult, SimConfig, simulate_batch
 from simulator.stage import Stage, load_stage
 from simulator.trajectory import write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 CHUNK_RUNS = 181  # 722 runs -> 4 chunks: resume granularity, load balance for 2 workers, little per-batch overhead
+CHECKPOINT_FORMAT = 2
+MAX_ATTEMPTS = 2  # a task whose worker dies is retried once in a fresh worker
 
 
 def chunks(runs: Sequence[RunDef], size: int | None = None) -> list[list[int]]:
@@ -37,51 +52,144 @@ def chunks(runs: Sequence[RunDef], size: int | None = None) -> list[list[int]]:
     return [idx[i : i + size] for i in range(0, len(idx), size)]
 
 
+def _hash_files(h: Any, files: Sequence[Path]) -> None:
+    for p in files:
+        h.update(str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p).encode())
+        h.update(p.read_bytes() if p.is_file() else b"<missing>")
+
+
 def code_fingerprint(extra_files: Sequence[Path] = ()) -> str:
-    """sha256 over the code and data that determine results (simulator, controllers, scoring core)."""
+    """sha256 over the code and data that determine results (simulator, controllers, scoring core) and
+    ``extra_files`` (a user's controller file, the data files a controller declares)."""
     h = hashlib.sha256()
     files = sorted(
         p for folder in ("simulator", "controllers") for p in (ROOT / folder).rglob("*")
         if p.is_file() and p.suffix in (".py", ".yml", ".csv", ".npz", ".json") and "__pycache__" not in p.parts
     )
     files += [ROOT / "scoring" / "robustness.py", ROOT / "scoring" / "performance.py"]
-    files += [Path(f) for f in extra_files]
-    for p in files:
-        if p.is_file():
-            h.update(str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p).encode())
-            h.update(p.read_bytes())
+    _hash_files(h, files + [Path(f) for f in extra_files])
     return h.hexdigest()
 
 
 def controller_files(spec: str) -> list[Path]:
     """The user's controller file for a ``file.py:NAME`` spec (hashed into the fingerprint)."""
-    if ":" in spec and spec.split(":", 1)[0].endswith(".py"):
-        return [Path(spec.rsplit(":", 1)[0]).resolve()]
-    return []
+    from controllers.registry import is_file_spec
+
+    return [Path(spec.rsplit(":", 1)[0]).resolve()] if is_file_spec(spec) else []
 
 
-# ------------------------------------------------------------------------------------------------ worker side
-_WORKER_CONTROLLERS: dict[tuple[str, str], Any] = {}
+def run_fingerprint(spec: str, robot: str, params: ModelParameters, stage: Stage, seed: int,
+                    overrides: Mapping[str, Any] | None = None, data: Sequence[Path] = ()) -> dict[str, Any]:
+    """Everything a result depends on. Not covered: the modules a user's controller file imports itself."""
+    runs = run_definitions(stage, params, seed)
+    stage_text = json.dumps(stage.raw, sort_keys=True, default=str)
+    return {
+        "format": CHECKPOINT_FORMAT, "spec": spec, "robot": robot, "stage": stage.name,
+        "stage_file": hashlib.sha256(stage_text.encode()).hexdigest(), "seed": seed, "params": params.to_dict(),
+        "set": dict(sorted((overrides or {}).items())), "chunks": [[c[0], c[-1]] for c in chunks(runs)],
+        "data_files": sorted(str(p) for p in data),
+        "code": code_fingerprint(controller_files(spec) + [Path(p) for p in data]),
+    }
 
 
-def _worker_init() -> None:
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover
-        pass
+def fingerprint_hash(fingerprint: Mapping[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(fingerprint, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def _get_controller(spec: str, robot: str, params: ModelParameters, stage_name: str) -> Any:
-    from controllers.registry import load_controller_spec
-
-    key = (spec, robot)
-    if key not in _WORKER_CONTROLLERS:
-        _WORKER_CONTROLLERS[key] = load_controller_spec(spec, robot, params=params, stage=stage_name)
-    return _WORKER_CONTROLLERS[key]
+# ------------------------------------------------------------------------------------------------ checkpoints
+def _checksum(record: Mapping[str, Any]) -> str:
+    body = {k: v for k, v in record.items() if k != "checksum"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
+def chunk_record(fp_hash: str, k: int, indices: Sequence[int], rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The checkpoint of chunk ``k``: fingerprint, run indices, row count, rows and their checksum."""
+    record = {"fingerprint": fp_hash, "chunk": k, "runs": list(indices), "n_rows": len(rows), "rows": list(rows)}
+    record["checksum"] = _checksum(record)
+    return record
+
+
+def verify_chunk(record: Any, fp_hash: str, k: int, indices: Sequence[int], runs: Sequence[RunDef],
+                 seed: int) -> str | None:
+    """None if ``record`` is the complete, unchanged checkpoint of chunk ``k`` of this run, else why not."""
+    if not isinstance(record, dict) or not {"fingerprint", "chunk", "runs", "n_rows", "rows", "checksum"} <= set(record):
+        return "not a checkpoint of this version"
+    if record["fingerprint"] != fp_hash:
+        return "made with other inputs"
+    if record["chunk"] != k or record["runs"] != list(indices):
+        return "holds other runs"
+    rows = record["rows"]
+    if not isinstance(rows, list) or record["n_rows"] != len(indices) or len(rows) != len(indices):
+        return f"{len(rows) if isinstance(rows, list) else 0} rows, expected {len(indices)}"
+    if record["checksum"] != _checksum(record):
+        return "checksum mismatch (edited or corrupt)"
+    for i, row in zip(indices, rows):
+        r = runs[i]
+        if not isinstance(row, dict) or set(row) != set(RUN_COLUMNS) or row["run"] != i or (
+            row["criterion"], row["parameter"], row["value"], row["repetition"], row["seed"]
+        ) != (r.criterion, r.parameter, r.value, r.repetition, r.seed_label(seed)):
+            return f"row of run {i} does not match its definition"
+    return None
+
+
+class Checkpoints:
+    """The verified chunk files of one run in ``folder``; anything that does not verify is discarded."""
+
+    def __init__(self, folder: Path, fingerprint: Mapping[str, Any], parts: list[list[int]], runs: Sequence[RunDef],
+                 seed: int, notice: Callable[[str], None]):
+        self.folder, self.parts, self.runs, self.seed, self.notice = folder, parts, runs, seed, notice
+        self.fp_hash = fingerprint_hash(fingerprint)
+        folder.mkdir(parents=True, exist_ok=True)
+        fp_file = folder / "fingerprint.json"
+        try:
+            same = json.loads(fp_file.read_text()).get("hash") == self.fp_hash
+        except (OSError, ValueError, AttributeError):
+            same = False
+        if not same:
+            old = sorted(folder.glob("chunk_*.json"))
+            if old:
+                notice(f"checkpoint in {folder} was made with other inputs: discarded ({len(old)} chunks)")
+            for f in old:
+                f.unlink()
+            write_atomic(fp_file, json.dumps({"hash": self.fp_hash, **fingerprint}, indent=1, default=str) + "\n")
+
+    def path(self, k: int) -> Path:
+        return self.folder / f"chunk_{k:03d}.json"
+
+    def load(self) -> dict[int, list[dict[str, Any]]]:
+        done: dict[int, list[dict[str, Any]]] = {}
+        for k, indices in enumerate(self.parts):
+            f = self.path(k)
+            if not f.exists():
+                continue
+            try:
+                record = json.loads(f.read_text())
+            except (OSError, UnicodeDecodeError, ValueError) as err:
+                why = "empty" if f.stat().st_size == 0 else f"unreadable ({type(err).__name__})"
+            else:
+                why = verify_chunk(record, self.fp_hash, k, indices, self.runs, self.seed)
+            if why is None:
+                done[k] = record["rows"]
+            else:
+                self.notice(f"checkpoint {f.name} discarded ({why}): recomputing its {len(indices)} runs")
+                f.unlink()
+        return done
+
+    def save(self, k: int, rows: list[dict[str, Any]]) -> None:
+        write_atomic(self.path(k), json.dumps(chunk_record(self.fp_hash, k, self.parts[k], rows)))
+
+
+def check_complete(rows: Sequence[dict[str, Any]], runs: Sequence[RunDef], seed: int) -> None:
+    """Sub-scores come only from the complete run set: every run exactly once, each row its own definition."""
+    if len(rows) != len(runs) or [r["run"] for r in rows] != [r.index for r in runs]:
+        raise HarnessError(f"internal error: {len(rows)} result rows for {len(runs)} robustness runs")
+    for row, r in zip(rows, runs):
+        if (row["criterion"], row["value"], row["repetition"], row["seed"]) != (
+                r.criterion, r.value, r.repetition, r.seed_label(seed)):
+            raise HarnessError(f"internal error: result row {r.index} does not match its run")
+
+
+# ------------------------------------------------------------------------------------------------ simulation
 def simulate_chunk(controller: Any, runs: Sequence[RunDef], stage: Stage, seed: int,
                    progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
     """Simulate some robustness runs as one batch and summarise them into result rows."""
@@ -96,12 +204,239 @@ def simulate_chunk(controller: Any, runs: Sequence[RunDef], stage: Stage, seed: 
     return summarise_batch(result, runs, stage, seed)
 
 
-def _worker_chunk(spec: str, robot: str, params: dict, stage_name: str, seed: int, indices: list[int]) -> list[dict]:
-    stage = load_stage(stage_name)
-    nominal = ModelParameters.from_dict(params)
-    runs = run_definitions(stage, nominal, seed)
-    controller = _get_controller(spec, robot, nominal, stage.name)
-    return simulate_chunk(controller, [runs[i] for i in indices], stage, seed)
+def failed_rows(runs: Sequence[RunDef], seed: int, reason: str) -> list[dict[str, Any]]:
+    """Rows of runs that produced no simulation (their worker died): failed, with the reason, no final state."""
+    nan = float("nan")
+    return [{"run": r.index, "criterion": r.criterion, "parameter": r.parameter, "value": r.value,
+             "repetition": r.repetition, "seed": r.seed_label(seed), "success": False, "q1": nan, "q2": nan,
+             "dq1": nan, "dq2": nan, "cost": nan, "failure": reason} for r in runs]
+
+
+def nominal_run(controller: Any, params: ModelParameters, stage: Stage) -> BatchResult:
+    return simulate_batch(controller, params, config=SimConfig.from_stage(stage))
+
+
+# ------------------------------------------------------------------------------------------------ worker side
+def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
+    """A worker: build the controller from its spec, report ``ready`` (or the one-line error), then run tasks."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's business: it ends the workers
+    parent = os.getppid()
+    from controllers.registry import data_files, load_controller_spec
+
+    try:
+        stage = load_stage(setup["stage"])
+        params = ModelParameters.from_dict(setup["params"])
+        controller = load_controller_spec(setup["spec"], setup["robot"], params=params, stage=stage.name,
+                                          overrides=setup["overrides"])
+        info = {"data_files": [str(p) for p in data_files(setup["spec"], setup["robot"], setup["overrides"])]}
+    except CONTROLLER_FAULTS as err:
+        conn.send(("setup_error", str(err) if isinstance(err, HarnessError) else fault_text(err)))
+        return
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
+    conn.send(("ready", info))
+    runs: list[RunDef] | None = None
+    n_steps = len(stage.time_grid()) - 1
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg[0] == "stop":
+            return
+        _, tid, kind, payload = msg
+        try:
+            if kind == "nominal":
+                res = nominal_run(controller, params, stage)
+                result: Any = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)}
+            else:
+                if runs is None:
+                    runs = run_definitions(stage, params, setup["seed"])
+                chunk = [runs[i] for i in payload]
+
+                def progress(step: int, tid: int = tid, size: int = len(chunk)) -> None:
+                    if os.getppid() != parent:  # the harness is gone (kill -9): stop computing
+                        os._exit(1)
+                    conn.send(("progress", tid, int(size * step / n_steps)))
+
+                result = simulate_chunk(controller, chunk, stage, setup["seed"], progress=progress)
+        except CONTROLLER_FAULTS as err:  # e.g. a factory that raises when asked for a run's instance
+            conn.send(("fault", tid, fault_text(err)))
+            continue
+        conn.send(("done", tid, result))
+
+
+def death_text(exitcode: int | None) -> str:
+    if exitcode is not None and exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = "unknown signal"
+        return f"worker died, signal {-exitcode} ({name})"
+    return f"worker died, exit {exitcode}"
+
+
+class _Worker:
+    def __init__(self, ctx: Any, setup: dict[str, Any]):
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker_main, args=(child, setup), daemon=True)
+        self.ready = False
+        self.task: int | None = None
+        self.shown = 0  # runs of the current task shown on the progress bar
+        saved_env = {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
+        os.environ.update({v: "1" for v in saved_env})
+        old_sigint = None
+        try:  # the child starts with SIGINT ignored, so Ctrl-C during its start-up prints nothing there either
+            old_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except ValueError:  # not the main thread
+            pass
+        try:
+            self.proc.start()
+        finally:
+            if old_sigint is not None:
+                signal.signal(signal.SIGINT, old_sigint)
+            for v, old in saved_env.items():
+                if old is None:
+                    os.environ.pop(v, None)
+                else:
+                    os.environ[v] = old
+        child.close()
+
+
+class WorkerPool:
+    """The embedded pool: ``n`` spawned workers that build the controller from its spec. :meth:`start` waits for
+    the first worker to load it (a controller that cannot be loaded is a one-line error before any run);
+    :meth:`run` runs tasks, retrying once in a fresh worker a task whose worker died."""
+
+    def __init__(self, n: int, setup: dict[str, Any], notice: Callable[[str], None]):
+        self.n, self.setup, self.notice = max(1, n), setup, notice
+        self.ctx = multiprocessing.get_context("spawn")
+        self.workers: list[_Worker] = []
+        self.info: dict[str, Any] | None = None
+        self.starts = 0
+
+    def _spawn(self) -> None:
+        self.starts += 1
+        self.workers.append(_Worker(self.ctx, self.setup))
+
+    def start(self) -> dict[str, Any]:
+        while len(self.workers) < self.n:
+            self._spawn()
+        while self.info is None:
+            self._step(None)
+        return self.info
+
+    def _setup_failed(self, text: str) -> None:
+        from controllers.registry import ControllerSpecError
+
+        raise ControllerSpecError(text)
+
+    def _step(self, handlers: Any) -> None:
+        """Wait for one event from any worker and handle it."""
+        waitables: list[Any] = []
+        for w in self.workers:
+            waitables += [w.conn, w.proc.sentinel]
+        ready = set(multiprocessing.connection.wait(waitables))
+        for w in list(self.workers):
+            dead = False
+            if w.conn in ready or w.proc.sentinel in ready:
+                try:
+                    while w.conn.poll():
+                        self._message(w, w.conn.recv(), handlers)
+                except (EOFError, OSError):
+                    dead = True
+            if dead or (w.proc.sentinel in ready and not w.proc.is_alive()):
+                w.proc.join()
+                self.workers.remove(w)
+                self._died(w, handlers)
+
+    def _message(self, w: _Worker, msg: tuple, handlers: Any) -> None:
+        kind = msg[0]
+        if kind == "ready":
+            w.ready = True
+            if self.info is None:
+                self.info = msg[1]
+        elif kind == "setup_error":
+            self._setup_failed(msg[1])
+        elif handlers is not None:
+            handlers(w, msg)
+
+    def _died(self, w: _Worker, handlers: Any) -> None:
+        text = death_text(w.proc.exitcode)
+        if not w.ready:
+            if self.info is None:
+                spec = self.setup["spec"]
+                self._setup_failed(f"controller '{spec}' ended its process while being loaded ({text[7:]})")
+            if self.starts > 4 * self.n + 8:
+                self._setup_failed(f"worker processes keep dying while loading the controller ({text})")
+            return
+        if w.task is not None and handlers is not None:
+            handlers(w, ("died", w.task, text))
+
+    def run(self, tasks: dict[int, tuple[str, Any]], on_done: Callable[[int, Any], None],
+            on_failed: Callable[[int, str], None], on_progress: Callable[[int], None] | None = None,
+            label: Callable[[int], str] = str) -> None:
+        """Run ``tasks`` ({id: (kind, payload)}); ``on_done(id, result)``, or ``on_failed(id, reason)`` for a task
+        whose worker died twice or whose controller faulted outside a run. ``on_progress(delta_runs)``."""
+        queue = deque(sorted(tasks))
+        attempts = dict.fromkeys(tasks, 0)
+        pending = set(tasks)
+
+        def rewind(w: _Worker) -> None:
+            if on_progress is not None and w.shown:
+                on_progress(-w.shown)
+            w.shown = 0
+
+        def handle(w: _Worker, msg: tuple) -> None:
+            kind, tid = msg[0], msg[1]
+            if kind == "progress":
+                if on_progress is not None:
+                    on_progress(msg[2] - w.shown)
+                w.shown = msg[2]
+                return
+            w.task = None
+            rewind(w)
+            if kind == "done":
+                pending.discard(tid)
+                on_done(tid, msg[2])
+            elif kind == "fault":
+                pending.discard(tid)
+                on_failed(tid, f"controller fault outside a run: {msg[2]}")
+            elif kind == "died":
+                attempts[tid] += 1
+                if attempts[tid] < MAX_ATTEMPTS:
+                    self.notice(f"{msg[2]} in {label(tid)}: retrying it once in a fresh worker")
+                    queue.appendleft(tid)
+                else:
+                    pending.discard(tid)
+                    on_failed(tid, msg[2])
+
+        while pending:
+            for w in self.workers:
+                if w.ready and w.task is None and queue:
+                    w.task = queue.popleft()
+                    w.conn.send(("task", w.task, *tasks[w.task]))
+            busy = sum(1 for w in self.workers if not w.ready or w.task is not None)
+            if queue and len(self.workers) < self.n and busy >= len(self.workers):
+                self._spawn()
+            self._step(handle)
+
+    def close(self, kill: bool = False) -> None:
+        for w in self.workers:
+            if not kill:
+                try:
+                    w.conn.send(("stop",))
+                except (OSError, ValueError):
+                    pass
+        for w in self.workers:
+            if kill:
+                w.proc.kill()
+            w.proc.join(timeout=None if kill else 5)
+            if w.proc.is_alive():
+                w.proc.kill()
+                w.proc.join()
+            w.conn.close()
+        self.workers = []
 
 
 # ------------------------------------------------------------------------------------------------ driver
@@ -121,6 +456,135 @@ class _ProgressTicker:
         self.shown = self.size
 
 
+def _stderr_notice(text: str) -> None:
+    from tqdm import tqdm
+
+    tqdm.write(f"note: {text}", file=sys.stderr)  # above a running progress bar, not through it
+
+
+class Benchmark:
+    """One controller on one robot: the nominal run and the robustness runs, in-process or in the embedded pool.
+
+    Use as a context manager: ``prepare()`` builds (or, for a file spec, loads in a worker) the controller and
+    raises :class:`~simulator.errors.HarnessError` if it cannot; ``fingerprint()``; then ``nominal()`` and
+    ``robustness(checkpoint)``."""
+
+    def __init__(self, spec: str, robot: str, params: ModelParameters, stage: Stage, seed: int, jobs: int,
+                 overrides: Mapping[str, Any] | None = None, controller: Any = None, progress_bar: bool = True,
+                 notice: Callable[[str], None] = _stderr_notice):
+        from controllers.registry import check_overrides, is_file_spec
+
+        self.spec, self.robot, self.params, self.stage, self.seed = spec, robot, params, stage, seed
+        self.jobs = max(1, jobs)
+        self.overrides = check_overrides(spec, overrides)
+        self.controller = controller
+        self.progress_bar, self.notice = progress_bar, notice
+        self.isolated = is_file_spec(spec) and controller is None  # a user's file runs only in workers
+        self.pool: WorkerPool | None = None
+        self.data: list[Path] = []
+        self.runs = run_definitions(stage, params, seed)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        self.close(kill=exc_type is not None)
+
+    def close(self, kill: bool = False) -> None:
+        if self.pool is not None:
+            self.pool.close(kill=kill)
+            self.pool = None
+
+    def _setup(self) -> dict[str, Any]:
+        return {"spec": self.spec, "robot": self.robot, "params": self.params.to_dict(), "stage": self.stage.source,
+                "seed": self.seed, "overrides": self.overrides}
+
+    def _ensure_pool(self) -> WorkerPool:
+        if self.pool is None:
+            self.pool = WorkerPool(self.jobs, self._setup(), self.notice)
+            info = self.pool.start()
+            self.data = [Path(p) for p in info["data_files"]]
+        return self.pool
+
+    def prepare(self, in_process: bool = True) -> None:
+        """Load the controller (one-line error if it cannot be used) and learn the data files it declares."""
+        from controllers.registry import data_files, load_controller_spec
+
+        if self.isolated:
+            self._ensure_pool()
+            return
+        if self.controller is None and in_process:
+            self.controller = load_controller_spec(self.spec, self.robot, params=self.params, stage=self.stage.name,
+                                                   overrides=self.overrides)
+        self.data = data_files(self.spec, self.robot, self.overrides)
+
+    def fingerprint(self) -> dict[str, Any]:
+        return run_fingerprint(self.spec, self.robot, self.params, self.stage, self.seed, self.overrides, self.data)
+
+    def nominal(self) -> tuple[BatchResult | None, str | None]:
+        """The nominal run: (result, None), or (None, reason) when its worker died twice."""
+        if not self.isolated:
+            if self.controller is None:
+                self.prepare()
+            res = nominal_run(self.controller, self.params, self.stage)
+            return res, res.failure[0]
+        out: dict[str, Any] = {}
+        self._ensure_pool().run({0: ("nominal", None)}, lambda tid, r: out.update(result=r),
+                                lambda tid, why: out.update(failed=why), label=lambda tid: "the nominal run")
+        if "failed" in out:
+            return None, out["failed"]
+        res = BatchResult(**out["result"])
+        return res, res.failure[0]
+
+    def robustness(self, checkpoint: Path) -> list[dict[str, Any]]:
+        """All robustness rows, resuming from the verified chunks in ``checkpoint``."""
+        from tqdm import tqdm
+
+        runs, parts = self.runs, chunks(self.runs)
+        store = Checkpoints(checkpoint, self.fingerprint(), parts, runs, self.seed, self.notice)
+        done = store.load()
+        todo = [k for k in range(len(parts)) if k not in done]
+        bar = tqdm(total=len(runs), desc=f"robustness {self.robot}", unit="run", disable=not self.progress_bar,
+                   initial=sum(len(parts[k]) for k in done), dynamic_ncols=True, mininterval=0.5)
+        if done and todo:
+            bar.write(f"resuming: {len(done)} of {len(parts)} chunks already done")
+
+        def finish(k: int, rows: list[dict[str, Any]]) -> None:
+            store.save(k, rows)
+            done[k] = rows
+
+        try:
+            if not self.isolated and (self.jobs <= 1 or len(todo) <= 1):
+                if self.controller is None:
+                    self.prepare()
+                n_steps = len(self.stage.time_grid()) - 1
+                for k in todo:
+                    chunk_runs = [runs[i] for i in parts[k]]
+                    tick = _ProgressTicker(bar, len(chunk_runs), n_steps)
+                    rows = simulate_chunk(self.controller, chunk_runs, self.stage, self.seed, progress=tick)
+                    tick.finish()
+                    finish(k, rows)
+            elif todo:
+                def on_done(k: int, rows: list[dict[str, Any]]) -> None:
+                    finish(k, rows)
+                    bar.update(len(parts[k]))
+
+                def on_failed(k: int, why: str) -> None:
+                    finish(k, failed_rows([runs[i] for i in parts[k]], self.seed, why))
+                    bar.update(len(parts[k]))
+
+                def label(k: int) -> str:
+                    return f"robustness chunk {k + 1} of {len(parts)} (runs {parts[k][0]}-{parts[k][-1]})"
+
+                self._ensure_pool().run({k: ("chunk", parts[k]) for k in todo}, on_done, on_failed, bar.update, label)
+        finally:
+            bar.close()
+        rows = [row for k in range(len(parts)) for row in done[k]]
+        rows.sort(key=lambda r: r["run"])
+        check_complete(rows, runs, self.seed)
+        return rows
+
+
 def run_robustness(
     spec: str,
     robot: str,
@@ -131,84 +595,18 @@ def run_robustness(
     checkpoint: Path,
     controller: Any = None,
     progress_bar: bool = True,
+    overrides: Mapping[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
-    """All robustness rows, resuming from ``checkpoint`` when its fingerprint matches.
-
-    ``controller`` (an already built instance) is used for in-process chunks when ``jobs == 1``.
-    """
-    from tqdm import tqdm
-
-    runs = run_definitions(stage, params, seed)
-    parts = chunks(runs)
-    fingerprint = {
-        "spec": spec, "robot": robot, "stage": stage.name, "seed": seed, "params": params.to_dict(),
-        "chunks": [[c[0], c[-1]] for c in parts], "code": code_fingerprint(controller_files(spec)),
-    }
-    checkpoint.mkdir(parents=True, exist_ok=True)
-    fp_file = checkpoint / "fingerprint.json"
-    if not fp_file.exists() or json.loads(fp_file.read_text()) != fingerprint:
-        for old in checkpoint.glob("chunk_*.json"):
-            old.unlink()
-        write_atomic(fp_file, json.dumps(fingerprint, indent=1))
-    done: dict[int, list[dict]] = {}
-    for k in range(len(parts)):
-        f = checkpoint / f"chunk_{k:03d}.json"
-        if f.exists():
-            done[k] = json.loads(f.read_text())
-    todo = [k for k in range(len(parts)) if k not in done]
-    bar = tqdm(total=len(runs), desc=f"robustness {robot}", unit="run", disable=not progress_bar,
-               initial=sum(len(parts[k]) for k in done), dynamic_ncols=True, mininterval=0.5)
-    if done and todo:
-        bar.write(f"resuming: {len(done)} of {len(parts)} chunks already done")
-
-    def finish(k: int, rows: list[dict]) -> None:
-        write_atomic(checkpoint / f"chunk_{k:03d}.json", json.dumps(rows))
-        done[k] = rows
-
-    try:
-        if jobs <= 1 or len(todo) <= 1:
-            if controller is None:
-                controller = _get_controller(spec, robot, params, stage.name)
-            n_steps = len(stage.time_grid()) - 1
-            for k in todo:
-                chunk_runs = [runs[i] for i in parts[k]]
-                tick = _ProgressTicker(bar, len(chunk_runs), n_steps)
-                rows = simulate_chunk(controller, chunk_runs, stage, seed, progress=tick)
-                tick.finish()
-                finish(k, rows)
-        else:
-            ctx = multiprocessing.get_context("spawn")
-            saved = {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
-            os.environ.update({v: "1" for v in saved})
-            try:
-                pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx, initializer=_worker_init)
-            finally:
-                for v, old in saved.items():
-                    if old is None:
-                        os.environ.pop(v, None)
-                    else:
-                        os.environ[v] = old
-            with pool:
-                futures = {pool.submit(_worker_chunk, spec, robot, params.to_dict(), stage.source, seed, parts[k]): k
-                           for k in todo}
-                try:
-                    for fut in cf.as_completed(futures):
-                        k = futures[fut]
-                        finish(k, fut.result())
-                        bar.update(len(parts[k]))
-                except BaseException:
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    raise
-    finally:
-        bar.close()
-    rows = [row for k in range(len(parts)) for row in done[k]]
-    rows.sort(key=lambda r: r["run"])
-    return rows
+    """All robustness rows, resuming from ``checkpoint`` (verified chunks). ``controller``: an already built
+    instance of a registered ``spec`` for in-process chunks with ``jobs == 1``."""
+    with Benchmark(spec, robot, params, stage, seed, jobs, overrides=overrides, controller=controller,
+                   progress_bar=progress_bar) as bench:
+        bench.prepare(in_process=jobs <= 1)
+        return bench.robustness(checkpoint)
 
 
 def rows_to_csv(rows: Sequence[dict[str, Any]]) -> str:
     """Deterministic CSV text of result rows (floats in shortest round-trip form)."""
-    from scoring.robustness import RUN_COLUMNS
 
     def fmt(v: Any) -> str:
         if isinstance(v, (bool, np.bool_)):

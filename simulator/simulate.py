@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import has_batch
+from controllers.base import CONTROLLER_FAULTS, fault_text, has_batch
 from simulator import plant
 from simulator.disturbances import NOMINAL, Disturbances, draw_noise
 from simulator.integrators import INTEGRATORS
@@ -87,9 +87,9 @@ class _ControllerDriver:
             self.controller = controller
             try:
                 controller.reset_batch(n)
-            except Exception as err:  # noqa: BLE001 - a faulty controller fails its runs, not the harness
+            except CONTROLLER_FAULTS as err:  # a faulty controller fails its runs, not the harness
                 for i in range(n):
-                    self._fail(i, 0.0, f"reset_batch raised {type(err).__name__}: {err}")
+                    self._fail(i, 0.0, f"reset_batch raised {fault_text(err)}")
             return
         if not callable(getattr(controller, "get_control", None)):
             raise TypeError("controller has no get_control(t, x) method")
@@ -99,8 +99,8 @@ class _ControllerDriver:
             if callable(reset):
                 try:
                     reset()
-                except Exception as err:  # noqa: BLE001
-                    self._fail(i, 0.0, f"reset raised {type(err).__name__}: {err}")
+                except CONTROLLER_FAULTS as err:
+                    self._fail(i, 0.0, f"reset raised {fault_text(err)}")
 
     def _fail(self, i: int, t: float, reason: str) -> None:
         if self.failure[i] is None:
@@ -118,9 +118,9 @@ class _ControllerDriver:
                     u = np.asarray(self.controller.get_control_batch(t, xm_rows), dtype=float)
                     if u.shape != (n, 2):
                         raise ValueError(f"get_control_batch returned shape {u.shape}, expected ({n}, 2)")
-                except Exception as err:  # noqa: BLE001 - a faulty controller fails its runs, not the harness
+                except CONTROLLER_FAULTS as err:  # a faulty controller fails its runs, not the harness
                     for i in list(self.active):
-                        self._fail(i, t, f"{type(err).__name__}: {err}")
+                        self._fail(i, t, fault_text(err))
                     return out
                 out[:] = u
         else:
@@ -131,8 +131,8 @@ class _ControllerDriver:
                     if np.shape(u) != (2,):
                         raise ValueError(f"get_control returned shape {np.shape(u)}, expected (2,)")
                     out[i] = u
-                except Exception as err:  # noqa: BLE001
-                    self._fail(i, t, f"{type(err).__name__}: {err}")
+                except CONTROLLER_FAULTS as err:
+                    self._fail(i, t, fault_text(err))
         bad = ~np.isfinite(out).all(axis=1)
         if bad.any():
             for i in np.flatnonzero(bad):

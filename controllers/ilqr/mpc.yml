@@ -17,3 +17,18 @@ pendubot:
   epsilon: [0.2, 0.2, 1.0, 1.0]     # switch to LQR when max_i(|wrap_top(x)_i - goal_i| - eps_i) <= 0
 acrobot:
   epsilon: [0.14, 0.14, 0.5, 0.5]
+types:                   # the type of every option (checked for --set KEY=VALUE)
+  N: int
+  dt: float
+  max_iter: int
+  break_cost_redu: float
+  regu_init: float
+  min_regu: float
+  max_regu: float
+  regu_up: float
+  regu_down: float
+  n_alphas: int
+  goal: floats
+  tracking: mapping
+  final: mapping
+  epsilon: floats

@@ -67,6 +67,12 @@ def policy_path(robot: str, config: dict[str, Any]) -> Path:
     return path if path.is_absolute() else Path(__file__).resolve().parents[2] / path
 
 
+def data_files(robot: str, config: dict[str, Any]) -> list[Path]:
+    """The files this controller reads besides the code: the policy npz and its json (checkpoint fingerprint)."""
+    path = policy_path(robot, config)
+    return [path, path.with_suffix(".json")]
+
+
 def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     """Policy + LQR switching controller for ``robot`` (config from ``deploy.yml``)."""
     from controllers.lqr import LQRController

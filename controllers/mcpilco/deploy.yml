@@ -13,3 +13,11 @@ common:
   switch_back_distance: null   # rad: back to the policy when the wrapped q1 is farther than this from the top; null: never
 pendubot: {}
 acrobot: {}
+types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
+  policy: path
+  u_max: float
+  hold_steps: int
+  use_lqr: bool
+  rho: float
+  rho_factor: float
+  switch_back_distance: float
