@@ -19,11 +19,13 @@ import importlib
 import importlib.util
 import math
 import sys
+import warnings
 from collections.abc import Iterable, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from controllers.base import CONTROLLER_FAULTS, fault_text
@@ -187,12 +189,17 @@ def make_controller(name: str, robot: str, params: ModelParameters | None = None
     config = controller_config(name, robot, check_overrides(name, overrides))
     module = importlib.import_module(CONTROLLERS[name][0])
     try:
-        return module.build(robot, params, config)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):  # a failed build is reported in one line
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return module.build(robot, params, config)
     except HarnessError:
         raise
     except Exception as err:  # noqa: BLE001 - e.g. an LQR without a solution for this plant: a one-line error
         text = f"{type(err).__name__}: {err}".splitlines()[0]
-        raise ControllerSpecError(f"controller '{name}' cannot be built for this {robot} plant ({text})") from None
+        if isinstance(err, np.linalg.LinAlgError):
+            raise ControllerSpecError(f"controller '{name}' cannot be built for this {robot} plant: no finite LQR "
+                                      f"solution ({text})") from None
+        raise ControllerSpecError(f"controller '{name}' cannot be built ({text})") from None
 
 
 def data_files(spec: str, robot: str, overrides: Mapping[str, Any] | Iterable[str] | None = None) -> list[Path]:

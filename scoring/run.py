@@ -157,8 +157,8 @@ def open_out(out: Path) -> Any:
 
 
 def clear_stale_outputs(out: Path, fp_hash: str, criteria: str) -> None:
-    """Remove the final outputs of an earlier run with another fingerprint (or other criteria) from ``out``, and
-    its checkpoint when the fingerprint differs; record this run's fingerprint."""
+    """Remove the final outputs of an earlier run with another fingerprint (or other criteria) from ``out`` and
+    record this run's fingerprint. (The checkpoint verifies itself chunk by chunk, see :mod:`scoring.runner`.)"""
     from simulator.trajectory import write_atomic
 
     marker = out / RUN_MARKER
@@ -174,8 +174,6 @@ def clear_stale_outputs(out: Path, fp_hash: str, criteria: str) -> None:
         if present:
             print(f"note: removed {len(present)} outputs of an earlier run with other inputs from {out}/",
                   file=sys.stderr)
-    if old.get("fingerprint") != fp_hash:
-        shutil.rmtree(out / ".checkpoint", ignore_errors=True)
     write_atomic(marker, json.dumps({"fingerprint": fp_hash, "criteria": criteria}) + "\n")
 
 
@@ -190,9 +188,13 @@ def load_params(args: argparse.Namespace, stage: Any) -> Any:
     params = ModelParameters.load(args.params)
     if params.actuation != default.actuation:
         raise ParameterError(
-            f"{args.params}: torque limits tl1={params.tl1:g}, tl2={params.tl2:g} make a {params.robot}, not a "
-            f"{args.robot} (the {args.robot} has tl1={default.tl1:g}, tl2={default.tl2:g})")
+            f"{args.params}: torque limits tl1={params.tl1:g}, tl2={params.tl2:g} make {_article(params.robot)}, "
+            f"not {_article(args.robot)} (the {args.robot} has tl1={default.tl1:g}, tl2={default.tl2:g})")
     return params
+
+
+def _article(robot: str) -> str:
+    return {"full": "a fully actuated robot", "acrobot": "an acrobot"}.get(robot, f"a {robot}")
 
 
 def score_controller(args: argparse.Namespace) -> int:

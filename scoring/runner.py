@@ -122,7 +122,7 @@ def verify_chunk(record: Any, fp_hash: str, k: int, indices: Sequence[int], runs
     if not isinstance(rows, list) or record["n_rows"] != len(indices) or len(rows) != len(indices):
         return f"{len(rows) if isinstance(rows, list) else 0} rows, expected {len(indices)}"
     if record["checksum"] != _checksum(record):
-        return "checksum mismatch (edited or corrupt)"
+        return "checksum mismatch: edited or corrupt"
     for i, row in zip(indices, rows):
         r = runs[i]
         if not isinstance(row, dict) or set(row) != set(RUN_COLUMNS) or row["run"] != i or (
@@ -140,39 +140,40 @@ class Checkpoints:
         self.folder, self.parts, self.runs, self.seed, self.notice = folder, parts, runs, seed, notice
         self.fp_hash = fingerprint_hash(fingerprint)
         folder.mkdir(parents=True, exist_ok=True)
-        fp_file = folder / "fingerprint.json"
-        try:
-            same = json.loads(fp_file.read_text()).get("hash") == self.fp_hash
-        except (OSError, ValueError, AttributeError):
-            same = False
-        if not same:
-            old = sorted(folder.glob("chunk_*.json"))
-            if old:
-                notice(f"checkpoint in {folder} was made with other inputs: discarded ({len(old)} chunks)")
-            for f in old:
-                f.unlink()
-            write_atomic(fp_file, json.dumps({"hash": self.fp_hash, **fingerprint}, indent=1, default=str) + "\n")
+        # for people only: every chunk carries (and is verified against) the fingerprint itself
+        write_atomic(folder / "fingerprint.json",
+                     json.dumps({"hash": self.fp_hash, **fingerprint}, indent=1, default=str) + "\n")
 
     def path(self, k: int) -> Path:
         return self.folder / f"chunk_{k:03d}.json"
 
     def load(self) -> dict[int, list[dict[str, Any]]]:
         done: dict[int, list[dict[str, Any]]] = {}
+        other_inputs = 0
         for k, indices in enumerate(self.parts):
             f = self.path(k)
             if not f.exists():
                 continue
             try:
-                record = json.loads(f.read_text())
+                record = json.loads(f.read_text(encoding="utf-8"))
             except (OSError, UnicodeDecodeError, ValueError) as err:
-                why = "empty" if f.stat().st_size == 0 else f"unreadable ({type(err).__name__})"
+                why: str | None = "empty file" if f.stat().st_size == 0 else f"unreadable ({type(err).__name__})"
             else:
                 why = verify_chunk(record, self.fp_hash, k, indices, self.runs, self.seed)
             if why is None:
                 done[k] = record["rows"]
+                continue
+            f.unlink()
+            if why == "made with other inputs":
+                other_inputs += 1
             else:
                 self.notice(f"checkpoint {f.name} discarded ({why}): recomputing its {len(indices)} runs")
+        for f in self.folder.glob("chunk_*.json"):  # chunk files this run does not have (another chunking)
+            if f not in {self.path(k) for k in range(len(self.parts))}:
                 f.unlink()
+                other_inputs += 1
+        if other_inputs:
+            self.notice(f"discarded {other_inputs} checkpoint chunk(s) of an earlier run with other inputs")
         return done
 
     def save(self, k: int, rows: list[dict[str, Any]]) -> None:

@@ -127,9 +127,11 @@ class ModelParameters:
         """Load a reference-style ``model_parameters.yml``."""
         path = Path(path)
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except OSError as err:
             raise ParameterError(f"{path}: cannot read parameter file ({err.strerror or err})") from None
+        except UnicodeDecodeError as err:
+            raise ParameterError(f"{path}: not a UTF-8 text file (byte {err.start})") from None
         try:
             data = yaml.safe_load(text)
         except yaml.YAMLError as err:

@@ -9,8 +9,10 @@ truncated to the shortest record, i.e. N rows (5000 for stage v2: t = 0 ... 9.99
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -61,16 +63,27 @@ def read_csv_columns(path: str | Path, columns: tuple[str, ...], what: str = "tr
     Raises :class:`TrajectoryError` with a one-line message naming the file and the problem."""
     path = Path(path)
     try:
-        with open(path) as fh:
-            header = [h.strip() for h in fh.readline().strip().split(",")]
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+        with open(path, encoding="utf-8") as fh:
+            first = fh.readline()
+            header = [h.strip() for h in first.strip().split(",")]
+            if not first.strip():
+                raise TrajectoryError(f"{path}: empty file (expected a header line {','.join(columns)} and rows)")
+            body = fh.read()
     except OSError as err:
         raise TrajectoryError(f"{path}: cannot read {what} ({err.strerror or err})") from None
-    except ValueError as err:
-        raise TrajectoryError(f"{path}: not a numeric CSV ({str(err).splitlines()[0]})") from None
+    except UnicodeDecodeError:
+        raise TrajectoryError(f"{path}: not a text CSV (not UTF-8)") from None
     missing = [c for c in columns if c not in header]
     if missing:
         raise TrajectoryError(f"{path}: missing column '{missing[0]}' (expected {','.join(columns)})")
+    if not body.strip():
+        raise TrajectoryError(f"{path}: has a header line but no data rows")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
+    except ValueError as err:
+        raise TrajectoryError(f"{path}: not a numeric CSV ({str(err).splitlines()[0]})") from None
     if data.shape[0] < 2 or data.shape[1] != len(header):
         raise TrajectoryError(f"{path}: expected at least 2 rows of {len(header)} values, got shape {data.shape}")
     if not np.all(np.isfinite(data)):
@@ -81,6 +94,11 @@ def read_csv_columns(path: str | Path, columns: tuple[str, ...], what: str = "tr
 def read_trajectory_csv(path: str | Path) -> Trajectory:
     """Read a reference-layout trajectory CSV (the header names the columns; extra columns are ignored)."""
     col = read_csv_columns(path, CSV_COLUMNS)
+    steps = np.diff(col["time"])
+    if not np.all(steps > 0):
+        k = int(np.flatnonzero(steps <= 0)[0]) + 1
+        before, after = float(col["time"][k - 1]), float(col["time"][k])
+        raise TrajectoryError(f"{path}: the time column does not increase (row {k + 1}: {before!r} then {after!r})")
     X = np.column_stack([col["pos_meas1"], col["pos_meas2"], col["vel_meas1"], col["vel_meas2"]])
     U = np.column_stack([col["tau_con1"], col["tau_con2"]])
     return Trajectory(T=col["time"], X=X, U=U)

@@ -48,6 +48,12 @@ def validate_arrays(arrays: dict[str, np.ndarray], source: str = "policy") -> di
     missing = [k for k in KEYS if k not in arrays]
     if missing:
         raise PolicyFileError(f"{source}: missing key(s) {', '.join(missing)} (need {', '.join(KEYS)})")
+    for k in KEYS:
+        kind = np.asarray(arrays[k]).dtype.kind
+        if kind == "c":
+            raise PolicyFileError(f"{source}: {k} has complex values (a policy is real)")
+        if kind not in "biuf":
+            raise PolicyFileError(f"{source}: {k} is not numeric (dtype {np.asarray(arrays[k]).dtype})")
     out = {k: np.array(arrays[k], dtype=float) for k in KEYS}
     ll, c, w = out["log_lengthscales"], out["centers"], out["linear_weights"]
     if ll.shape != (6,):
@@ -92,20 +98,31 @@ def load_policy(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]
     path = Path(path)
     if not path.is_file():
         raise PolicyFileError(f"policy file '{path}' does not exist")
+    if path.stat().st_size == 0:
+        raise PolicyFileError(f"policy file '{path}' is empty")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as err:
-        raise PolicyFileError(f"policy file '{path}' is not a readable npz: {err}") from None
+    except Exception as err:  # noqa: BLE001 - zipfile, EOF, format and pickle errors of a damaged file alike
+        text = f"{type(err).__name__}: {err}".splitlines()[0]
+        raise PolicyFileError(f"policy file '{path}' is not a readable npz, truncated or damaged? ({text})") from None
     arrays = validate_arrays(arrays, str(path))
     meta: dict[str, Any] = {}
     js = path.with_suffix(".json")
     if js.is_file():
         try:
-            meta = json.loads(js.read_text())
-        except json.JSONDecodeError as err:
-            raise PolicyFileError(f"policy metadata '{js}' is not valid json: {err}") from None
+            meta = json.loads(js.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise PolicyFileError(f"policy metadata '{js}' is not valid json: {str(err).splitlines()[0]}") from None
+        if not isinstance(meta, dict):
+            raise PolicyFileError(f"policy metadata '{js}' must be a json object, got a {type(meta).__name__}")
         nb = meta.get("n_basis")
-        if nb is not None and int(nb) != arrays["centers"].shape[0]:
+        if nb is not None and (isinstance(nb, bool) or not isinstance(nb, int)):
+            raise PolicyFileError(f"{js}: n_basis must be an integer, got {nb!r}")
+        if nb is not None and nb != arrays["centers"].shape[0]:
             raise PolicyFileError(f"{js}: n_basis {nb} does not match centers {arrays['centers'].shape}")
+        u_max = meta.get("u_max")
+        if u_max is not None and (isinstance(u_max, bool) or not isinstance(u_max, (int, float))
+                                  or not np.isfinite(u_max) or u_max <= 0):
+            raise PolicyFileError(f"{js}: u_max must be a positive number, got {u_max!r}")
     return arrays, meta
