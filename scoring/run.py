@@ -294,7 +294,8 @@ def score_file(args: argparse.Namespace) -> int:
     traj = read_trajectory_csv(args.trajectory)
     if traj.T[-1] < 0.99 * stage.t_final:
         print(f"warning: {args.trajectory} ends at t = {traj.T[-1]:g} s, before the stage's {stage.t_final:g} s: "
-              "scored as it is (the swing-up time is inf and the run counts as not swung up)", file=sys.stderr)
+              "scored as it is (a run shorter than the stage never counts as swung up, as in the reference)",
+              file=sys.stderr)
     perf = score_trajectory(traj, params, stage=stage.name)
     print(json.dumps(_json_safe({k: perf[k] for k in PERF_KEYS}), indent=2))
     return 0
