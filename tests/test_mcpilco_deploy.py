@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +16,9 @@ from controllers.registry import controller_config
 from simulator import plant
 from simulator.simulate import SimConfig, simulate, simulate_batch
 from simulator.stage import load_stage
+from tests.conformance import conformance_dir, missing
 
-CONFORMANCE = Path(os.environ.get("DPBENCH_CONFORMANCE", Path(__file__).resolve().parents[1].parent / "shared" / "conformance"))
-CONF_POLICY = CONFORMANCE / "pendubot_mcpilco_policy_1_5NM.npz"
+CONF_POLICY = conformance_dir() / "pendubot_mcpilco_policy_1_5NM.npz"
 
 
 def _random_policy(seed: int = 3) -> TorchPolicy:
@@ -42,7 +41,7 @@ def test_numpy_policy_matches_torch_policy():
 
 def test_numpy_policy_follows_published_formula_on_conformance_file():
     if not CONF_POLICY.is_file():
-        pytest.skip(f"conformance policy not found at {CONF_POLICY} (set DPBENCH_CONFORMANCE)")
+        missing(CONF_POLICY)
     arrays, _ = load_policy(CONF_POLICY)
     X = _states(8)
     ls = np.exp(arrays["log_lengthscales"])

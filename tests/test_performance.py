@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -21,13 +19,9 @@ from scoring.performance import (
 )
 from simulator.stage import load_stage
 from simulator.trajectory import Trajectory
+from tests.conformance import conformance_dir, conformance_path, missing
 
-CONFORMANCE = Path(
-    os.environ.get(
-        "DPBENCH_CONFORMANCE", Path(__file__).resolve().parents[1].parent / "shared" / "conformance"
-    )
-)
-PUBLISHED = CONFORMANCE / "published_trajectories" / "pendubot"
+PUBLISHED = conformance_dir() / "published_trajectories" / "pendubot"
 ENTRIES = sorted(p.name for p in PUBLISHED.glob("*") if (p / "sim_swingup.csv").exists())
 SCORES_COLUMNS = {
     "Swingup Success": "swingup_success",
@@ -46,15 +40,14 @@ L = PARAMS.l1 + PARAMS.l2
 
 
 def test_published_entries_present() -> None:
-    if not PUBLISHED.is_dir():
-        pytest.skip(f"conformance data not found at {PUBLISHED} (set DPBENCH_CONFORMANCE)")
+    conformance_path("published_trajectories", "pendubot")
     assert len(ENTRIES) == 7
 
 
 @pytest.mark.parametrize("entry", ENTRIES or ["<absent>"])
 def test_published_pendubot_scores(entry: str) -> None:
     if not ENTRIES:
-        pytest.skip(f"conformance data not found at {PUBLISHED} (set DPBENCH_CONFORMANCE)")
+        missing(PUBLISHED)
     ref = pd.read_csv(PUBLISHED / entry / "scores.csv").iloc[0]
     got = score_trajectory(PUBLISHED / entry / "sim_swingup.csv", PARAMS)
     assert got["swingup_success"] == int(ref["Swingup Success"]) == 1

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +21,8 @@ from scoring.plots import (
 )
 from simulator.stage import load_stage
 from simulator.trajectory import Trajectory
+from tests.conformance import conformance_path
 
-CONFORMANCE = Path(
-    os.environ.get(
-        "DPBENCH_CONFORMANCE", Path(__file__).resolve().parents[1].parent / "shared" / "conformance"
-    )
-)
 STAGE = load_stage("v2")
 PARAMS = STAGE.robot_parameters("pendubot")
 FILES = (
@@ -193,8 +188,6 @@ def test_gif_of_diverged_run(tmp_path: Path) -> None:
 
 
 def test_published_trajectory_gif(tmp_path: Path) -> None:
-    csv = CONFORMANCE / "published_trajectories" / "pendubot" / "mcpilco" / "sim_swingup.csv"
-    if not csv.exists():
-        pytest.skip(f"conformance data not found at {csv.parent} (set DPBENCH_CONFORMANCE)")
+    csv = conformance_path("published_trajectories", "pendubot", "mcpilco", "sim_swingup.csv")
     with Image.open(animate_swingup(csv, PARAMS, tmp_path / "sim_video.gif")) as im:
         assert im.n_frames == 250 and im.size == (320, 320)

@@ -13,6 +13,7 @@ from controllers.switching import SwitchingController, epsilon_box
 from simulator.errors import TrajectoryError
 from simulator.simulate import SimConfig, simulate, simulate_batch
 from simulator.stage import load_stage
+from tests.conformance import conformance_path
 
 STAGE = load_stage("v2")
 PENDUBOT = STAGE.robot_parameters("pendubot")
@@ -25,11 +26,8 @@ def in_success_box(x):
 
 
 @pytest.fixture
-def table(conformance):
-    path = conformance / "pendubot_ilqr_1_trajectory.csv"
-    if not path.is_file():
-        pytest.skip(f"reference trajectory not found at {path}")
-    return read_gain_table(path)
+def table():
+    return read_gain_table(conformance_path("pendubot_ilqr_1_trajectory.csv"))
 
 
 def riccati_lqr(table):
@@ -70,20 +68,19 @@ def test_knots_and_control_law(table):
     assert np.all(masked[[1, 3, 4]] == 0.0)
 
 
-def test_reproduces_the_published_run(table, conformance):
+def test_reproduces_the_published_run(table):
     """Nominal pendubot: switch at 4.778 s (D.5), final state in the success box, and the published
     ilqr_riccati_lqr sim_swingup.csv reproduced to 1e-9 (raw table, no fitting)."""
+    path = conformance_path("published_trajectories", "pendubot", "ilqr_riccati_lqr", "sim_swingup.csv")
     c = riccati_lqr(table)
     traj = simulate(c, PENDUBOT, config=SimConfig.from_stage(STAGE))
     assert c.switch_times[0] == pytest.approx(4.778, abs=1e-9)
     assert in_success_box(traj.X[-1])
     ee = -0.2 * np.cos(traj.X[:, 0]) - 0.3 * np.cos(traj.X[:, 0] + traj.X[:, 1])
     assert traj.T[np.argmax(ee > 0.45)] == pytest.approx(4.13, abs=0.006)  # D.5 swing-up time
-    path = conformance / "published_trajectories" / "pendubot" / "ilqr_riccati_lqr" / "sim_swingup.csv"
-    if path.is_file():
-        ref = np.loadtxt(path, delimiter=",", skiprows=1)
-        assert np.abs(ref[:, 1:5] - traj.X[:5000]).max() < 1e-9
-        assert np.abs(ref[:, 5:7] - traj.U).max() < 1e-9
+    ref = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert np.abs(ref[:, 1:5] - traj.X[:5000]).max() < 1e-9
+    assert np.abs(ref[:, 5:7] - traj.U).max() < 1e-9
 
 
 def test_batch_equals_single_bitwise(table):

@@ -35,8 +35,8 @@ def test_open_loop_sine_matches_reference(conformance, robot):
     for row in ref:
         k = int(np.flatnonzero(traj.T == row[0])[0])
         err = np.abs(traj.X[k] - row[1:]).max()
-        if row[0] <= 2.0 + 1e-9:
-            assert err <= 1e-9, (robot, row[0], err)
+        if row[0] <= 2.0 + 1e-9:  # measured 4.4e-14 (pendubot) and 3.2e-14 (acrobot): README "agree to 1e-13"
+            assert err <= 1e-13, (robot, row[0], err)
         else:  # chaotic: the reference's own two plants differ by ~1e-8 at 5 s and ~1e-6 at 10 s
             assert err <= 1e-5, (robot, row[0], err)
 

@@ -14,6 +14,7 @@ from controllers.tvlqr import PiecewiseCubic, TVLQRController, tvlqr_gains, wrap
 from simulator import plant
 from simulator.simulate import SimConfig, simulate, simulate_batch
 from simulator.stage import load_stage
+from tests.conformance import conformance_path
 
 STAGE = load_stage("v2")
 PENDUBOT = STAGE.robot_parameters("pendubot")
@@ -95,11 +96,8 @@ def test_registry_build_swings_up_with_the_projects_trajectory(robot):
 
 
 @pytest.fixture
-def reference_table(conformance):
-    path = conformance / "pendubot_ilqr_1_trajectory.csv"
-    if not path.is_file():
-        pytest.skip(f"reference trajectory not found at {path}")
-    return read_gain_table(path)
+def reference_table():
+    return read_gain_table(conformance_path("pendubot_ilqr_1_trajectory.csv"))
 
 
 def tvlqr_lqr(table, params=PENDUBOT):
@@ -108,20 +106,19 @@ def tvlqr_lqr(table, params=PENDUBOT):
     return SwitchingController(tracker, lqr, epsilon_box(GOAL, [0.05, 0.05, 0.1, 0.1]))
 
 
-def test_reference_swingup_switch_time_and_published_trajectory(reference_table, conformance):
+def test_reference_swingup_switch_time_and_published_trajectory(reference_table):
     """Re-simulated nominal pendubot: swings up, switches at 4.792 s (D.4), ends in the success box, and
     follows the published ilqr_tvlqr_lqr run (to ~1e-4: the reference uses curve_fit and an unsymmetrised
     recursion)."""
+    path = conformance_path("published_trajectories", "pendubot", "ilqr_tvlqr_lqr", "sim_swingup.csv")
     c = tvlqr_lqr(reference_table)
     traj = simulate(c, PENDUBOT, config=SimConfig.from_stage(STAGE))
     assert c.switch_times[0] == pytest.approx(4.792, abs=1e-9)
     assert in_success_box(traj.X[-1])
     np.testing.assert_allclose(traj.X[-1], GOAL, atol=1e-5)
-    path = conformance / "published_trajectories" / "pendubot" / "ilqr_tvlqr_lqr" / "sim_swingup.csv"
-    if path.is_file():
-        ref = np.loadtxt(path, delimiter=",", skiprows=1)
-        assert np.abs(ref[:, 1:5] - traj.X[:5000]).max() < 2e-4
-        assert np.abs(ref[:, 5:7] - traj.U).max() < 5e-3
+    ref = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert np.abs(ref[:, 1:5] - traj.X[:5000]).max() < 2e-4
+    assert np.abs(ref[:, 5:7] - traj.U).max() < 5e-3
 
 
 def test_batch_equals_single_bitwise(reference_table):
