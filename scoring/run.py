@@ -12,6 +12,7 @@ controller's scores next to the stored baseline results. Bad input: one-line err
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -21,7 +22,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from simulator.errors import HarnessError
+import numpy as np
+
+from simulator.errors import HarnessError, one_line
 
 ROOT = Path(__file__).resolve().parents[1]
 PERF_KEYS = ("swingup_success", "swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost",
@@ -31,7 +34,7 @@ ROB_KEYS = ("model", "measurement_noise", "u_noise", "u_responsiveness", "delay"
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit status 2
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        print(f"{self.prog}: error: {one_line(message)}", file=sys.stderr)
         sys.exit(2)
 
 
@@ -89,13 +92,19 @@ def stored_scores(robot: str, name: str) -> dict[str, Any] | None:
     return None
 
 
+@functools.cache
+def _published() -> dict[str, Any]:
+    import yaml
+
+    return yaml.safe_load((ROOT / "leaderboard" / "published_v2.yml").read_text()) or {}
+
+
 def comparison_table(robot: str, label: str, scores: dict[str, Any]) -> str:
     """This controller next to the stored baseline results and the published ones."""
-    import yaml
 
     from controllers.registry import BASELINES, is_available
 
-    published = yaml.safe_load((ROOT / "leaderboard" / "published_v2.yml").read_text()).get(robot, {})
+    published = _published().get(robot, {})
 
     def fmt(v: Any) -> str:
         return "   -  " if v is None else f"{v:6.3f}"
@@ -240,7 +249,8 @@ def _score(args: argparse.Namespace, bench: Any, stage: Any, params: Any, label:
             scores["nominal_failure"] = failure
             perf = {k: 0.0 for k in PERF_KEYS} | {"swingup_success": 0}
         else:
-            perf = score_trajectory(traj, params, stage=stage.name)
+            with np.errstate(over="ignore", invalid="ignore"):  # a diverged run scores inf, shown as null
+                perf = score_trajectory(traj, params, stage=stage.source)
         scores["performance"] = {k: perf[k] for k in PERF_KEYS}
     rows = None
     if args.criteria in ("all", "robustness"):
@@ -296,17 +306,21 @@ def score_file(args: argparse.Namespace) -> int:
         print(f"warning: {args.trajectory} ends at t = {traj.T[-1]:g} s, before the stage's {stage.t_final:g} s: "
               "scored as it is (a run shorter than the stage never counts as swung up, as in the reference)",
               file=sys.stderr)
-    perf = score_trajectory(traj, params, stage=stage.name)
+    with np.errstate(over="ignore", invalid="ignore"):  # huge values give inf criteria, shown as null
+        perf = score_trajectory(traj, params, stage=stage.source)
     print(json.dumps(_json_safe({k: perf[k] for k in PERF_KEYS}), indent=2))
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+    try:
+        args = parse_args(argv)
+    except SystemExit as done:  # a bad flag (one line, status 2) or --help (status 0): returned, not raised
+        return done.code if isinstance(done.code, int) else 2
     try:
         return score_file(args) if args.trajectory else score_controller(args)
     except HarnessError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted: finished robustness chunks are kept; rerun the same command to resume", file=sys.stderr)
@@ -314,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:  # a bug of ours: one line (DPBENCH_DEBUG=1 shows the traceback)
         if os.environ.get("DPBENCH_DEBUG"):
             raise
-        text = f"{type(err).__name__}: {err}".splitlines()[0]
+        text = one_line(f"{type(err).__name__}: {err}")
         print(f"internal error: {text} (please report it; DPBENCH_DEBUG=1 shows the traceback)", file=sys.stderr)
         return 1
 

@@ -44,6 +44,16 @@ ROOT = Path(__file__).resolve().parents[1]
 CHUNK_RUNS = 181  # 722 runs -> 4 chunks: resume granularity, load balance for 2 workers, little per-batch overhead
 CHECKPOINT_FORMAT = 2
 MAX_ATTEMPTS = 2  # a task whose worker dies is retried once in a fresh worker
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+
+
+def _context() -> Any:
+    """Workers fork from a fork server (started once per harness process, single-threaded, with the harness's
+    simulation modules preloaded): a fresh worker costs a fork, not a Python start-up, and nothing of a user's
+    controller survives from one worker into the next."""
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["scoring.runner", "controllers.registry"])
+    return ctx
 
 
 def chunks(runs: Sequence[RunDef], size: int | None = None) -> list[list[int]]:
@@ -284,7 +294,7 @@ class _Worker:
         self.ready = False
         self.task: int | None = None
         self.shown = 0  # runs of the current task shown on the progress bar
-        saved_env = {v: os.environ.get(v) for v in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
+        saved_env = {v: os.environ.get(v) for v in THREAD_VARS}
         os.environ.update({v: "1" for v in saved_env})
         old_sigint = None
         try:  # the child starts with SIGINT ignored, so Ctrl-C during its start-up prints nothing there either
@@ -311,7 +321,7 @@ class WorkerPool:
 
     def __init__(self, n: int, setup: dict[str, Any], notice: Callable[[str], None]):
         self.n, self.setup, self.notice = max(1, n), setup, notice
-        self.ctx = multiprocessing.get_context("spawn")
+        self.ctx = _context()
         self.workers: list[_Worker] = []
         self.info: dict[str, Any] | None = None
         self.starts = 0
@@ -497,7 +507,13 @@ class Benchmark:
             self.pool = None
 
     def _setup(self) -> dict[str, Any]:
-        return {"spec": self.spec, "robot": self.robot, "params": self.params.to_dict(), "stage": self.stage.source,
+        from controllers.registry import is_file_spec
+
+        spec = self.spec
+        if is_file_spec(spec):  # workers need not share the harness's current folder
+            path, attr = spec.rsplit(":", 1)
+            spec = f"{Path(path).resolve()}:{attr}"
+        return {"spec": spec, "robot": self.robot, "params": self.params.to_dict(), "stage": self.stage.source,
                 "seed": self.seed, "overrides": self.overrides}
 
     def _ensure_pool(self) -> WorkerPool:

@@ -15,3 +15,9 @@ class StageError(HarnessError, ValueError):
 
 class TrajectoryError(HarnessError, ValueError):
     """A trajectory CSV file that cannot be read or has the wrong layout."""
+
+
+def one_line(text: object) -> str:
+    """``text`` on one printable line: line breaks and other control characters (e.g. from a file name or a key
+    in a user's file) are shown escaped, as in a Python string literal."""
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
