@@ -150,3 +150,15 @@ def test_outputs_of_an_earlier_run_with_other_inputs_are_removed(tmp_path):
     assert "outputs of an earlier run with other inputs" in second.stderr
     assert not (tmp_path / "timeseries.png").exists() and not (tmp_path / "swingup.gif").exists()
     assert json.loads((tmp_path / "scores.json").read_text())["seed"] == 1
+
+
+def test_ctrl_c_interrupts_a_file_spec_run_in_its_workers_and_the_rerun_resumes(tmp_path):
+    args = ("--controller", spec("exit_in_control.py"), "--robot", "pendubot", "--jobs", "1",
+            "--criteria", "robustness", "--out", str(tmp_path), "--no-plots")
+    run = popen(*args)
+    _wait_for(tmp_path / ".checkpoint" / "chunk_000.json", run)
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+    again = cli(*args, "--quiet")
+    assert_complete(again, tmp_path, "robustness")
