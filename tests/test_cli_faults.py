@@ -37,7 +37,7 @@ def test_sys_exit_in_get_control_fails_those_runs_and_the_benchmark_completes(tm
 def test_os_exit_in_get_control_kills_only_its_worker(tmp_path, jobs):
     """Chunk 1 (runs 0-180, all undisturbed) finishes and is kept; the other three chunks end their worker,
     are retried once in a fresh worker and then recorded as failed runs."""
-    proc = cli("--controller", spec("osexit_in_control.py"), "--robot", "pendubot", "--jobs", jobs,
+    proc = cli("--controller", spec("exit_in_control.py", "KILLER"), "--robot", "pendubot", "--jobs", jobs,
                "--out", str(tmp_path), *QUICK)
     assert_complete(proc, tmp_path)
     rows = read_rows(tmp_path)
