@@ -203,15 +203,17 @@ def check_complete(rows: Sequence[dict[str, Any]], runs: Sequence[RunDef], seed:
 # ------------------------------------------------------------------------------------------------ simulation
 def simulate_chunk(controller: Any, runs: Sequence[RunDef], stage: Stage, seed: int,
                    progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
-    """Simulate some robustness runs as one batch and summarise them into result rows."""
-    result = simulate_batch(
-        controller,
-        [r.params for r in runs],
-        [r.disturbances for r in runs],
-        noise_rngs(runs, seed),
-        config=SimConfig.from_stage(stage),
-        progress=progress,
-    )
+    """Simulate some robustness runs as one batch and summarise them into result rows. A plant that diverges
+    (overflow to inf/NaN) makes a failed run, not a screenful of numpy warnings."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        result = simulate_batch(
+            controller,
+            [r.params for r in runs],
+            [r.disturbances for r in runs],
+            noise_rngs(runs, seed),
+            config=SimConfig.from_stage(stage),
+            progress=progress,
+        )
     return summarise_batch(result, runs, stage, seed)
 
 
@@ -224,7 +226,8 @@ def failed_rows(runs: Sequence[RunDef], seed: int, reason: str) -> list[dict[str
 
 
 def nominal_run(controller: Any, params: ModelParameters, stage: Stage) -> BatchResult:
-    return simulate_batch(controller, params, config=SimConfig.from_stage(stage))
+    with np.errstate(over="ignore", invalid="ignore"):  # as in simulate_chunk
+        return simulate_batch(controller, params, config=SimConfig.from_stage(stage))
 
 
 # ------------------------------------------------------------------------------------------------ worker side

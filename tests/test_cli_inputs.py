@@ -12,7 +12,7 @@ import yaml
 
 from simulator.stage import load_stage
 from simulator.trajectory import CSV_COLUMNS
-from tests.cli import assert_complete, assert_one_line_error, cli
+from tests.cli import FIXTURES, assert_complete, assert_one_line_error, cli
 
 QUICK = ("--no-plots", "--quiet")
 PERF = ("--criteria", "performance", *QUICK)
@@ -55,6 +55,11 @@ def test_params_not_utf8_or_lqr_unsolvable_or_other_robot(tmp_path):
     err = assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--params", str(big), "--out",
                                     str(tmp_path / "o"), *PERF), "cannot be built", "LQR")
     assert "Warning" not in err
+    # the same plant under a controller without an LQR: it diverges, a failed run and no numpy warnings
+    proc = cli("--controller", f"{FIXTURES / 'zero_batch.py'}:CONTROLLER", "--robot", "pendubot", "--params",
+               str(big), "--out", str(tmp_path / "z"), *PERF)
+    assert_complete(proc, tmp_path / "z", "performance")
+    assert "Warning" not in proc.stderr, proc.stderr
     pendubot = params_file(tmp_path)
     assert_one_line_error(cli("--controller", "lqr", "--robot", "acrobot", "--params", str(pendubot), "--out",
                               str(tmp_path / "o"), *PERF), "make a pendubot, not an acrobot")
