@@ -380,7 +380,8 @@ class WorkerPool:
         if not w.ready:
             if self.info is None:
                 spec = self.setup["spec"]
-                self._setup_failed(f"controller '{spec}' ended its process while being loaded ({text[7:]})")
+                how = text.removeprefix("worker died, ")
+                self._setup_failed(f"controller '{spec}' ended its process while being loaded ({how})")
             if self.starts > 4 * self.n + 8:
                 self._setup_failed(f"worker processes keep dying while loading the controller ({text})")
             return
@@ -521,7 +522,8 @@ class Benchmark:
 
     def _ensure_pool(self) -> WorkerPool:
         if self.pool is None:
-            self.pool = WorkerPool(self.jobs, self._setup(), self.notice)
+            tasks = len(chunks(self.runs)) + 1  # the chunks and the nominal run: more workers would idle
+            self.pool = WorkerPool(min(self.jobs, tasks), self._setup(), self.notice)
             info = self.pool.start()
             self.data = [Path(p) for p in info["data_files"]]
         return self.pool

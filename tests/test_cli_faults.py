@@ -56,9 +56,11 @@ def test_os_exit_in_the_nominal_run(tmp_path):
     assert "nominal run failed: worker died, exit 5" in proc.stdout
 
 
-def test_sys_exit_at_import_is_a_one_line_error(tmp_path):
-    proc = cli("--controller", spec("exit_at_import.py"), "--robot", "pendubot", "--out", str(tmp_path), *QUICK)
-    assert_one_line_error(proc, "exit_at_import.py", "sys.exit")
+@pytest.mark.parametrize(("name", "expect"), [("exit_at_import.py", "sys.exit"),
+                                             ("osexit_at_import.py", "ended its process while being loaded (exit 4)")])
+def test_exit_at_import_is_a_one_line_error(tmp_path, name, expect):
+    proc = cli("--controller", spec(name), "--robot", "pendubot", "--out", str(tmp_path), *QUICK)
+    assert_one_line_error(proc, name, expect)
     assert not (tmp_path / "scores.json").exists() and not (tmp_path / "trajectory.csv").exists()
 
 
