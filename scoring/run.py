@@ -3,6 +3,7 @@
     python -m scoring.run --controller mcpilco --robot pendubot
     python -m scoring.run --controller path/to/my_controller.py:CONTROLLER --robot acrobot --jobs 2
     python -m scoring.run --trajectory sim_swingup.csv --robot pendubot
+    python -m scoring.run --controller mcpilco --robot pendubot --set policy=my/policy.npz --set rho_factor=1
 
 Writes into ``--out`` (default ``results/<robot>/<controller>``): ``trajectory.csv`` (reference layout),
 ``scores.json``, ``robustness_runs.csv``, the robustness plots, ``timeseries.png`` and ``swingup.gif``; prints this
