@@ -21,6 +21,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
 from scipy.linalg import solve, solve_continuous_are
 
 from controllers.base import BatchController
@@ -79,12 +80,52 @@ def wrap_to_goal(X: np.ndarray, goal: Sequence[float] = GOAL) -> np.ndarray:
 
 def quadratic_form(S: np.ndarray, E: np.ndarray) -> np.ndarray:
     """e_i^T S e_i for every row of E [n, 4] -> [n], written out term by term so that each row's result does
-    not depend on the batch size (bit-identical single and batch evaluation)."""
-    total = np.zeros(len(E))
-    for i in range(4):
-        row = S[i, 0] * E[:, 0] + S[i, 1] * E[:, 1] + S[i, 2] * E[:, 2] + S[i, 3] * E[:, 3]
-        total = total + E[:, i] * row
+    not depend on the batch size (bit-identical single and batch evaluation); compiled (:func:`_quadratic_rows`)."""
+    E = np.ascontiguousarray(E, dtype=float)
+    out = np.empty(len(E))
+    _quadratic_rows(np.ascontiguousarray(S, dtype=float), E, out)
+    return out
+
+
+@njit(cache=True, inline="always")
+def _quadratic_row(S, e0, e1, e2, e3):
+    """e^T S e for one error e, as ``sum_i e_i (S_i0 e0 + S_i1 e1 + S_i2 e2 + S_i3 e3)`` from 0.0, left to right."""
+    total = 0.0
+    total = total + e0 * (S[0, 0] * e0 + S[0, 1] * e1 + S[0, 2] * e2 + S[0, 3] * e3)
+    total = total + e1 * (S[1, 0] * e0 + S[1, 1] * e1 + S[1, 2] * e2 + S[1, 3] * e3)
+    total = total + e2 * (S[2, 0] * e0 + S[2, 1] * e1 + S[2, 2] * e2 + S[2, 3] * e3)
+    total = total + e3 * (S[3, 0] * e0 + S[3, 1] * e1 + S[3, 2] * e2 + S[3, 3] * e3)
     return total
+
+
+@njit(cache=True)
+def _quadratic_rows(S, E, out):
+    for r in range(E.shape[0]):
+        out[r] = _quadratic_row(S, E[r, 0], E[r, 1], E[r, 2], E[r, 3])
+
+
+@njit(cache=True)
+def _lqr_rows(X, goal, K, S, cut, failure_value, tl, out):
+    """:meth:`LQRController.get_control_batch` row by row, the same arithmetic as the array form
+    (:func:`wrap_to_goal`, :func:`gain_times`, :func:`quadratic_form`, numpy's clip)."""
+    two_pi = 2.0 * np.pi
+    g0 = goal[0]
+    for r in range(X.shape[0]):
+        e0 = (np.mod(X[r, 0] + np.pi - g0, two_pi) - (np.pi - g0)) - goal[0]
+        e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - goal[1]
+        e2 = X[r, 2] - goal[2]
+        e3 = X[r, 3] - goal[3]
+        fail = _quadratic_row(S, e0, e1, e2, e3) > cut
+        for a in range(2):
+            u = -(K[a, 0] * e0 + K[a, 1] * e1 + K[a, 2] * e2 + K[a, 3] * e3)
+            if fail:
+                u = failure_value
+            lo = -tl[a]
+            hi = tl[a]
+            if u == u:  # numpy's clip: max then min, NaN propagated
+                u = u if u > lo else lo
+                u = u if u < hi else hi
+            out[r, a] = u
 
 
 def gain_times(K: np.ndarray, E: np.ndarray) -> np.ndarray:
@@ -135,7 +176,15 @@ class LQRController(BatchController):
         return quadratic_form(self.S, self.error(X))
 
     def get_control_batch(self, t: float, X: np.ndarray) -> np.ndarray:
-        """Torques [n, 2] Nm for states X [n, 4]."""
+        """Torques [n, 2] Nm for states X [n, 4]: u = -K e, ``failure_value`` where e^T S e > cut, clipped
+        (one compiled call, :func:`_lqr_rows`; the array form is :meth:`get_control_batch_numpy`)."""
+        X = np.ascontiguousarray(X, dtype=float)
+        out = np.empty((len(X), 2))
+        _lqr_rows(X, self.goal, self.K, self.S, self.cost_to_go_cut, self.failure_value, self.torque_limit, out)
+        return out
+
+    def get_control_batch_numpy(self, t: float, X: np.ndarray) -> np.ndarray:
+        """The same torques with numpy array operations (reference for the compiled path)."""
         E = self.error(X)
         u = -gain_times(self.K, E)
         u[quadratic_form(self.S, E) > self.cost_to_go_cut] = self.failure_value

@@ -27,8 +27,10 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from controllers.base import BatchController, has_batch
+from controllers.lqr import _quadratic_row
 
 Condition = Callable[[float, np.ndarray], np.ndarray]
 
@@ -47,7 +49,9 @@ def epsilon_box(goal: Sequence[float], eps: Sequence[float]) -> Condition:
     e = np.asarray(eps, dtype=float).reshape(4)
 
     def condition(t: float, X: np.ndarray) -> np.ndarray:
-        return np.max(np.abs(wrap_top(X) - g) - e, axis=1) <= 0.0
+        out = np.empty(len(X), dtype=np.bool_)
+        _epsilon_rows(np.ascontiguousarray(X, dtype=float), g, e, out)
+        return out
 
     return condition
 
@@ -55,16 +59,38 @@ def epsilon_box(goal: Sequence[float], eps: Sequence[float]) -> Condition:
 def in_region(S: np.ndarray, rho: float, goal: Sequence[float]) -> Condition:
     """Condition ``(y - g)^T S (y - g) < rho`` with y = wrap_top(x): inside the ellipsoidal region of
     attraction."""
-    from controllers.lqr import quadratic_form
-
-    S = np.asarray(S, dtype=float).reshape(4, 4)
+    S = np.ascontiguousarray(S, dtype=float).reshape(4, 4)
     g = np.asarray(goal, dtype=float).reshape(4)
     rho = float(rho)
 
     def condition(t: float, X: np.ndarray) -> np.ndarray:
-        return quadratic_form(S, wrap_top(X) - g) < rho
+        out = np.empty(len(X), dtype=np.bool_)
+        _region_rows(np.ascontiguousarray(X, dtype=float), S, g, rho, out)
+        return out
 
     return condition
+
+
+# compiled row-by-row forms of the two conditions: the arithmetic of wrap_top, np.abs / np.max and
+# controllers.lqr.quadratic_form, so they agree bit for bit with the array expressions in the docstrings
+@njit(cache=True)
+def _epsilon_rows(X, g, e, out):
+    two_pi = 2.0 * np.pi
+    for r in range(X.shape[0]):
+        d0 = abs(np.mod(X[r, 0], two_pi) - g[0]) - e[0]
+        d1 = abs((np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - g[1]) - e[1]
+        d2 = abs(X[r, 2] - g[2]) - e[2]
+        d3 = abs(X[r, 3] - g[3]) - e[3]
+        out[r] = d0 <= 0.0 and d1 <= 0.0 and d2 <= 0.0 and d3 <= 0.0  # max <= 0 (False with a NaN)
+
+
+@njit(cache=True)
+def _region_rows(X, S, g, rho, out):
+    two_pi = 2.0 * np.pi
+    for r in range(X.shape[0]):
+        e0 = np.mod(X[r, 0], two_pi) - g[0]
+        e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - g[1]
+        out[r] = _quadratic_row(S, e0, e1, X[r, 2] - g[2], X[r, 3] - g[3]) < rho
 
 
 class _PerRun(BatchController):

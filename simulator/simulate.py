@@ -80,6 +80,7 @@ class _ControllerDriver:
     def __init__(self, controller: Any, n: int):
         self.n = n
         self.failure: list[str | None] = [None] * n
+        self.failed = np.zeros(n, dtype=bool)
         self.batch = has_batch(controller)
         self.active = list(range(n))
         self.instances: list[Any] = []
@@ -105,24 +106,24 @@ class _ControllerDriver:
     def _fail(self, i: int, t: float, reason: str) -> None:
         if self.failure[i] is None:
             self.failure[i] = f"t={t:.3f} s: {reason}"
+            self.failed[i] = True
             if i in self.active:
                 self.active.remove(i)
 
     def __call__(self, t: float, xm_rows: np.ndarray) -> np.ndarray:
-        """xm_rows: (n, 4) measured states -> (n, 2) torques."""
+        """xm_rows: (n, 4) measured states -> (n, 2) torques (a new C-contiguous float array)."""
         n = self.n
         if self.batch:
-            out = np.zeros((n, 2))
-            if self.active:
-                try:
-                    u = np.asarray(self.controller.get_control_batch(t, xm_rows), dtype=float)
-                    if u.shape != (n, 2):
-                        raise ValueError(f"get_control_batch returned shape {u.shape}, expected ({n}, 2)")
-                except Exception as err:  # noqa: BLE001 - a faulty controller fails its runs, not the harness
-                    for i in list(self.active):
-                        self._fail(i, t, f"{type(err).__name__}: {err}")
-                    return out
-                out[:] = u
+            if not self.active:
+                return np.zeros((n, 2))
+            try:
+                out = np.array(self.controller.get_control_batch(t, xm_rows), dtype=float, order="C")
+                if out.shape != (n, 2):
+                    raise ValueError(f"get_control_batch returned shape {out.shape}, expected ({n}, 2)")
+            except Exception as err:  # noqa: BLE001 - a faulty controller fails its runs, not the harness
+                for i in list(self.active):
+                    self._fail(i, t, f"{type(err).__name__}: {err}")
+                return np.zeros((n, 2))
         else:
             out = np.zeros((n, 2))
             for i in self.active:
@@ -133,15 +134,14 @@ class _ControllerDriver:
                     out[i] = u
                 except Exception as err:  # noqa: BLE001
                     self._fail(i, t, f"{type(err).__name__}: {err}")
-        bad = ~np.isfinite(out).all(axis=1)
-        if bad.any():
+        if not np.isfinite(out).all():
+            bad = ~np.isfinite(out).all(axis=1)
             for i in np.flatnonzero(bad):
                 if self.failure[i] is None:
                     self._fail(int(i), t, f"non-finite torque {out[i].tolist()}")
             out[bad] = 0.0
-        for i, reason in enumerate(self.failure):
-            if reason is not None:
-                out[i] = 0.0
+        if len(self.active) < n:
+            out[self.failed] = 0.0
         return out
 
 
@@ -153,11 +153,14 @@ def simulate_batch(
     config: SimConfig | None = None,
     n: int | None = None,
     progress: Callable[[int], None] | None = None,
+    engine: str = "numba",
 ) -> BatchResult:
     """Simulate n independent runs stepped together.
 
     ``params``: one plant for all runs, or one per run. ``disturbances``/``rngs``: one per run (None = nominal, no
     randomness needed). ``n`` defaults to the longest of these sequences. ``progress(k)`` is called every 250 steps.
+    ``engine``: ``"numba"`` (compiled per-step kernels, :mod:`simulator.kernels`; other integrators than RK4 fall
+    back to numpy) or ``"numpy"`` (the plant's array formulas); both give bit-identical results.
     """
     config = config or SimConfig()
     seqs = [s for s in (params if not isinstance(params, ModelParameters) else None, disturbances, rngs) if s is not None]
@@ -197,6 +200,12 @@ def simulate_batch(
         if d.pulses is not None:
             pulses[i] = d.pulses.profile
     any_meas, any_unoise = bool(meas_sigma.any()), bool(u_sigma.any())
+    driver = _ControllerDriver(controller, n)
+    if engine == "numba" and config.integrator in ("rk4", "runge_kutta"):
+        return _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_only, pulses, glist,
+                             any_meas, any_unoise, T, config, progress)
+    if engine not in ("numba", "numpy"):
+        raise ValueError(f"unknown engine '{engine}' (valid: numba, numpy)")
     Zm = np.zeros((N, 4, n)) if any_meas else None
     Zu = np.zeros((N, 2, n)) if any_unoise else None
     for i in range(n):
@@ -224,7 +233,6 @@ def simulate_batch(
     x[:] = np.asarray(config.x0, dtype=float)[:, None]
     Xr[0] = x
     u_last = np.zeros((2, n))
-    driver = _ControllerDriver(controller, n)
 
     def f(xx: np.ndarray, uu: np.ndarray) -> np.ndarray:
         return rhs_rows(xx, uu, c)
@@ -261,6 +269,62 @@ def simulate_batch(
         return np.ascontiguousarray(a.transpose(2, 0, 1))
 
     return BatchResult(T=T, X=cols(Xr), U=cols(Ur), X_meas=cols(Xm), U_con=cols(Uc), failure=driver.failure)
+
+
+def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_only, pulses, glist, any_meas,
+                  any_unoise, T, config, progress) -> BatchResult:
+    """The step loop of :func:`simulate_batch` with the compiled kernels (:mod:`simulator.kernels`): per step one
+    measurement call, the controller, one applied-torque call and one RK4 call (four stage calls when a run has
+    Coulomb friction). Records are written run-major in place; results are bit-identical to the numpy engine."""
+    from simulator import kernels
+
+    n = driver.n
+    dt = config.dt
+    N = len(T) - 1
+    C = kernels.pack_constants(c, n)
+    coulomb = kernels.has_coulomb(C)
+    rk4 = kernels.rk4_coulomb if coulomb else kernels.rk4_frictionless
+    Zm = np.zeros((n, N, 4) if any_meas else (n, 0, 4))
+    Zu = np.zeros((n, N, 2) if any_unoise else (n, 0, 2))
+    for i in range(n):
+        zm, zu = draw_noise(glist[i], N, bool(meas_sigma[:, i].any()), bool(u_sigma[:, i].any()))
+        if zm is not None:
+            Zm[i] = zm
+        if zu is not None:
+            Zu[i] = zu
+    has_pulses = any(p is not None for p in pulses)
+    L = max((p.shape[1] for p in pulses if p is not None), default=0)
+    P = np.zeros((n, 2, L))
+    for i, p in enumerate(pulses):
+        if p is not None:
+            P[i, :, : p.shape[1]] = p
+    any_delay = bool(delay.any())
+    delay = np.ascontiguousarray(delay, dtype=np.int64)
+    vel_only = np.ascontiguousarray(delay_vel_only, dtype=np.bool_)
+    meas_sigma = np.ascontiguousarray(meas_sigma.T)
+    u_sigma = np.ascontiguousarray(u_sigma.T)
+    tl = np.ascontiguousarray(tl.T, dtype=float)
+    resp_k = np.ascontiguousarray(resp_k, dtype=float)
+
+    X = np.empty((n, N + 1, 4))
+    U = np.empty((n, N, 2))
+    Xm = np.empty((n, N, 4))
+    Uc = np.empty((n, N, 2))
+    x = np.empty((n, 4))
+    x[:] = np.asarray(config.x0, dtype=float)[None, :]
+    X[:, 0] = x
+    u_last = np.zeros((n, 2))
+    measure, applied = kernels.measure, kernels.applied_torque
+    for k in range(N):
+        t = float(T[k])
+        xm = np.empty((n, 4))
+        measure(k, x, X, delay, vel_only, any_delay, any_meas, meas_sigma, Zm, Xm, xm)
+        u = driver(t, xm)
+        applied(k, u, Uc, u_last, resp_k, any_unoise, u_sigma, Zu, tl, has_pulses, P, int(t / dt), U)
+        rk4(x, u_last, C, dt, X, k + 1)
+        if progress is not None and (k + 1) % 250 == 0:
+            progress(k + 1)
+    return BatchResult(T=T, X=X, U=U, X_meas=Xm, U_con=Uc, failure=driver.failure)
 
 
 def simulate(

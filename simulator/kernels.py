@@ -1,0 +1,211 @@
+"""Compiled (numba) per-step kernels of :func:`simulator.simulate.simulate_batch`: measurement, applied torque and
+the RK4 step of the plant for a whole batch of runs in a few calls per step.
+
+Bit-identical to the numpy engine (the formulas of :mod:`simulator.plant` and :mod:`simulator.integrators`,
+evaluated elementwise in the same order; checked by ``tests/test_kernels.py``): numba compiles without fast-math,
+so no reassociation or fused multiply-add, and its ``sin``/``cos`` are the C library's, which agree with numpy's
+bit for bit. numpy's ``arctan``, however, uses SIMD kernels on some CPUs (AVX-512) that differ from the C
+library's in the last bit for some arguments. The Coulomb term ``cf * arctan(100 q')`` is therefore handled so
+that the result never depends on which ``arctan`` is used:
+
+* a run with ``cf1 = cf2 = 0`` (every stage-v2 run but the Coulomb sweeps) needs no arctan at all:
+  ``0 * arctan(y)`` is a zero with the sign of ``y`` (NaN for NaN), which :func:`_zero_times_atan` gives exactly;
+* a batch in which some run has a Coulomb coefficient is integrated stage by stage (:func:`rk4_stage`), with
+  numpy's own ``arctan`` evaluated between the stages.
+
+Layout: run-major, x (n, 4), u (n, 2); records X (n, N+1, 4), U (n, N, 2), noise Zm (n, N, 4), Zu (n, N, 2),
+pulses P (n, 2, L). The plant is a (12, n) array of per-run constants (:data:`C_ROWS`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from simulator import plant
+
+#: rows of the packed per-run plant array (the :class:`simulator.plant.PlantConstants` the dynamics use)
+C_ROWS = ("m11", "m12", "m22", "h", "g1", "g2", "b1", "b2", "cf1", "cf2", "act1", "act2")
+_M11, _M12, _M22, _H, _G1, _G2, _B1, _B2, _CF1, _CF2, _ACT1, _ACT2 = range(len(C_ROWS))
+
+
+def pack_constants(c: plant.PlantConstants, n: int) -> np.ndarray:
+    """(12, n) float array of the per-run constants (scalars broadcast to n runs)."""
+    out = np.empty((len(C_ROWS), n))
+    for k, name in enumerate(C_ROWS):
+        out[k] = getattr(c, name)
+    return out
+
+
+def has_coulomb(C: np.ndarray) -> bool:
+    """True if some run of the packed plant has a non-zero Coulomb coefficient (stage-by-stage RK4 needed)."""
+    return bool(np.any(C[_CF1] != 0.0) or np.any(C[_CF2] != 0.0))
+
+
+@njit(cache=True, inline="always")
+def _zero_times_atan(y):
+    """``0.0 * arctan(y)`` without evaluating arctan: +-0 with the sign of y, NaN for NaN (arctan(+-inf) is
+    finite, so +-inf also gives +-0)."""
+    if y != y:
+        return y
+    if y > 0.0 or (y == 0.0 and np.copysign(1.0, y) > 0.0):
+        return 0.0
+    return -0.0
+
+
+@njit(cache=True, inline="always")
+def _acc(q1, q2, qd1, qd2, u1, u2, C, i, fr1, fr2):
+    """(q1'', q2'') of run i, :func:`simulator.plant.accelerations` term by term; ``fr1``, ``fr2`` are the
+    products ``cf_j * arctan(100 q_j')`` already evaluated."""
+    s2 = np.sin(q2)
+    c2 = np.cos(q2)
+    hc2 = C[_H, i] * c2
+    hs2 = C[_H, i] * s2
+    m11 = C[_M11, i] + 2.0 * hc2
+    m12 = C[_M12, i] + hc2
+    m22 = C[_M22, i]
+    s12 = np.sin(q1 + q2)
+    f1 = (
+        -C[_G1, i] * np.sin(q1)
+        - C[_G2, i] * s12
+        + C[_ACT1, i] * u1
+        + 2.0 * hs2 * qd2 * qd1
+        + hs2 * qd2 * qd2
+        - C[_B1, i] * qd1
+        - fr1
+    )
+    f2 = -C[_G2, i] * s12 + C[_ACT2, i] * u2 - hs2 * qd1 * qd1 - C[_B2, i] * qd2 - fr2
+    det = m11 * m22 - m12 * m12
+    return (m22 * f1 - m12 * f2) / det, (m11 * f2 - m12 * f1) / det
+
+
+@njit(cache=True, inline="always")
+def _acc_frictionless(q1, q2, qd1, qd2, u1, u2, C, i):
+    """:func:`_acc` for a run with cf1 = cf2 = 0 (the Coulomb products are signed zeros)."""
+    fr1 = C[_CF1, i] * _zero_times_atan(100.0 * qd1)
+    fr2 = C[_CF2, i] * _zero_times_atan(100.0 * qd2)
+    return _acc(q1, q2, qd1, qd2, u1, u2, C, i, fr1, fr2)
+
+
+@njit(cache=True)
+def rk4_frictionless(x, u, C, dt, X, k):
+    """One RK4 step of every run (all with cf1 = cf2 = 0): x (n, 4) updated in place and written to X[:, k];
+    torque u (n, 2) held. Same arithmetic as :func:`simulator.integrators.rk4_step` on
+    :func:`simulator.simulate.rhs_rows`."""
+    h = 0.5 * dt
+    for i in range(x.shape[0]):
+        u1 = u[i, 0]
+        u2 = u[i, 1]
+        x0, x1, x2, x3 = x[i, 0], x[i, 1], x[i, 2], x[i, 3]
+        a1, a2 = _acc_frictionless(x0, x1, x2, x3, u1, u2, C, i)
+        k1 = (x2, x3, a1, a2)
+        y0, y1, y2, y3 = x0 + h * k1[0], x1 + h * k1[1], x2 + h * k1[2], x3 + h * k1[3]
+        a1, a2 = _acc_frictionless(y0, y1, y2, y3, u1, u2, C, i)
+        k2 = (y2, y3, a1, a2)
+        y0, y1, y2, y3 = x0 + h * k2[0], x1 + h * k2[1], x2 + h * k2[2], x3 + h * k2[3]
+        a1, a2 = _acc_frictionless(y0, y1, y2, y3, u1, u2, C, i)
+        k3 = (y2, y3, a1, a2)
+        y0, y1, y2, y3 = x0 + dt * k3[0], x1 + dt * k3[1], x2 + dt * k3[2], x3 + dt * k3[3]
+        a1, a2 = _acc_frictionless(y0, y1, y2, y3, u1, u2, C, i)
+        k4 = (y2, y3, a1, a2)
+        n0 = x0 + dt * ((k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]) / 6.0)
+        n1 = x1 + dt * ((k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]) / 6.0)
+        n2 = x2 + dt * ((k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]) / 6.0)
+        n3 = x3 + dt * ((k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]) / 6.0)
+        x[i, 0] = n0
+        x[i, 1] = n1
+        x[i, 2] = n2
+        x[i, 3] = n3
+        X[i, k, 0] = n0
+        X[i, k, 1] = n1
+        X[i, k, 2] = n2
+        X[i, k, 3] = n3
+
+
+@njit(cache=True)
+def rk4_stage(s, x, xs, u, C, dt, atan, K, X, k):
+    """Stage s (0..3) of the stage-by-stage RK4: K[s] (n, 4) = f(xs, u) with ``atan`` (n, 2) =
+    numpy's arctan(100 xs[:, 2:]); then xs <- the next stage's state, or after stage 3 the new state into x and
+    X[:, k]."""
+    h = 0.5 * dt
+    for i in range(x.shape[0]):
+        fr1 = C[_CF1, i] * atan[i, 0]
+        fr2 = C[_CF2, i] * atan[i, 1]
+        a1, a2 = _acc(xs[i, 0], xs[i, 1], xs[i, 2], xs[i, 3], u[i, 0], u[i, 1], C, i, fr1, fr2)
+        K[s, i, 0] = xs[i, 2]
+        K[s, i, 1] = xs[i, 3]
+        K[s, i, 2] = a1
+        K[s, i, 3] = a2
+        if s < 2:
+            for j in range(4):
+                xs[i, j] = x[i, j] + h * K[s, i, j]
+        elif s == 2:
+            for j in range(4):
+                xs[i, j] = x[i, j] + dt * K[s, i, j]
+        else:
+            for j in range(4):
+                v = x[i, j] + dt * ((K[0, i, j] + 2.0 * (K[1, i, j] + K[2, i, j]) + K[3, i, j]) / 6.0)
+                x[i, j] = v
+                X[i, k, j] = v
+
+
+def rk4_coulomb(x: np.ndarray, u: np.ndarray, C: np.ndarray, dt: float, X: np.ndarray, k: int) -> None:
+    """One RK4 step of every run when some run has Coulomb friction: four compiled stages, numpy's arctan
+    between them (module docstring)."""
+    xs = x.copy()
+    K = np.empty((4,) + x.shape)
+    for s in range(4):
+        atan = np.arctan(100.0 * xs[:, 2:])
+        rk4_stage(s, x, xs, u, C, dt, atan, K, X, k)
+
+
+@njit(cache=True)
+def measure(k, x, X, delay, vel_only, any_delay, any_meas, meas_sigma, Zm, Xm, out):
+    """Measured states of step k (benchmark.md B.2.1): the true state, or the true state ``delay[i]`` steps back
+    (x0 before; ``vel_only[i]``: only the velocities delayed), then ``+ meas_sigma * Zm[:, k]``. Written to
+    Xm[:, k] and out (n, 4)."""
+    for i in range(x.shape[0]):
+        idx = k - delay[i]
+        if idx < 0:
+            idx = 0
+        for j in range(4):
+            if any_delay and not (vel_only[i] and j < 2):
+                v = X[i, idx, j]
+            else:
+                v = x[i, j]
+            if any_meas:
+                v = v + meas_sigma[i, j] * Zm[i, k, j]
+            Xm[i, k, j] = v
+            out[i, j] = v
+
+
+@njit(cache=True, inline="always")
+def _clip(v, lo, hi):
+    """numpy's clip of one float: max then min, NaN propagated, ties (signed zeros) resolved as numpy does."""
+    if v != v:
+        return v
+    t = v if v > lo else lo
+    if t != t:
+        return t
+    return t if t < hi else hi
+
+
+@njit(cache=True)
+def applied_torque(k, u, Uc, u_last, resp_k, any_unoise, u_sigma, Zu, tl, has_pulses, P, pidx, U):
+    """Applied torque of step k (B.2.3): responsiveness ``last + k (u - last)``, ``+ u_sigma * Zu[:, k]``, clip
+    to +-tl, ``+ P[:, :, pidx]`` (pidx < L). u (n, 2) the controller's torques (recorded in Uc[:, k]); the result
+    replaces u_last and is recorded in U[:, k]."""
+    L = P.shape[2]
+    for i in range(u.shape[0]):
+        for j in range(2):
+            uc = u[i, j]
+            Uc[i, k, j] = uc
+            last = u_last[i, j]
+            nu = last + resp_k[i] * (uc - last)
+            if any_unoise:
+                nu = nu + u_sigma[i, j] * Zu[i, k, j]
+            nu = _clip(nu, -tl[i, j], tl[i, j])
+            if has_pulses and pidx < L:
+                nu = nu + P[i, j, pidx]
+            u_last[i, j] = nu
+            U[i, k, j] = nu
