@@ -139,3 +139,35 @@ def test_switching_conditions_equal_array_expressions():
     np.testing.assert_array_equal(in_region(lqr.S, 0.5, g)(0.0, X), region_ref)
     assert box_ref[:10].any() and region_ref.any() and not region_ref.all()
 
+
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_policy_kernels_equal_array_form_and_are_row_independent(robot):
+    from controllers.mcpilco.deploy import POLICY_DIR
+    from controllers.mcpilco.io import load_policy
+    from controllers.mcpilco.policy import NumpyPolicy
+
+    arrays, _ = load_policy(POLICY_DIR / robot / "policy.npz")
+    pol = NumpyPolicy.from_arrays(arrays, 1.5)
+    X = random_states(300, seed=2)[5:]
+    full = pol(X)
+    assert full.tobytes() == pol.call_numpy(X).tobytes()
+    for m in (1, 2, 7, 8, 9, 129):
+        assert pol(X[:m]).tobytes() == full[:m].tobytes()
+    assert pol(X[3]).tobytes() == full[3:4].tobytes()
+    # a random policy with a basis count that exercises every branch of numpy's pairwise summation
+    rng = np.random.default_rng(3)
+    for nb in (5, 8, 100, 129, 300):
+        other = NumpyPolicy(rng.normal(0, 1, 6), rng.normal(0, 2, (nb, 6)), rng.normal(0, 1, nb), 1.5)
+        assert other(X).tobytes() == other.call_numpy(X).tobytes()
+
+
+def test_pairwise_sum_matches_numpy_for_long_rows():
+    from controllers.mcpilco.kernels import weighted_row_sums
+
+    rng = np.random.default_rng(4)
+    for nb in (1, 7, 8, 127, 128, 129, 200, 257, 1000, 5000):
+        E = rng.standard_normal((3, nb)) * np.exp(rng.uniform(-20, 5, (3, nb)))
+        w = rng.standard_normal(nb)
+        out = np.empty(3)
+        weighted_row_sums(E, w, out)
+        assert out.tobytes() == np.sum(E * w, axis=1).tobytes(), nb

@@ -11,15 +11,22 @@ No factor 1/2, no bias. Dropout (training only) multiplies the basis activations
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+
+from controllers.mcpilco.kernels import squared_distances, weighted_row_sums
+
+if TYPE_CHECKING:  # torch is imported where it is used, so the numpy deployment does not load it
+    import torch
 
 N_FEATURES = 6
 
 
 def features_torch(x: torch.Tensor) -> torch.Tensor:
     """x [N, 4] -> phi [N, 6]."""
+    import torch
+
     q = x[:, :2]
     return torch.cat([x[:, 2:], torch.cos(q), torch.sin(q)], 1)
 
@@ -39,6 +46,8 @@ def policy_apply(
     mask: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """The policy as a pure function: x [N, 4] -> u [N] (mask [N, Nb] scaled by 1/(1-p), or None)."""
+    import torch
+
     inv = torch.exp(-log_lengthscales)
     s = features_torch(x) * inv
     c = centers * inv
@@ -63,6 +72,8 @@ class TorchPolicy:
     def random(cls, n_basis: int, u_max: float, gen: torch.Generator, vel_range: float = 2.0 * math.pi) -> TorchPolicy:
         """The report's initialisation: weights ~ U(-u_M, u_M); velocity centres ~ U(-vel_range, vel_range);
         angle centres (cos th, sin th) with th ~ U(-pi, pi) per joint (uniform over the image of phi); l = 1."""
+        import torch
+
         dt = torch.float64
         w = (2.0 * torch.rand(n_basis, generator=gen, dtype=dt) - 1.0) * u_max
         vel = (2.0 * torch.rand(n_basis, 2, generator=gen, dtype=dt) - 1.0) * vel_range
@@ -89,6 +100,8 @@ class TorchPolicy:
         return [p.detach().clone() for p in self.parameters()]
 
     def load_state(self, state: list[torch.Tensor]) -> None:
+        import torch
+
         with torch.no_grad():
             for p, v in zip(self.parameters(), state):
                 p.copy_(v)
@@ -108,6 +121,17 @@ class NumpyPolicy:
         return cls(arrays["log_lengthscales"], arrays["centers"], arrays["linear_weights"], u_max)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
+        """u [n] for states X [n, 4]: compiled squared distances and row sums, numpy's exp and tanh; bit-identical
+        to :meth:`call_numpy` and row-independent (:mod:`controllers.mcpilco.kernels`)."""
+        X = np.ascontiguousarray(np.atleast_2d(X), dtype=float)
+        d2 = np.empty((len(X), len(self.w)))
+        squared_distances(X, self.inv_ls, np.ascontiguousarray(self.cs.T), d2)
+        a = np.empty(len(X))
+        weighted_row_sums(np.exp(-d2), np.ascontiguousarray(self.w), a)
+        return self.u_max * np.tanh(a / self.u_max)
+
+    def call_numpy(self, X: np.ndarray) -> np.ndarray:
+        """The array form of :meth:`__call__` (the reference for the compiled path)."""
         s = features_numpy(np.atleast_2d(np.asarray(X, dtype=float))) * self.inv_ls
         # squared distances feature by feature and a reduction along the basis axis: every row is computed the
         # same way whatever the batch size (no matrix product, whose BLAS kernel depends on it)
