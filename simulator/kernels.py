@@ -123,10 +123,10 @@ def rk4_frictionless(x, u, C, dt, X, k):
 
 
 @njit(cache=True)
-def rk4_stage(s, x, xs, u, C, dt, atan, K, X, k):
-    """Stage s (0..3) of the stage-by-stage RK4: K[s] (n, 4) = f(xs, u) with ``atan`` (n, 2) =
-    numpy's arctan(100 xs[:, 2:]); then xs <- the next stage's state, or after stage 3 the new state into x and
-    X[:, k]."""
+def rk4_stage(s, x, xs, u, C, dt, atan, K, y, X, k):
+    """Stage s (0..3) of the stage-by-stage RK4: K[s] (n, 4) = f(xs, u) with ``atan`` (n, 2) = numpy's
+    arctan(y), y = 100 xs[:, 2:] (written by the previous stage); then xs <- the next stage's state and
+    y <- 100 xs[:, 2:], or after stage 3 the new state into x, X[:, k] and y."""
     h = 0.5 * dt
     for i in range(x.shape[0]):
         fr1 = C[_CF1, i] * atan[i, 0]
@@ -147,16 +147,26 @@ def rk4_stage(s, x, xs, u, C, dt, atan, K, X, k):
                 v = x[i, j] + dt * ((K[0, i, j] + 2.0 * (K[1, i, j] + K[2, i, j]) + K[3, i, j]) / 6.0)
                 x[i, j] = v
                 X[i, k, j] = v
+                xs[i, j] = v
+        y[i, 0] = 100.0 * xs[i, 2]
+        y[i, 1] = 100.0 * xs[i, 3]
 
 
-def rk4_coulomb(x: np.ndarray, u: np.ndarray, C: np.ndarray, dt: float, X: np.ndarray, k: int) -> None:
+class CoulombRK4:
     """One RK4 step of every run when some run has Coulomb friction: four compiled stages, numpy's arctan
-    between them (module docstring)."""
-    xs = x.copy()
-    K = np.empty((4,) + x.shape)
-    for s in range(4):
-        atan = np.arctan(100.0 * xs[:, 2:])
-        rk4_stage(s, x, xs, u, C, dt, atan, K, X, k)
+    between them (module docstring); buffers kept between steps. Call as ``step(x, u, C, dt, X, k)``."""
+
+    def __init__(self, x: np.ndarray):
+        self.xs = x.copy()
+        self.K = np.empty((4,) + x.shape)
+        self.y = np.ascontiguousarray(100.0 * x[:, 2:])
+        self.atan = np.empty_like(self.y)
+
+    def __call__(self, x: np.ndarray, u: np.ndarray, C: np.ndarray, dt: float, X: np.ndarray, k: int) -> None:
+        xs, K, y, atan = self.xs, self.K, self.y, self.atan  # xs == x and y == 100 x[:, 2:] between steps
+        for s in range(4):
+            np.arctan(y, out=atan)
+            rk4_stage(s, x, xs, u, C, dt, atan, K, y, X, k)
 
 
 @njit(cache=True)

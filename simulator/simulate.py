@@ -283,7 +283,6 @@ def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_o
     N = len(T) - 1
     C = kernels.pack_constants(c, n)
     coulomb = kernels.has_coulomb(C)
-    rk4 = kernels.rk4_coulomb if coulomb else kernels.rk4_frictionless
     Zm = np.zeros((n, N, 4) if any_meas else (n, 0, 4))
     Zu = np.zeros((n, N, 2) if any_unoise else (n, 0, 2))
     for i in range(n):
@@ -314,6 +313,7 @@ def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_o
     x[:] = np.asarray(config.x0, dtype=float)[None, :]
     X[:, 0] = x
     u_last = np.zeros((n, 2))
+    rk4 = kernels.CoulombRK4(x) if coulomb else kernels.rk4_frictionless
     measure, applied = kernels.measure, kernels.applied_torque
     for k in range(N):
         t = float(T[k])

@@ -21,6 +21,7 @@ import numpy as np
 
 from controllers.base import BatchController
 from controllers.mcpilco.io import load_policy
+from controllers.mcpilco.kernels import hold_output, hold_tick
 from controllers.mcpilco.policy import NumpyPolicy
 from simulator.parameters import ModelParameters
 
@@ -47,13 +48,12 @@ class PolicyController(BatchController):
         n = len(X)
         if len(self.count) != n:
             raise ValueError(f"batch of {n} runs but reset_batch was called for {len(self.count)}")
-        use = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
-        new = use & (self.count % self.hold == 0)
-        if new.any():
+        use = np.ones(n, dtype=bool) if active is None else np.ascontiguousarray(active, dtype=bool)
+        new = np.empty(n, dtype=bool)
+        if hold_tick(self.count, self.hold, use, new):  # new = use & (count % hold == 0); count[use] += 1
             self.held[new] = self.fn(X[new])
-        self.count[use] += 1
-        out = np.zeros((n, 2))
-        out[:, self.active_joint] = np.where(use, self.held, 0.0)
+        out = np.empty((n, 2))
+        hold_output(self.held, use, self.active_joint, out)  # held where used, else 0; the other joint 0
         return out
 
 

@@ -113,3 +113,25 @@ def weighted_row_sums(E, w, out):
         for b in range(nb):
             tmp[b] = E[r, b] * w[b]
         out[r] = 0.0 + _pairwise(tmp, 0, nb)
+
+
+@njit(cache=True)
+def hold_tick(count, hold, use, new):
+    """The 50 Hz clock of :class:`controllers.mcpilco.deploy.PolicyController`: new[r] = use[r] and
+    count[r] % hold == 0, then count[r] += 1 where use[r]; returns whether any run needs a new action."""
+    anynew = False
+    for r in range(count.shape[0]):
+        new[r] = use[r] and count[r] % hold == 0
+        anynew = anynew or new[r]
+        if use[r]:
+            count[r] += 1
+    return anynew
+
+
+@njit(cache=True)
+def hold_output(held, use, joint, out):
+    """out [n, 2]: the held torque on ``joint`` where use[r], 0.0 elsewhere."""
+    for r in range(held.shape[0]):
+        out[r, 0] = 0.0
+        out[r, 1] = 0.0
+        out[r, joint] = held[r] if use[r] else 0.0
