@@ -122,9 +122,9 @@ def _lqr_rows(X, goal, K, S, cut, failure_value, tl, out):
                 u = failure_value
             lo = -tl[a]
             hi = tl[a]
-            if u == u:  # numpy's clip: max then min, NaN propagated
-                u = u if u > lo else lo
-                u = u if u < hi else hi
+            if not np.isnan(u):  # numpy's clip: max then min, NaN propagated (not max()/min(): signed zeros)
+                u = u if u > lo else lo  # noqa: FURB136
+                u = u if u < hi else hi  # noqa: FURB136
             out[r, a] = u
 
 

@@ -46,7 +46,7 @@ def has_coulomb(C: np.ndarray) -> bool:
 def _zero_times_atan(y):
     """``0.0 * arctan(y)`` without evaluating arctan: +-0 with the sign of y, NaN for NaN (arctan(+-inf) is
     finite, so +-inf also gives +-0)."""
-    if y != y:
+    if np.isnan(y):
         return y
     if y > 0.0 or (y == 0.0 and np.copysign(1.0, y) > 0.0):
         return 0.0
@@ -175,9 +175,7 @@ def measure(k, x, X, delay, vel_only, any_delay, any_meas, meas_sigma, Zm, Xm, o
     (x0 before; ``vel_only[i]``: only the velocities delayed), then ``+ meas_sigma * Zm[:, k]``. Written to
     Xm[:, k] and out (n, 4)."""
     for i in range(x.shape[0]):
-        idx = k - delay[i]
-        if idx < 0:
-            idx = 0
+        idx = max(k - delay[i], 0)
         for j in range(4):
             if any_delay and not (vel_only[i] and j < 2):
                 v = X[i, idx, j]
@@ -192,12 +190,12 @@ def measure(k, x, X, delay, vel_only, any_delay, any_meas, meas_sigma, Zm, Xm, o
 @njit(cache=True, inline="always")
 def _clip(v, lo, hi):
     """numpy's clip of one float: max then min, NaN propagated, ties (signed zeros) resolved as numpy does."""
-    if v != v:
+    if np.isnan(v):
         return v
-    t = v if v > lo else lo
-    if t != t:
+    t = v if v > lo else lo  # noqa: FURB136 - max()/min() differ from numpy on signed zeros
+    if np.isnan(t):
         return t
-    return t if t < hi else hi
+    return t if t < hi else hi  # noqa: FURB136
 
 
 @njit(cache=True)

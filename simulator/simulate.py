@@ -95,6 +95,7 @@ class _ControllerDriver:
         if not callable(getattr(controller, "get_control", None)):
             raise TypeError("controller has no get_control(t, x) method")
         self.instances = [controller] if n == 1 else [copy.deepcopy(controller) for _ in range(n)]
+        self.calls = [inst.get_control for inst in self.instances]  # bound once, not looked up per step
         for i, inst in enumerate(self.instances):
             reset = getattr(inst, "reset", None)
             if callable(reset):
@@ -126,11 +127,14 @@ class _ControllerDriver:
                 return np.zeros((n, 2))
         else:
             out = np.zeros((n, 2))
+            calls = self.calls
+            ndarray = np.ndarray
             for i in self.active:
                 try:
-                    u = self.instances[i].get_control(t, xm_rows[i])
-                    if np.shape(u) != (2,):
-                        raise ValueError(f"get_control returned shape {np.shape(u)}, expected (2,)")
+                    u = calls[i](t, xm_rows[i])
+                    shape = u.shape if type(u) is ndarray else np.shape(u)
+                    if shape != (2,):
+                        raise ValueError(f"get_control returned shape {shape}, expected (2,)")
                     out[i] = u
                 except Exception as err:  # noqa: BLE001
                     self._fail(i, t, f"{type(err).__name__}: {err}")
