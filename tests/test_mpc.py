@@ -42,7 +42,7 @@ def test_weights_as_written_divided_by_horizon():
     m = mpc_for("pendubot")
     np.testing.assert_allclose(m.w_track, [0.1 / 99, 0.1 / 99, 0.01 / 99, 0.1 / 99, 0.1 / 99, 100, 10, 10, 1])
     np.testing.assert_allclose(m.w_final, [0.1 / 99, 0.1 / 99, 0.01 / 99, 0.01 / 99, 0.1 / 99, 10, 10, 1, 1])
-    assert m.c[-1] == 6.0 and m.N == 100 and m.max_iter == 10
+    assert m.c[-1] == 6.0 and m.N == 100 and m.max_iter == 10 and m.max_iter_final == 1
 
 
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
@@ -85,6 +85,24 @@ def test_final_phase_holds_goal():
     np.testing.assert_array_equal(m.get_control(0.0, GOAL), [0.0, 0.0])
     u = m.get_control(0.0, GOAL + np.array([0.05, 0.0, 0.0, 0.0]))
     assert u[1] != 0.0 and abs(u[1]) <= 6.0
+
+
+def test_final_phase_iteration_cap():
+    """max_iter_final caps the iterations after the reference (mpc.yml: 1); the tracking phase keeps max_iter."""
+    cfg = controller_config("ilqr_mpc", "acrobot")
+    assert cfg["max_iter"] == 10 and cfg["max_iter_final"] == 1
+    m = mpc_for("acrobot")
+    x = GOAL + np.array([0.3, -0.2, 1.0, 0.5])
+    m.reset_batch(1)
+    m.counters[:] = len(m.x_ref)  # final phase
+    for _ in range(5):
+        m.get_control(0.0, x)
+    assert 1 <= m.iterations[0] <= 5
+    m.reset_batch(1)
+    m.get_control(0.0, np.array([0.2, 0.1, 0.0, 0.0]))  # tracking phase, far from the reference: more than 1
+    assert m.iterations[0] > 1
+    same = ILQRMPC.for_robot("acrobot", STAGE.robot_parameters("acrobot"), dict(cfg, max_iter_final=None))
+    assert same.max_iter_final == same.max_iter == 10
 
 
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])

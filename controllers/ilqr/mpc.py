@@ -42,13 +42,13 @@ from simulator.parameters import ModelParameters
 
 @njit(cache=True)
 def mpc_step_batch(
-    X, active, counters, Uw, x_ref, u_ref, goal, w_track, w_final, c, dt, opts, alphas, out, iters
+    X, active, counters, Uw, x_ref, u_ref, goal, w_track, w_final, c, dt, opts, opts_final, alphas, out, iters
 ):
     """One MPC step for every run r with active[r]: optimise the warm start Uw[r] (N-1,) from X[r] (4,), write
     the first torque to out[r], shift Uw[r], count counters[r] and add the iterations to iters[r].
 
     x_ref (M, 4), u_ref (M,) the resampled reference; goal (1, 4); w_track and w_final (9,) the weights of the
-    two phases and opts (7,) the solver options (:func:`controllers.ilqr.trajopt.ilqr`)."""
+    two phases and opts, opts_final (7,) their solver options (:func:`controllers.ilqr.trajopt.ilqr`)."""
     n_u = Uw.shape[1]
     M = x_ref.shape[0]
     Xb = np.empty((n_u + 1, 4))
@@ -56,7 +56,7 @@ def mpc_step_batch(
     kb = np.empty(n_u)
     Fxb = np.empty((n_u, 4, 4))
     Fub = np.empty((n_u, 4))
-    hist = np.empty(int(opts[0]) + 1)
+    hist = np.empty(int(max(opts[0], opts_final[0])) + 1)
     zero = np.zeros(1)
     for r in range(X.shape[0]):
         if not active[r]:
@@ -69,7 +69,7 @@ def mpc_step_batch(
             )
         else:  # final phase: the goal everywhere
             _, it, _, _ = trajopt.ilqr(
-                X[r], U, goal, zero, 0, w_final, c, dt, True, opts, alphas, Xb, Kb, kb, Fxb, Fub, hist
+                X[r], U, goal, zero, 0, w_final, c, dt, True, opts_final, alphas, Xb, Kb, kb, Fxb, Fub, hist
             )
         out[r] = U[0]
         for i in range(n_u - 1):
@@ -115,8 +115,10 @@ class ILQRMPC(BatchController):
         self.w_track = trajopt.weights(config["tracking"], self.N)
         self.w_final = trajopt.weights(config["final"], self.N)
         self.max_iter = int(config["max_iter"])
+        self.max_iter_final = int(config.get("max_iter_final") or self.max_iter)
         regu = [float(config[k]) for k in ("regu_init", "min_regu", "max_regu", "regu_up", "regu_down")]
         self.opts = trajopt.options(self.max_iter, float(config["break_cost_redu"]), *regu)
+        self.opts_final = trajopt.options(self.max_iter_final, float(config["break_cost_redu"]), *regu)
         self.alphas = 0.5 ** np.arange(int(config["n_alphas"]), dtype=float)
         self.reset_batch(1)
 
@@ -147,7 +149,7 @@ class ILQRMPC(BatchController):
             return out
         mpc_step_batch(
             X, mask, self.counters, self.Uw, self.x_ref, self.u_ref, self.goal, self.w_track, self.w_final,
-            self.c, self.dt, self.opts, self.alphas, u, self.iterations,
+            self.c, self.dt, self.opts, self.opts_final, self.alphas, u, self.iterations,
         )  # fmt: skip
         out[:, self.active_joint] = u
         return out

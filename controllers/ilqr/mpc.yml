@@ -2,7 +2,11 @@
 common:
   N: 100                   # horizon knots (99 torques)
   dt: 0.002                # s, RK4; the stored 1 ms trajectory is resampled to this grid
-  max_iter: 10             # iLQR iterations per control step
+  max_iter: 10             # iLQR iterations per control step (tracking phase)
+  max_iter_final: 1        # ... in the final phase (after the reference ends); chosen on validation runs
+                           # (python -m controllers.ilqr.validate_mpc): 1 gave the same successes and displaced
+                           # swing-up scores there as 10 on both robots (and 2, 3 on the pendubot), ~35 % fewer
+                           # iterations
   break_cost_redu: 1.0e-6  # stop when the expected cost reduction is below this
   regu_init: 1.0           # Levenberg-Marquardt mu on Q_uu, restarted every step
   min_regu: 0.01
