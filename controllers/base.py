@@ -1,107 +1,16 @@
-"""The controller protocol every controller follows, and two trivial controllers.
+"""The controller protocol (compatibility re-export): it lives in :mod:`simulator.controller`, the simulator's
+layer, so that ``simulator/`` imports nothing from ``controllers/``."""
 
-A controller is any object with ``get_control(t, x) -> ndarray (2,)``: ``t`` the time [s] before the step, ``x`` the
-measured state [q1, q2, q1', q2'] (rad, rad/s), the result the torques [u1, u2] in Nm (the simulator clips to the
-torque limits and zeroes the passive joint). Optional:
+from simulator.controller import (
+    CONTROLLER_FAULTS,
+    BatchController,
+    Controller,
+    LinearFeedback,
+    OpenLoopController,
+    ZeroController,
+    fault_text,
+    has_batch,
+)
 
-* ``reset()`` is called before every run (no state may leak from one run into the next);
-* ``get_control_batch(t, X) -> ndarray (n, 2)`` for ``X`` of shape (n, 4) steps n independent runs in one call;
-  a batch controller also implements ``reset_batch(n)``, called before a batch of n runs. Without a batch method
-  the simulator gives each run its own copy of the controller and calls it per run;
-* a batch controller that sets the class attribute ``supports_active = True`` also accepts
-  ``get_control_batch(t, X, active=mask)`` with ``mask`` bool (n,): only the rows where ``mask`` is True are
-  used (the others may be anything), so it may skip them. :class:`controllers.switching.SwitchingController`
-  passes the mask of the runs currently using that sub-controller.
-
-Note the argument order: time first, ``get_control(t, x)``.
-"""
-
-from __future__ import annotations
-
-from collections.abc import Callable
-from typing import Any, Protocol, runtime_checkable
-
-import numpy as np
-
-
-@runtime_checkable
-class Controller(Protocol):
-    def get_control(self, t: float, x: np.ndarray) -> np.ndarray: ...
-
-
-#: what a controller may raise that fails its runs instead of the harness: any Exception, and ``SystemExit``
-#: (``sys.exit()`` inside ``get_control``). ``KeyboardInterrupt`` is not among them: Ctrl-C still interrupts.
-CONTROLLER_FAULTS: tuple[type[BaseException], ...] = (Exception, SystemExit)
-
-
-def fault_text(err: BaseException) -> str:
-    """One-line reason of a controller fault (``sys.exit(3)`` for SystemExit, else ``Type: message``)."""
-    if isinstance(err, SystemExit):
-        return f"sys.exit({err.code!r}) called"
-    return f"{type(err).__name__}: {err}".splitlines()[0] if str(err) else type(err).__name__
-
-
-def has_batch(controller: Any) -> bool:
-    """True if the controller steps many runs at once (``get_control_batch`` and ``reset_batch``)."""
-    return callable(getattr(controller, "get_control_batch", None)) and callable(
-        getattr(controller, "reset_batch", None)
-    )
-
-
-class BatchController:
-    """Base class for controllers written for batches: implement ``get_control_batch`` and ``reset_batch``;
-    ``get_control``/``reset`` are derived (a batch of one)."""
-
-    def reset(self) -> None:
-        self.reset_batch(1)
-
-    def get_control(self, t: float, x: np.ndarray) -> np.ndarray:
-        return self.get_control_batch(t, np.asarray(x, dtype=float)[None, :])[0]
-
-    def reset_batch(self, n: int) -> None:  # pragma: no cover - interface
-        raise NotImplementedError
-
-    def get_control_batch(self, t: float, x: np.ndarray) -> np.ndarray:  # pragma: no cover - interface
-        raise NotImplementedError
-
-
-class ZeroController(BatchController):
-    """Always zero torque."""
-
-    def reset_batch(self, n: int) -> None:
-        pass
-
-    def get_control_batch(self, t: float, x: np.ndarray) -> np.ndarray:
-        return np.zeros((len(x), 2))
-
-
-class OpenLoopController(BatchController):
-    """Open-loop torque ``u(t)``: ``function(t) -> (2,)`` of the time before the step."""
-
-    def __init__(self, function: Callable[[float], Any]):
-        self.function = function
-
-    def reset_batch(self, n: int) -> None:
-        pass
-
-    def get_control_batch(self, t: float, x: np.ndarray) -> np.ndarray:
-        u = np.asarray(self.function(t), dtype=float).reshape(2)
-        return np.broadcast_to(u, (len(x), 2)).copy()
-
-
-class LinearFeedback(BatchController):
-    """u = u0 - K (x - x_goal) with K of shape (2, 4); no wrapping (a simple test controller)."""
-
-    def __init__(self, K: np.ndarray, goal: np.ndarray, u0: np.ndarray | None = None):
-        self.K = np.asarray(K, dtype=float).reshape(2, 4)
-        self.goal = np.asarray(goal, dtype=float).reshape(4)
-        self.u0 = np.zeros(2) if u0 is None else np.asarray(u0, dtype=float).reshape(2)
-
-    def reset_batch(self, n: int) -> None:
-        pass
-
-    def get_control_batch(self, t: float, x: np.ndarray) -> np.ndarray:
-        e = x - self.goal
-        # explicit sums, not a matmul: BLAS kernels change with the batch size and would break batch == single
-        u = self.u0 - e[:, :1] * self.K[:, 0] - e[:, 1:2] * self.K[:, 1] - e[:, 2:3] * self.K[:, 2] - e[:, 3:] * self.K[:, 3]
-        return u
+__all__ = ["CONTROLLER_FAULTS", "BatchController", "Controller", "LinearFeedback", "OpenLoopController",
+           "ZeroController", "fault_text", "has_batch"]

@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from controllers.base import CONTROLLER_FAULTS, fault_text
-from simulator.errors import HarnessError
+from simulator.common import HarnessError
+from simulator.controller import CONTROLLER_FAULTS, fault_text
 from simulator.parameters import ModelParameters
 
 #: name -> (module, short description)
@@ -292,7 +292,7 @@ def _call_factory(spec: str, factory: Any, robot: str) -> Any:
 def _check_copyable(spec: str, obj: Any, factory: bool) -> bool:
     """True if ``obj`` can be given one copy per run (batch controllers need none). A plain controller that
     cannot be deep-copied: False for a factory's product, else :class:`ControllerSpecError`."""
-    from controllers.base import has_batch
+    from simulator.controller import has_batch
 
     if has_batch(obj):
         return True
@@ -325,6 +325,6 @@ class FactoryPerRun:
 
 
 def _is_controller(obj: Any) -> bool:
-    from controllers.base import has_batch
+    from simulator.controller import has_batch
 
     return callable(getattr(obj, "get_control", None)) or has_batch(obj)

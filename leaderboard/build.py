@@ -20,8 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from simulator.errors import HarnessError
-from simulator.trajectory import write_atomic
+from simulator.common import HarnessError, write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 #: what every result depends on (the gymnasium env and the simulator CLI do not enter any score)

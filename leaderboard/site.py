@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from leaderboard.tables import PUBLISHED, all_tables
-from simulator.trajectory import write_atomic
+from simulator.common import write_atomic
 
 STYLE = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:0 auto;max-width:1200px;padding:16px 24px;

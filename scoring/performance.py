@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from simulator.errors import HarnessError
+from simulator.common import HarnessError
 from simulator.parameters import ModelParameters
 from simulator.stage import load_stage
 from simulator.trajectory import Trajectory, read_trajectory_csv

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from simulator.errors import HarnessError, one_line
+from simulator.common import HarnessError, one_line
 
 ROOT = Path(__file__).resolve().parents[1]
 PERF_KEYS = ("swingup_success", "swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost",
@@ -169,7 +169,7 @@ def open_out(out: Path) -> Any:
 def clear_stale_outputs(out: Path, fp_hash: str, criteria: str) -> None:
     """Remove the final outputs of an earlier run with another fingerprint (or other criteria) from ``out`` and
     record this run's fingerprint. (The checkpoint verifies itself chunk by chunk, see :mod:`scoring.runner`.)"""
-    from simulator.trajectory import write_atomic
+    from simulator.common import write_atomic
 
     marker = out / RUN_MARKER
     try:
@@ -189,7 +189,7 @@ def clear_stale_outputs(out: Path, fp_hash: str, criteria: str) -> None:
 
 def load_params(args: argparse.Namespace, stage: Any) -> Any:
     """The nominal plant: the stage's robot, or ``--params`` (which must fit the robot's actuation)."""
-    from simulator.errors import ParameterError
+    from simulator.common import ParameterError
     from simulator.parameters import ModelParameters
 
     default = stage.robot_parameters(args.robot)  # raises with the valid robot names
@@ -232,7 +232,7 @@ def _score(args: argparse.Namespace, bench: Any, stage: Any, params: Any, label:
     from scoring.performance import score_trajectory
     from scoring.robustness import sub_scores
     from scoring.runner import rows_to_csv
-    from simulator.trajectory import write_atomic
+    from simulator.common import write_atomic
 
     scores: dict[str, Any] = {"robot": args.robot, "controller": label, "stage": stage.name, "seed": args.seed,
                               "performance": None, "robustness": None, "average": None}

@@ -32,13 +32,12 @@ from typing import Any, Self
 
 import numpy as np
 
-from controllers.base import CONTROLLER_FAULTS, fault_text
 from scoring.robustness import RUN_COLUMNS, RunDef, noise_rngs, run_definitions, summarise_batch
-from simulator.errors import HarnessError
+from simulator.common import HarnessError, write_atomic
+from simulator.controller import CONTROLLER_FAULTS, fault_text
 from simulator.parameters import ModelParameters
 from simulator.simulate import BatchResult, SimConfig, simulate_batch
 from simulator.stage import Stage, load_stage
-from simulator.trajectory import write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 CHUNK_RUNS = 181  # 722 runs -> 4 chunks: resume granularity, load balance for 2 workers, little per-batch overhead

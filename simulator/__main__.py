@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers.base import OpenLoopController, ZeroController
+from simulator.controller import OpenLoopController, ZeroController
 from simulator.errors import HarnessError
 from simulator.parameters import ModelParameters
 from simulator.simulate import SimConfig, simulate

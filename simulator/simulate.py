@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import CONTROLLER_FAULTS, fault_text, has_batch
 from simulator import plant
+from simulator.controller import CONTROLLER_FAULTS, fault_text, has_batch
 from simulator.disturbances import NOMINAL, Disturbances, draw_noise
 from simulator.integrators import INTEGRATORS
 from simulator.parameters import ModelParameters

@@ -10,14 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import io
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from simulator.errors import TrajectoryError
+from simulator.common import TrajectoryError, write_atomic
 
 CSV_COLUMNS = ("time", "pos_meas1", "pos_meas2", "vel_meas1", "vel_meas2", "tau_con1", "tau_con2")
 
@@ -102,21 +100,3 @@ def read_trajectory_csv(path: str | Path) -> Trajectory:
     X = np.column_stack([col["pos_meas1"], col["pos_meas2"], col["vel_meas1"], col["vel_meas2"]])
     U = np.column_stack([col["tau_con1"], col["tau_con2"]])
     return Trajectory(T=col["time"], X=X, U=U)
-
-
-def write_atomic(path: str | Path, text: str | bytes) -> None:
-    """Write a file atomically (temporary file in the same folder, then rename): never half-written."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    mode = "wb" if isinstance(text, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
