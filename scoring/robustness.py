@@ -123,9 +123,18 @@ def np_rng(seed: int, spawn_key: tuple[int, ...]) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=spawn_key))
 
 
-def noise_rngs(runs: Sequence[RunDef], seed: int) -> list[np.random.Generator | None]:
-    """Generators for the runs that draw noise (measurement and torque noise); None for the others."""
-    return [np_rng(seed, r.spawn_key) if r.criterion in ("measurement_noise", "u_noise") else None for r in runs]
+#: the sweeps whose runs draw nothing from the seed (their run definitions and rows are the same for every seed)
+DETERMINISTIC = ("model", "u_responsiveness", "delay")
+#: the seed label of a deterministic run shared by all seeds of a multi-seed benchmark
+SHARED = "shared"
+
+
+def noise_rngs(runs: Sequence[RunDef], seed: int | Sequence[int]) -> list[np.random.Generator | None]:
+    """Generators for the runs that draw noise (measurement and torque noise); None for the others. ``seed``: one
+    root seed, or one per run."""
+    seeds = [seed] * len(runs) if isinstance(seed, (int, np.integer)) else list(seed)
+    return [np_rng(s, r.spawn_key) if r.criterion in ("measurement_noise", "u_noise") else None
+            for s, r in zip(seeds, runs)]
 
 
 def wrap_top(X: np.ndarray) -> np.ndarray:
@@ -154,8 +163,10 @@ def free_cost(X: np.ndarray, U: np.ndarray, goal: Sequence[float], cost_cfg: dic
     return stage_cost + torque_cost + final
 
 
-def summarise_batch(result: BatchResult, runs: Sequence[RunDef], stage: Stage, seed: int) -> list[dict[str, Any]]:
-    """Per-run result rows (the robustness_runs.csv layout) of a simulated chunk."""
+def summarise_batch(result: BatchResult, runs: Sequence[RunDef], stage: Stage, seed: int,
+                    labels: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """Per-run result rows (the robustness_runs.csv layout) of a simulated chunk; ``labels``: the seed column of
+    each run (default ``run.seed_label(seed)``)."""
     cfg = stage.robustness
     X_final = result.X[:, -1]
     ok = final_state_success(X_final, stage.goal, cfg["success_epsilon"])
@@ -166,7 +177,8 @@ def summarise_batch(result: BatchResult, runs: Sequence[RunDef], stage: Stage, s
         failure = result.failure[i] or ""
         rows.append({
             "run": r.index, "criterion": r.criterion, "parameter": r.parameter, "value": r.value,
-            "repetition": r.repetition, "seed": r.seed_label(seed), "success": bool(ok[i]) and not failure,
+            "repetition": r.repetition, "seed": r.seed_label(seed) if labels is None else labels[i],
+            "success": bool(ok[i]) and not failure,
             "q1": float(X_final[i, 0]), "q2": float(X_final[i, 1]), "dq1": float(X_final[i, 2]),
             "dq2": float(X_final[i, 3]), "cost": float(cost[i]), "failure": failure,
         })

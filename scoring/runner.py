@@ -32,7 +32,15 @@ from typing import Any, Self
 
 import numpy as np
 
-from scoring.robustness import RUN_COLUMNS, RunDef, noise_rngs, run_definitions, summarise_batch
+from scoring.robustness import (
+    DETERMINISTIC,
+    RUN_COLUMNS,
+    SHARED,
+    RunDef,
+    noise_rngs,
+    run_definitions,
+    summarise_batch,
+)
 from simulator.common import HarnessError, write_atomic
 from simulator.controller import CONTROLLER_FAULTS, fault_text
 from simulator.parameters import ModelParameters
@@ -55,10 +63,57 @@ def _context() -> Any:
     return ctx
 
 
-def chunks(runs: Sequence[RunDef], size: int | None = None) -> list[list[int]]:
+def chunks(runs: Sequence[Any], size: int | None = None) -> list[list[int]]:
+    """Consecutive positions of ``runs`` (run definitions or jobs) in chunks of ``CHUNK_RUNS``."""
     size = size or CHUNK_RUNS
-    idx = [r.index for r in runs]
+    idx = list(range(len(runs)))
     return [idx[i : i + size] for i in range(0, len(idx), size)]
+
+
+# ------------------------------------------------------------------------------------------------ seeds
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One simulated robustness run of a benchmark over one or several seeds: the run definition of ``seed`` and
+    the label of its ``seed`` column (``shared/...`` for a deterministic run shared by all seeds)."""
+
+    seed: int
+    run: RunDef
+    label: str
+
+
+def seed_list(seed: int | Sequence[int]) -> list[int]:
+    seeds = [int(seed)] if isinstance(seed, (int, np.integer)) else [int(s) for s in seed]
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise HarnessError(f"seeds must be distinct integers >= 0, got {seeds}")
+    return seeds
+
+
+def build_jobs(stage: Stage, params: ModelParameters, seeds: Sequence[int]) -> list[Job]:
+    """The runs to simulate. One seed: its runs in definition order (the single-seed layout). Several seeds: the
+    deterministic sweeps (model, responsiveness, delay) once, labelled ``shared/...``, then the stochastic runs of
+    each seed. Raises if a deterministic run's definition differs between seeds (it would not be shareable)."""
+    seeds = list(seeds)
+    defs = {s: run_definitions(stage, params, s) for s in seeds}
+    if len(seeds) == 1:
+        return [Job(seeds[0], r, r.seed_label(seeds[0])) for r in defs[seeds[0]]]
+    first = defs[seeds[0]]
+    for s in seeds[1:]:
+        for a, b in zip(first, defs[s]):
+            if a.criterion in DETERMINISTIC and (a.params, a.disturbances, a.value) != (b.params, b.disturbances, b.value):
+                raise HarnessError(f"internal error: deterministic run {a.index} differs between seeds")
+    jobs = [Job(seeds[0], r, f"{SHARED}/" + "/".join(map(str, r.spawn_key))) for r in first
+            if r.criterion in DETERMINISTIC]
+    for s in seeds:
+        jobs += [Job(s, r, r.seed_label(s)) for r in defs[s] if r.criterion not in DETERMINISTIC]
+    return jobs
+
+
+def seed_rows(rows: Sequence[dict[str, Any]], seed: int, n_seeds: int) -> list[dict[str, Any]]:
+    """The rows of one seed (its own runs and the shared deterministic ones), in run order."""
+    if n_seeds == 1:
+        return list(rows)
+    own = [r for r in rows if r["seed"].startswith(f"{SHARED}/") or r["seed"].split("/", 1)[0] == str(seed)]
+    return sorted(own, key=lambda r: r["run"])
 
 
 def _hash_files(h: Any, files: Sequence[Path]) -> None:
@@ -87,10 +142,12 @@ def controller_files(spec: str) -> list[Path]:
     return [Path(spec.rsplit(":", 1)[0]).resolve()] if is_file_spec(spec) else []
 
 
-def run_fingerprint(spec: str, robot: str, params: ModelParameters, stage: Stage, seed: int,
+def run_fingerprint(spec: str, robot: str, params: ModelParameters, stage: Stage, seed: int | Sequence[int],
                     overrides: Mapping[str, Any] | None = None, data: Sequence[Path] = ()) -> dict[str, Any]:
     """Everything a result depends on. Not covered: the modules a user's controller file imports itself."""
-    runs = run_definitions(stage, params, seed)
+    seeds = seed_list(seed)
+    seed = seeds[0] if len(seeds) == 1 else seeds
+    runs = build_jobs(stage, params, seeds)
     stage_text = json.dumps(stage.raw, sort_keys=True, default=str)
     return {
         "format": CHECKPOINT_FORMAT, "spec": spec, "robot": robot, "stage": stage.name,
@@ -118,9 +175,17 @@ def chunk_record(fp_hash: str, k: int, indices: Sequence[int], rows: Sequence[di
     return record
 
 
-def verify_chunk(record: Any, fp_hash: str, k: int, indices: Sequence[int], runs: Sequence[RunDef],
-                 seed: int) -> str | None:
-    """None if ``record`` is the complete, unchanged checkpoint of chunk ``k`` of this run, else why not."""
+def _as_jobs(runs: Sequence[Any], seed: int | None) -> Sequence[Job]:
+    if runs and isinstance(runs[0], Job):
+        return runs
+    return [Job(int(seed or 0), r, r.seed_label(int(seed or 0))) for r in runs]
+
+
+def verify_chunk(record: Any, fp_hash: str, k: int, indices: Sequence[int], runs: Sequence[Any],
+                 seed: int | None = None) -> str | None:
+    """None if ``record`` is the complete, unchanged checkpoint of chunk ``k`` of this run, else why not.
+    ``runs``: the jobs of the benchmark (or the run definitions of one ``seed``)."""
+    jobs = _as_jobs(runs, seed)
     if not isinstance(record, dict) or not {"fingerprint", "chunk", "runs", "n_rows", "rows", "checksum"} <= set(record):
         return "not a checkpoint of this version"
     if record["fingerprint"] != fp_hash:
@@ -133,10 +198,11 @@ def verify_chunk(record: Any, fp_hash: str, k: int, indices: Sequence[int], runs
     if record["checksum"] != _checksum(record):
         return "checksum mismatch: edited or corrupt"
     for i, row in zip(indices, rows):
-        r = runs[i]
-        if not isinstance(row, dict) or set(row) != set(RUN_COLUMNS) or row["run"] != i or (
+        job = jobs[i]
+        r = job.run
+        if not isinstance(row, dict) or set(row) != set(RUN_COLUMNS) or row["run"] != r.index or (
             row["criterion"], row["parameter"], row["value"], row["repetition"], row["seed"]
-        ) != (r.criterion, r.parameter, r.value, r.repetition, r.seed_label(seed)):
+        ) != (r.criterion, r.parameter, r.value, r.repetition, job.label):
             return f"row of run {i} does not match its definition"
     return None
 
@@ -144,8 +210,8 @@ def verify_chunk(record: Any, fp_hash: str, k: int, indices: Sequence[int], runs
 class Checkpoints:
     """The verified chunk files of one run in ``folder``; anything that does not verify is discarded."""
 
-    def __init__(self, folder: Path, fingerprint: Mapping[str, Any], parts: list[list[int]], runs: Sequence[RunDef],
-                 seed: int, notice: Callable[[str], None]):
+    def __init__(self, folder: Path, fingerprint: Mapping[str, Any], parts: list[list[int]], runs: Sequence[Any],
+                 seed: int | None, notice: Callable[[str], None]):
         self.folder, self.parts, self.runs, self.seed, self.notice = folder, parts, runs, seed, notice
         self.fp_hash = fingerprint_hash(fingerprint)
         folder.mkdir(parents=True, exist_ok=True)
@@ -189,39 +255,44 @@ class Checkpoints:
         write_atomic(self.path(k), json.dumps(chunk_record(self.fp_hash, k, self.parts[k], rows)))
 
 
-def check_complete(rows: Sequence[dict[str, Any]], runs: Sequence[RunDef], seed: int) -> None:
+def check_complete(rows: Sequence[dict[str, Any]], runs: Sequence[Any], seed: int | None = None) -> None:
     """Sub-scores come only from the complete run set: every run exactly once, each row its own definition."""
-    if len(rows) != len(runs) or [r["run"] for r in rows] != [r.index for r in runs]:
-        raise HarnessError(f"internal error: {len(rows)} result rows for {len(runs)} robustness runs")
-    for row, r in zip(rows, runs):
+    jobs = _as_jobs(runs, seed)
+    if len(rows) != len(jobs) or [r["run"] for r in rows] != [j.run.index for j in jobs]:
+        raise HarnessError(f"internal error: {len(rows)} result rows for {len(jobs)} robustness runs")
+    for row, job in zip(rows, jobs):
+        r = job.run
         if (row["criterion"], row["value"], row["repetition"], row["seed"]) != (
-                r.criterion, r.value, r.repetition, r.seed_label(seed)):
+                r.criterion, r.value, r.repetition, job.label):
             raise HarnessError(f"internal error: result row {r.index} does not match its run")
 
 
 # ------------------------------------------------------------------------------------------------ simulation
-def simulate_chunk(controller: Any, runs: Sequence[RunDef], stage: Stage, seed: int,
+def simulate_chunk(controller: Any, runs: Sequence[Any], stage: Stage, seed: int | None = None,
                    progress: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
-    """Simulate some robustness runs as one batch and summarise them into result rows. A plant that diverges
-    (overflow to inf/NaN) makes a failed run, not a screenful of numpy warnings."""
+    """Simulate some robustness runs (jobs, or run definitions of one ``seed``) as one batch and summarise them
+    into result rows. A plant that diverges (overflow to inf/NaN) makes a failed run, not a screenful of numpy
+    warnings."""
+    jobs = _as_jobs(runs, seed)
+    defs = [j.run for j in jobs]
     with np.errstate(over="ignore", invalid="ignore"):
         result = simulate_batch(
             controller,
-            [r.params for r in runs],
-            [r.disturbances for r in runs],
-            noise_rngs(runs, seed),
+            [r.params for r in defs],
+            [r.disturbances for r in defs],
+            noise_rngs(defs, [j.seed for j in jobs]),
             config=SimConfig.from_stage(stage),
             progress=progress,
         )
-    return summarise_batch(result, runs, stage, seed)
+    return summarise_batch(result, defs, stage, 0, labels=[j.label for j in jobs])
 
 
-def failed_rows(runs: Sequence[RunDef], seed: int, reason: str) -> list[dict[str, Any]]:
+def failed_rows(runs: Sequence[Any], seed: int | None, reason: str) -> list[dict[str, Any]]:
     """Rows of runs that produced no simulation (their worker died): failed, with the reason, no final state."""
     nan = float("nan")
-    return [{"run": r.index, "criterion": r.criterion, "parameter": r.parameter, "value": r.value,
-             "repetition": r.repetition, "seed": r.seed_label(seed), "success": False, "q1": nan, "q2": nan,
-             "dq1": nan, "dq2": nan, "cost": nan, "failure": reason} for r in runs]
+    return [{"run": j.run.index, "criterion": j.run.criterion, "parameter": j.run.parameter, "value": j.run.value,
+             "repetition": j.run.repetition, "seed": j.label, "success": False, "q1": nan, "q2": nan,
+             "dq1": nan, "dq2": nan, "cost": nan, "failure": reason} for j in _as_jobs(runs, seed)]
 
 
 def nominal_run(controller: Any, params: ModelParameters, stage: Stage) -> BatchResult:
@@ -248,7 +319,7 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
     conn.send(("ready", info))
-    runs: list[RunDef] | None = None
+    runs: list[Job] | None = None
     n_steps = len(stage.time_grid()) - 1
     while True:
         try:
@@ -264,7 +335,7 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
                 result: Any = {f.name: getattr(res, f.name) for f in dataclasses.fields(res)}
             else:
                 if runs is None:
-                    runs = run_definitions(stage, params, setup["seed"])
+                    runs = build_jobs(stage, params, seed_list(setup["seed"]))
                 chunk = [runs[i] for i in payload]
 
                 def progress(step: int, tid: int = tid, size: int = len(chunk)) -> None:
@@ -272,7 +343,7 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
                         os._exit(1)
                     conn.send(("progress", tid, int(size * step / n_steps)))
 
-                result = simulate_chunk(controller, chunk, stage, setup["seed"], progress=progress)
+                result = simulate_chunk(controller, chunk, stage, progress=progress)
         except CONTROLLER_FAULTS as err:  # e.g. a factory that raises when asked for a run's instance
             conn.send(("fault", tid, fault_text(err)))
             continue
@@ -477,26 +548,45 @@ def _stderr_notice(text: str) -> None:
 
 
 class Benchmark:
-    """One controller on one robot: the nominal run and the robustness runs, in-process or in the embedded pool.
+    """One controller on one robot over one or several seeds: the nominal run and the robustness runs, in-process,
+    in the embedded pool or on a Dask cluster (``scheduler``, see :mod:`scoring.dask_backend`).
 
     Use as a context manager: ``prepare()`` builds (or, for a file spec, loads in a worker) the controller and
-    raises :class:`~simulator.errors.HarnessError` if it cannot; ``fingerprint()``; then ``nominal()`` and
-    ``robustness(checkpoint)``."""
+    raises :class:`~simulator.common.HarnessError` if it cannot; ``fingerprint()``; then ``nominal()`` and
+    ``robustness(checkpoint)``. ``controller``: an already built instance (of ``spec``, or an in-memory object
+    whose ``spec`` is only a label, ``in_memory=True``): it runs in this process on the embedded backend and is
+    sent to the workers of a local Dask cluster, never to a remote one. ``simulated`` counts the robustness runs
+    actually simulated (not taken from checkpoints)."""
 
-    def __init__(self, spec: str, robot: str, params: ModelParameters, stage: Stage, seed: int, jobs: int,
-                 overrides: Mapping[str, Any] | None = None, controller: Any = None, progress_bar: bool = True,
-                 notice: Callable[[str], None] = _stderr_notice):
+    def __init__(self, spec: str, robot: str, params: ModelParameters, stage: Stage, seed: int | Sequence[int],
+                 jobs: int, overrides: Mapping[str, Any] | None = None, controller: Any = None,
+                 progress_bar: bool = True, notice: Callable[[str], None] = _stderr_notice,
+                 scheduler: Any = None, in_memory: bool = False):
         from controllers.registry import check_overrides, is_file_spec
 
-        self.spec, self.robot, self.params, self.stage, self.seed = spec, robot, params, stage, seed
+        self.spec, self.robot, self.params, self.stage = spec, robot, params, stage
+        self.seeds = seed_list(seed)
+        self.seed = self.seeds[0] if len(self.seeds) == 1 else None
         self.jobs = max(1, jobs)
-        self.overrides = check_overrides(spec, overrides)
+        self.in_memory = in_memory
+        self.overrides = {} if in_memory else check_overrides(spec, overrides)
         self.controller = controller
         self.progress_bar, self.notice = progress_bar, notice
         self.isolated = is_file_spec(spec) and controller is None  # a user's file runs only in workers
-        self.pool: WorkerPool | None = None
+        self.pool: Any = None
+        self.dask: Any = None
+        if scheduler is not None:
+            from scoring.dask_backend import DaskBackend
+
+            self.dask = DaskBackend(scheduler, self.jobs, notice)
+            if in_memory and not self.dask.local:
+                raise HarnessError("an in-memory controller object runs only on the local backends (the embedded "
+                                   "pool or --scheduler local[:N]); give a remote cluster a registered name or a "
+                                   "file.py:NAME its workers can read")
         self.data: list[Path] = []
-        self.runs = run_definitions(stage, params, seed)
+        self.runs = build_jobs(stage, params, self.seeds)
+        self.simulated = 0
+        self._nonce = os.urandom(8).hex() if in_memory else None
 
     def __enter__(self) -> Self:
         return self
@@ -508,6 +598,8 @@ class Benchmark:
         if self.pool is not None:
             self.pool.close(kill=kill)
             self.pool = None
+        if self.dask is not None:
+            self.dask.close()
 
     def _setup(self) -> dict[str, Any]:
         from controllers.registry import is_file_spec
@@ -516,10 +608,20 @@ class Benchmark:
         if is_file_spec(spec):  # workers need not share the harness's current folder
             path, attr = spec.rsplit(":", 1)
             spec = f"{Path(path).resolve()}:{attr}"
-        return {"spec": spec, "robot": self.robot, "params": self.params.to_dict(), "stage": self.stage.source,
-                "seed": self.seed, "overrides": self.overrides}
+        setup = {"spec": spec, "robot": self.robot, "params": self.params.to_dict(), "stage": self.stage.source,
+                 "seed": self.seeds[0] if len(self.seeds) == 1 else self.seeds, "overrides": self.overrides}
+        if self.dask is not None and not self.dask.local and Path(self.stage.source).suffix in (".yml", ".yaml"):
+            setup["stage_raw"] = self.stage.raw  # a remote worker need not see the harness's stage file
+        return setup
 
-    def _ensure_pool(self) -> WorkerPool:
+    def _backend(self) -> Any:
+        """The remote executor: the Dask cluster, or the embedded pool (started on first use)."""
+        if self.dask is not None:
+            if not self.dask.started:
+                info = self.dask.start(self._setup(), self.controller if self.in_memory else None)
+                if self.isolated:
+                    self.data = [Path(p) for p in info["data_files"]]
+            return self.dask
         if self.pool is None:
             tasks = len(chunks(self.runs)) + 1  # the chunks and the nominal run: more workers would idle
             self.pool = WorkerPool(min(self.jobs, tasks), self._setup(), self.notice)
@@ -531,8 +633,12 @@ class Benchmark:
         """Load the controller (one-line error if it cannot be used) and learn the data files it declares."""
         from controllers.registry import data_files, load_controller_spec
 
+        if self.in_memory:
+            if self.dask is not None:
+                self._backend()
+            return
         if self.isolated:
-            self._ensure_pool()
+            self._backend()
             return
         if self.controller is None and in_process:
             self.controller = load_controller_spec(self.spec, self.robot, params=self.params, stage=self.stage.name,
@@ -540,7 +646,10 @@ class Benchmark:
         self.data = data_files(self.spec, self.robot, self.overrides)
 
     def fingerprint(self) -> dict[str, Any]:
-        return run_fingerprint(self.spec, self.robot, self.params, self.stage, self.seed, self.overrides, self.data)
+        fp = run_fingerprint(self.spec, self.robot, self.params, self.stage, self.seeds, self.overrides, self.data)
+        if self._nonce is not None:  # an in-memory object's code is not known: its checkpoints never resume
+            fp["object"] = self._nonce
+        return fp
 
     def nominal(self) -> tuple[BatchResult | None, str | None]:
         """The nominal run: (result, None), or (None, reason) when its worker died twice."""
@@ -550,8 +659,8 @@ class Benchmark:
             res = nominal_run(self.controller, self.params, self.stage)
             return res, res.failure[0]
         out: dict[str, Any] = {}
-        self._ensure_pool().run({0: ("nominal", None)}, lambda tid, r: out.update(result=r),
-                                lambda tid, why: out.update(failed=why), label=lambda tid: "the nominal run")
+        self._backend().run({0: ("nominal", None)}, lambda tid, r: out.update(result=r),
+                            lambda tid, why: out.update(failed=why), label=lambda tid: "the nominal run")
         if "failed" in out:
             return None, out["failed"]
         res = BatchResult(**out["result"])
@@ -562,27 +671,33 @@ class Benchmark:
         from tqdm import tqdm
 
         runs, parts = self.runs, chunks(self.runs)
-        store = Checkpoints(checkpoint, self.fingerprint(), parts, runs, self.seed, self.notice)
+        store = Checkpoints(checkpoint, self.fingerprint(), parts, runs, None, self.notice)
         done = store.load()
         todo = [k for k in range(len(parts)) if k not in done]
-        bar = tqdm(total=len(runs), desc=f"robustness {self.robot}", unit="run", disable=not self.progress_bar,
-                   initial=sum(len(parts[k]) for k in done), dynamic_ncols=True, mininterval=0.5)
+        seeds = f" ({len(self.seeds)} seeds)" if len(self.seeds) > 1 else ""
+        bar = tqdm(total=len(runs), desc=f"robustness {self.robot}{seeds}", unit="run",
+                   disable=not self.progress_bar, initial=sum(len(parts[k]) for k in done), dynamic_ncols=True,
+                   mininterval=0.5)
         if done and todo:
             bar.write(f"resuming: {len(done)} of {len(parts)} chunks already done")
 
-        def finish(k: int, rows: list[dict[str, Any]]) -> None:
+        def finish(k: int, rows: list[dict[str, Any]], simulated: bool = True) -> None:
             store.save(k, rows)
             done[k] = rows
+            if simulated:
+                self.simulated += len(parts[k])
 
         try:
-            if not self.isolated and (self.jobs <= 1 or len(todo) <= 1):
+            in_process = self.dask is None and not self.isolated and (
+                self.jobs <= 1 or len(todo) <= 1 or self.in_memory)
+            if in_process:
                 if self.controller is None:
                     self.prepare()
                 n_steps = len(self.stage.time_grid()) - 1
                 for k in todo:
                     chunk_runs = [runs[i] for i in parts[k]]
                     tick = _ProgressTicker(bar, len(chunk_runs), n_steps)
-                    rows = simulate_chunk(self.controller, chunk_runs, self.stage, self.seed, progress=tick)
+                    rows = simulate_chunk(self.controller, chunk_runs, self.stage, progress=tick)
                     tick.finish()
                     finish(k, rows)
             elif todo:
@@ -591,18 +706,17 @@ class Benchmark:
                     bar.update(len(parts[k]))
 
                 def on_failed(k: int, why: str) -> None:
-                    finish(k, failed_rows([runs[i] for i in parts[k]], self.seed, why))
+                    finish(k, failed_rows([runs[i] for i in parts[k]], None, why), simulated=False)
                     bar.update(len(parts[k]))
 
                 def label(k: int) -> str:
                     return f"robustness chunk {k + 1} of {len(parts)} (runs {parts[k][0]}-{parts[k][-1]})"
 
-                self._ensure_pool().run({k: ("chunk", parts[k]) for k in todo}, on_done, on_failed, bar.update, label)
+                self._backend().run({k: ("chunk", parts[k]) for k in todo}, on_done, on_failed, bar.update, label)
         finally:
             bar.close()
         rows = [row for k in range(len(parts)) for row in done[k]]
-        rows.sort(key=lambda r: r["run"])
-        check_complete(rows, runs, self.seed)
+        check_complete(rows, runs)
         return rows
 
 
@@ -611,7 +725,7 @@ def run_robustness(
     robot: str,
     params: ModelParameters,
     stage: Stage,
-    seed: int,
+    seed: int | Sequence[int],
     jobs: int,
     checkpoint: Path,
     controller: Any = None,
@@ -619,7 +733,7 @@ def run_robustness(
     overrides: Mapping[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """All robustness rows, resuming from ``checkpoint`` (verified chunks). ``controller``: an already built
-    instance of a registered ``spec`` for in-process chunks with ``jobs == 1``."""
+    instance of a registered ``spec`` for in-process chunks with ``jobs == 1``. ``seed``: one or several."""
     with Benchmark(spec, robot, params, stage, seed, jobs, overrides=overrides, controller=controller,
                    progress_bar=progress_bar) as bench:
         bench.prepare(in_process=jobs <= 1)
