@@ -269,6 +269,7 @@ def load_controller_spec(spec: str, robot: str, params: ModelParameters | None =
         raise ControllerSpecError(f"'{path}' has no object named '{attr}'")
     obj = getattr(module, attr)
     if not isinstance(obj, type) and _is_controller(obj):
+        obj = _adapt(spec, obj)
         _check_copyable(spec, obj, factory=False)
         return obj
     if callable(obj):
@@ -276,7 +277,8 @@ def load_controller_spec(spec: str, robot: str, params: ModelParameters | None =
         if not _check_copyable(spec, made, factory=True):
             return FactoryPerRun(spec, obj, robot, made)
         return made
-    raise ControllerSpecError(f"'{spec}' is neither a controller (get_control(t, x)) nor a factory of one")
+    raise ControllerSpecError(f"'{spec}' is neither a controller (get_control(t, x), or the reference's "
+                              "get_control_output(x, t)) nor a factory of one")
 
 
 def _call_factory(spec: str, factory: Any, robot: str) -> Any:
@@ -285,8 +287,19 @@ def _call_factory(spec: str, factory: Any, robot: str) -> Any:
     except CONTROLLER_FAULTS as err:
         raise ControllerSpecError(f"'{spec}' raised {fault_text(err)} when called with '{robot}'") from None
     if not _is_controller(made):
-        raise ControllerSpecError(f"'{spec}' returned {type(made).__name__}, which has no get_control(t, x)")
-    return made
+        raise ControllerSpecError(f"'{spec}' returned {type(made).__name__}, which has neither get_control(t, x) "
+                                  "nor the reference's get_control_output(x, t)")
+    return _adapt(spec, made)
+
+
+def _adapt(spec: str, obj: Any) -> Any:
+    """``obj`` in this protocol (a reference-style controller wrapped), or a one-line error."""
+    from simulator.controller import NotAController, as_controller
+
+    try:
+        return as_controller(obj, f"'{spec}'")
+    except NotAController as err:
+        raise ControllerSpecError(str(err)) from None
 
 
 def _check_copyable(spec: str, obj: Any, factory: bool) -> bool:
@@ -325,6 +338,6 @@ class FactoryPerRun:
 
 
 def _is_controller(obj: Any) -> bool:
-    from simulator.controller import has_batch
+    from simulator.controller import is_controller
 
-    return callable(getattr(obj, "get_control", None)) or has_batch(obj)
+    return is_controller(obj)

@@ -180,9 +180,10 @@ class DaskBackend:
     def run(self, tasks: dict[int, tuple[str, Any]], on_done: Callable[[int, Any], None],
             on_failed: Callable[[int, str], None], on_progress: Callable[[int], None] | None = None,
             label: Callable[[int], str] = str) -> None:
-        from controllers.registry import ControllerSpecError
         from distributed import as_completed
         from distributed.scheduler import KilledWorker
+
+        from controllers.registry import ControllerSpecError
 
         futures = {self.client.submit(run_task, self.setup, self.obj, kind, payload, pure=False): tid
                    for tid, (kind, payload) in sorted(tasks.items())}

@@ -154,17 +154,26 @@ def _sweep_figure(rel: pd.DataFrame, criterion: str, out_dir: Path, success_frac
     return _save(fig, out_dir / file)
 
 
-def plot_scores(scores: dict[str, float], path: str | Path) -> Path:
-    """``score_plot.png``: bar chart of the six robustness sub-scores (fractions in [0, 1])."""
+def plot_scores(scores: dict[str, float], path: str | Path,
+                spread: dict[str, tuple[float, float]] | None = None, n_seeds: int = 1) -> Path:
+    """``score_plot.png``: bar chart of the six robustness sub-scores (fractions in [0, 1]); over several seeds the
+    bars are the means and ``spread`` ({criterion: (min, max)}) is drawn as error bars."""
     fig = _figure(6.0, 4.0)
     ax = fig.subplots()
     values = [float(scores.get(k, np.nan)) for k in SCORE_KEYS]
-    ax.bar(np.arange(len(values)), np.nan_to_num(values), color=SCORE_COLOURS)
+    yerr = None
+    if spread is not None:
+        yerr = np.array([[v - spread[k][0], spread[k][1] - v] for k, v in zip(SCORE_KEYS, values)]).T
+    ax.bar(np.arange(len(values)), np.nan_to_num(values), color=SCORE_COLOURS, yerr=yerr, capsize=4 if yerr is not None else 0)
     ax.set_xticks(np.arange(len(values)), SCORE_LABELS)
     ax.set_ylim(0.0, 1.0)
     ax.set_xlabel("Robustness Criteria")
     ax.set_ylabel("Success Score")
-    if "overall" in scores:
+    if "overall" in scores and spread is not None:
+        lo, hi = spread["overall"]
+        ax.set_title(f"mean over {n_seeds} seeds (bars: min-max): overall {float(scores['overall']):.3f} "
+                     f"[{lo:.3f}, {hi:.3f}]", fontsize=9)
+    elif "overall" in scores:
         ax.set_title(f"overall {float(scores['overall']):.3f}")
     fig.subplots_adjust(left=0.11, right=0.97, bottom=0.14, top=0.91)
     return _save(fig, Path(path))
@@ -176,6 +185,8 @@ def plot_robustness(
     params: ModelParameters,
     out_dir: str | Path,
     success_fraction: float = 0.5,
+    spread: dict[str, tuple[float, float]] | None = None,
+    n_seeds: int = 1,
 ) -> list[Path]:
     """The six robustness PNGs of C.6 in ``out_dir``: model_robustness, meas_noise_robustness, u_noise_robustness,
     u_responsivenesses, delay_robustness and score_plot. ``params`` is the nominal plant (dashed lines);
@@ -184,7 +195,7 @@ def plot_robustness(
     rel = _relative(runs, cost_normaliser(runs))
     paths = [_model_figure(rel, params, out_dir / "model_robustness.png")]
     paths += [_sweep_figure(rel, c, out_dir, success_fraction) for c in SWEEP_PLOTS]
-    paths.append(plot_scores(scores, out_dir / "score_plot.png"))
+    paths.append(plot_scores(scores, out_dir / "score_plot.png", spread, n_seeds))
     return paths
 
 

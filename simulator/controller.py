@@ -106,3 +106,49 @@ class LinearFeedback(BatchController):
         # explicit sums, not a matmul: BLAS kernels change with the batch size and would break batch == single
         u = self.u0 - e[:, :1] * self.K[:, 0] - e[:, 1:2] * self.K[:, 1] - e[:, 2:3] * self.K[:, 2] - e[:, 3:] * self.K[:, 3]
         return u
+
+
+class ReferenceStyleController:
+    """A controller written for the reference harness, ``get_control_output(x, t)`` (state first) with optional
+    ``init()`` / ``reset()``, adapted to this protocol, ``get_control(t, x)``. Before every run its ``reset()`` and
+    then its ``init()`` are called (where it has them). The adapter is the only place the order is swapped, so the
+    two protocols cannot be confused: an object that has both methods is refused (see :func:`as_controller`)."""
+
+    def __init__(self, inner: Any):
+        self.inner = inner
+
+    def reset(self) -> None:
+        for name in ("reset", "init"):
+            method = getattr(self.inner, name, None)
+            if callable(method):
+                method()
+
+    def get_control(self, t: float, x: np.ndarray) -> np.ndarray:
+        return np.asarray(self.inner.get_control_output(x, t), dtype=float)
+
+
+class NotAController(TypeError):
+    """An object that follows neither controller protocol (or both, ambiguously)."""
+
+
+def as_controller(obj: Any, what: str = "the controller") -> Any:
+    """``obj`` if it follows this protocol (``get_control(t, x)`` or the batch methods), a
+    :class:`ReferenceStyleController` if it follows the reference's (``get_control_output(x, t)``), else raise
+    :class:`NotAController` with a one-line message."""
+    ours = callable(getattr(obj, "get_control", None)) or has_batch(obj)
+    reference = callable(getattr(obj, "get_control_output", None))
+    if ours and reference and not has_batch(obj):
+        raise NotAController(f"{what} ({type(obj).__name__}) has both get_control(t, x) and the reference's "
+                             "get_control_output(x, t): keep one, so the argument order is unambiguous")
+    if ours:
+        return obj
+    if reference:
+        return ReferenceStyleController(obj)
+    raise NotAController(f"{what} ({type(obj).__name__}) has neither get_control(t, x) nor the reference's "
+                         "get_control_output(x, t)")
+
+
+def is_controller(obj: Any) -> bool:
+    """True for an object of either protocol (see :func:`as_controller`)."""
+    return (callable(getattr(obj, "get_control", None)) or has_batch(obj)
+            or callable(getattr(obj, "get_control_output", None)))

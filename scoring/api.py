@@ -1,0 +1,430 @@
+"""The evaluation as a library: :func:`evaluate` a controller, :func:`score_trajectory` a trajectory.
+
+    import scoring
+    ev = scoring.evaluate("mcpilco", "pendubot", seeds=range(3))
+    ev.performance["realai_score"], ev.mean["overall"], ev.std["overall"]
+    ev.runs                      # pandas DataFrame, one row per robustness run
+    ev.save("results/mine")      # the files python -m scoring.run writes
+
+``python -m scoring.run`` is a thin layer over these two functions. The library reads no leaderboard files.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from simulator.common import HarnessError, ParameterError, write_atomic
+
+PERF_KEYS = ("swingup_success", "swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost",
+             "realai_score")
+ROB_KEYS = ("model", "measurement_noise", "u_noise", "u_responsiveness", "delay", "perturbation", "overall")
+CRITERIA = ("all", "performance", "robustness")
+#: the final outputs of a run in ``out`` (removed when a run with another fingerprint starts there)
+FINAL_OUTPUTS = ("trajectory.csv", "scores.json", "robustness_runs.csv", "model_robustness.png",
+                 "meas_noise_robustness.png", "u_noise_robustness.png", "u_responsivenesses.png",
+                 "delay_robustness.png", "score_plot.png", "timeseries.png", "swingup.gif")
+RUN_MARKER = ".run.json"
+
+
+def json_safe(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if hasattr(value, "item"):
+        return json_safe(value.item())
+    return value
+
+
+def controller_label(spec: str) -> str:
+    if ":" in spec and spec.split(":", 1)[0].endswith(".py"):
+        path, name = spec.rsplit(":", 1)
+        return f"{Path(path).stem}.{name}"
+    return spec
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"``, ``"0,3,7"`` or a mix (``"0-2,5"``) -> distinct seeds in the order given; one-line error."""
+    seeds: list[int] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        lo, sep, hi = part.partition("-")
+        try:
+            values = list(range(int(lo), int(hi) + 1)) if sep else [int(part)]
+        except ValueError:
+            raise HarnessError(f"--seeds {text!r}: expected seeds such as 0-9 or 0,3,7") from None
+        if sep and int(hi) < int(lo):
+            raise HarnessError(f"--seeds {text!r}: range {part} is empty")
+        seeds += values
+    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise HarnessError(f"--seeds {text!r}: seeds must be distinct and >= 0")
+    return seeds
+
+
+def _seeds(seeds: int | str | Iterable[int]) -> list[int]:
+    if isinstance(seeds, str):
+        return parse_seeds(seeds)
+    if isinstance(seeds, (int, np.integer)):
+        seeds = [int(seeds)]
+    out = list(seeds)
+    if not out or not all(isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s >= 0 for s in out) \
+            or len(set(out)) != len(out):
+        raise HarnessError(f"seeds must be distinct integers >= 0, got {out!r}")
+    return [int(s) for s in out]
+
+
+# ------------------------------------------------------------------------------------------------ inputs
+def load_params(robot: str, params: Any, stage: Any) -> Any:
+    """The nominal plant: the stage's robot, or ``params`` (a path or ModelParameters; must fit the actuation)."""
+    from simulator.parameters import ModelParameters
+
+    default = stage.robot_parameters(robot)  # raises with the valid robot names
+    if params is None:
+        return default
+    loaded = params if isinstance(params, ModelParameters) else ModelParameters.load(params)
+    if loaded.actuation != default.actuation:
+        raise ParameterError(
+            f"{params if not isinstance(params, ModelParameters) else 'params'}: torque limits tl1={loaded.tl1:g}, "
+            f"tl2={loaded.tl2:g} make {_article(loaded.robot)}, not {_article(robot)} (the {robot} has "
+            f"tl1={default.tl1:g}, tl2={default.tl2:g})")
+    return loaded
+
+
+def _article(robot: str) -> str:
+    return {"full": "a fully actuated robot", "acrobot": "an acrobot"}.get(robot, f"a {robot}")
+
+
+def _resolve_controller(controller: Any, robot: str) -> tuple[str, Any]:
+    """(spec or label, in-memory object or None). A string is a spec; an object of either protocol is used as
+    it is (a reference-style one adapted); any other callable is a factory of the robot name."""
+    from controllers.registry import ControllerSpecError
+    from simulator.controller import NotAController, as_controller, is_controller
+
+    if isinstance(controller, (str, os.PathLike)):
+        return str(controller), None
+    if not is_controller(controller) and callable(controller):
+        name = getattr(controller, "__name__", type(controller).__name__)
+        try:
+            made = controller(robot)
+        except Exception as err:  # noqa: BLE001 - the user's factory: one line
+            raise ControllerSpecError(f"factory {name} raised {type(err).__name__}: {err}".splitlines()[0]) from None
+        controller = made
+    else:
+        name = type(controller).__name__
+    try:
+        return name, as_controller(controller, f"controller {name}")
+    except NotAController as err:
+        raise ControllerSpecError(str(err)) from None
+
+
+def open_out(out: Path) -> Any:
+    """Create ``out`` and take its lock (held until released): a second concurrent run is an error."""
+    import fcntl
+
+    if out.exists() and not out.is_dir():
+        raise HarnessError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = open(out / ".lock", "a+")  # noqa: SIM115 - held for the whole run
+    except OSError as err:
+        raise HarnessError(f"--out {out}: cannot write there ({err.strerror or err})") from None
+    if not os.access(out, os.W_OK):
+        raise HarnessError(f"--out {out}: cannot write there (permission denied)")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.seek(0)
+        pid = lock.read().strip() or "?"
+        lock.close()
+        raise HarnessError(f"--out {out}: another scoring.run (pid {pid}) is writing there; wait for it or use "
+                           "another --out") from None
+    lock.seek(0)
+    lock.truncate()
+    lock.write(str(os.getpid()))
+    lock.flush()
+    return lock
+
+
+def clear_stale_outputs(out: Path, fp_hash: str, criteria: str) -> None:
+    """Remove the final outputs of an earlier run with another fingerprint (or other criteria) from ``out`` and
+    record this run's fingerprint. (The checkpoint verifies itself chunk by chunk, see :mod:`scoring.runner`.)"""
+    marker = out / RUN_MARKER
+    try:
+        old = json.loads(marker.read_text())
+        old = old if isinstance(old, dict) else {}
+    except (OSError, ValueError):
+        old = {}
+    if old.get("fingerprint") != fp_hash or old.get("criteria") != criteria:
+        present = [name for name in FINAL_OUTPUTS if (out / name).exists()]
+        for name in present:
+            (out / name).unlink()
+        if present:
+            print(f"note: removed {len(present)} outputs of an earlier run with other inputs from {out}/",
+                  file=sys.stderr)
+    write_atomic(marker, json.dumps({"fingerprint": fp_hash, "criteria": criteria}) + "\n")
+
+
+# ------------------------------------------------------------------------------------------------ results
+def seed_statistics(per_seed: Mapping[int, Mapping[str, float]]) -> dict[str, dict[str, float]]:
+    """mean, std (sample, ddof=1; 0 for one seed), min and max of every sub-score over the seeds."""
+    stats: dict[str, dict[str, float]] = {"mean": {}, "std": {}, "min": {}, "max": {}}
+    for key in ROB_KEYS:
+        v = np.array([float(s[key]) for s in per_seed.values()])
+        stats["mean"][key] = float(np.mean(v))
+        stats["std"][key] = float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
+        stats["min"][key] = float(np.min(v))
+        stats["max"][key] = float(np.max(v))
+    return stats
+
+
+@dataclasses.dataclass
+class Evaluation:
+    """The result of :func:`evaluate`.
+
+    ``performance``: the criteria and RealAI score of the nominal run (None without that criterion);
+    ``robustness``: the sub-scores (one seed) or their mean over the seeds; ``per_seed``: {seed: sub-scores};
+    ``mean`` / ``std`` / ``min`` / ``max``: over the seeds (std: sample, ddof=1); ``runs``: one row per robustness
+    run (pandas DataFrame, the ``robustness_runs.csv`` columns); ``scores``: the ``scores.json`` content;
+    ``simulated``: robustness runs simulated by this call (the deterministic sweeps once for all seeds)."""
+
+    robot: str
+    controller: str
+    stage: str
+    seeds: list[int]
+    criteria: str
+    scores: dict[str, Any]
+    rows: list[dict[str, Any]] | None
+    trajectory: Any
+    params: Any
+    notes: list[str]
+    simulated: int
+    success_fraction: float = 0.5
+
+    @property
+    def performance(self) -> dict[str, Any] | None:
+        return self.scores.get("performance")
+
+    @property
+    def robustness(self) -> dict[str, float] | None:
+        return self.scores.get("robustness")
+
+    @property
+    def average(self) -> float | None:
+        return self.scores.get("average")
+
+    @property
+    def per_seed(self) -> dict[int, dict[str, float]]:
+        if self.robustness is None:
+            return {}
+        if "per_seed" in self.scores:
+            return {int(k): v for k, v in self.scores["per_seed"].items()}
+        return {self.seeds[0]: self.robustness}
+
+    def _stat(self, key: str) -> dict[str, float] | None:
+        if self.robustness is None:
+            return None
+        return self.scores.get(key) or seed_statistics(self.per_seed)[key]
+
+    @property
+    def mean(self) -> dict[str, float] | None:
+        return self._stat("mean")
+
+    @property
+    def std(self) -> dict[str, float] | None:
+        return self._stat("std")
+
+    @property
+    def min(self) -> dict[str, float] | None:
+        return self._stat("min")
+
+    @property
+    def max(self) -> dict[str, float] | None:
+        return self._stat("max")
+
+    @property
+    def runs(self) -> Any:
+        import pandas as pd
+
+        from scoring.robustness import RUN_COLUMNS
+
+        return pd.DataFrame(self.rows or [], columns=list(RUN_COLUMNS))
+
+    def to_json(self) -> str:
+        """The text of ``scores.json``."""
+        return json.dumps(json_safe(self.scores), indent=2) + "\n"
+
+    def save(self, out: str | Path, plots: bool = True) -> Path:
+        """Write the files ``python -m scoring.run`` writes into ``out``."""
+        from scoring.runner import rows_to_csv
+
+        out = Path(out)
+        if self.trajectory is not None:
+            self.trajectory.save_csv(out / "trajectory.csv")
+        if self.rows is not None:
+            write_atomic(out / "robustness_runs.csv", rows_to_csv(self.rows))
+        write_atomic(out / "scores.json", self.to_json())
+        if plots:
+            self.plot(out)
+        return out
+
+    def plot(self, out: str | Path) -> None:
+        """The robustness plots (score_plot.png with min-max error bars over several seeds), timeseries.png and
+        swingup.gif."""
+        from scoring.animation import animate_swingup
+        from scoring.plots import plot_robustness, plot_timeseries
+
+        out = Path(out)
+        if self.rows is not None:
+            spread = None
+            if len(self.seeds) > 1:
+                spread = {k: (self.min[k], self.max[k]) for k in ROB_KEYS}
+            plot_robustness(self.runs, self.robustness, self.params, out, self.success_fraction, spread=spread,
+                            n_seeds=len(self.seeds))
+        if self.trajectory is not None:
+            plot_timeseries(self.trajectory, self.params, out / "timeseries.png")
+            animate_swingup(self.trajectory, self.params, out / "swingup.gif")
+
+
+def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = "all",
+             seeds: int | str | Iterable[int] = (0,), jobs: int | None = None, out: str | Path | None = None,
+             params: Any = None, scheduler: Any = None, progress: bool = True,
+             overrides: Mapping[str, Any] | Iterable[str] | None = None, plots: bool = True,
+             notice: Callable[[str], None] | None = None) -> Evaluation:
+    """Score ``controller`` on ``robot``: the nominal performance run and the robustness benchmark per seed.
+
+    ``controller``: a registered name, ``"path/file.py:NAME"``, an object with ``get_control(t, x)`` (or the batch
+    methods, or the reference's ``get_control_output(x, t)``), or a factory of the robot name returning one.
+    ``seeds``: ints, or text such as ``"0-4"``; the deterministic sweeps run once for all of them. ``jobs``:
+    worker processes (default: all cores). ``scheduler``: None (embedded pool), ``"local"``/``"local:N"``
+    (a Dask LocalCluster), a scheduler address (``"tcp://host:8786"``) or a ``distributed.Client``. ``out``: a
+    folder for checkpoints (resumable) and the output files (written at the end, as by the CLI); None writes
+    nothing. ``params``: a model-parameter file or :class:`~simulator.parameters.ModelParameters`.
+    ``overrides``: options of a registered controller (as ``--set``). Errors: :class:`HarnessError` (one line).
+    """
+    from scoring.performance import score_trajectory as perf_of
+    from scoring.robustness import sub_scores
+    from scoring.runner import Benchmark, fingerprint_hash, seed_rows
+    from simulator.stage import load_stage
+
+    if criteria not in CRITERIA:
+        raise HarnessError(f"criteria {criteria!r}: expected one of {', '.join(CRITERIA)}")
+    seed_values = _seeds(seeds)
+    st = load_stage(stage)
+    plant = load_params(robot, params, st)
+    spec, obj = _resolve_controller(controller, robot)
+    label = controller_label(spec)
+    jobs = jobs or os.cpu_count() or 1
+    out_path = Path(out) if out is not None else None
+    lock = open_out(out_path) if out_path is not None else None
+    tmp = None if out_path is not None else tempfile.TemporaryDirectory(prefix="dpbench-")
+    extra: dict[str, Any] = {} if notice is None else {"notice": notice}
+    try:
+        with Benchmark(spec, robot, plant, st, seed_values, jobs, overrides=overrides, controller=obj,
+                       progress_bar=progress, scheduler=scheduler, in_memory=obj is not None, **extra) as bench:
+            bench.prepare()
+            if out_path is not None:
+                clear_stale_outputs(out_path, fingerprint_hash(bench.fingerprint()), criteria)
+            scores: dict[str, Any] = {"robot": robot, "controller": label, "stage": st.name}
+            if len(seed_values) == 1:
+                scores["seed"] = seed_values[0]
+            else:
+                scores["seeds"] = seed_values
+            scores |= {"performance": None, "robustness": None, "average": None}
+            if bench.overrides:
+                scores["set"] = bench.overrides
+            notes: list[str] = []
+            traj = None
+            if criteria in ("all", "performance"):
+                nominal, failure = bench.nominal()
+                if nominal is not None:
+                    traj = nominal.trajectory(0)
+                if failure is not None:
+                    notes.append(f"nominal run failed: {failure}")
+                    scores["nominal_failure"] = failure
+                    perf = {k: 0.0 for k in PERF_KEYS} | {"swingup_success": 0}
+                else:
+                    with np.errstate(over="ignore", invalid="ignore"):  # a diverged run scores inf, shown as null
+                        perf = perf_of(traj, plant, stage=st.source)
+                scores["performance"] = {k: perf[k] for k in PERF_KEYS}
+            rows = None
+            if criteria in ("all", "robustness"):
+                checkpoint = (out_path if out_path is not None else Path(tmp.name)) / ".checkpoint"
+                rows = bench.robustness(checkpoint)
+                per_seed = {s: sub_scores(seed_rows(rows, s, len(seed_values)), st) for s in seed_values}
+                if len(seed_values) == 1:
+                    scores["robustness"] = per_seed[seed_values[0]]
+                else:
+                    stats = seed_statistics(per_seed)
+                    scores["robustness"] = stats["mean"]
+                    scores["per_seed"] = {str(s): v for s, v in per_seed.items()}
+                    scores |= stats
+                failed = [r for r in rows if r["failure"]]
+                if failed:
+                    reasons: dict[str, int] = {}
+                    for r in failed:
+                        reason = r["failure"].split(": ", 1)[-1]
+                        reasons[reason] = reasons.get(reason, 0) + 1
+                    top = "; ".join(f"{n}x {k}" for k, n in sorted(reasons.items(), key=lambda kv: -kv[1])[:3])
+                    notes.append(f"{len(failed)} of {len(rows)} robustness runs failed in the controller ({top})")
+            if scores["performance"] and scores["robustness"]:
+                scores["average"] = 0.5 * (scores["performance"]["realai_score"] + scores["robustness"]["overall"])
+            evaluation = Evaluation(robot, label, st.name, seed_values, criteria, scores, rows, traj, plant, notes,
+                                    bench.simulated, float(st.robustness.get("noise_success_fraction", 0.5)))
+            if out_path is not None:
+                evaluation.save(out_path, plots=plots)
+                shutil.rmtree(out_path / ".checkpoint", ignore_errors=True)  # complete: checkpoints done their job
+            return evaluation
+    finally:
+        if lock is not None:
+            lock.close()
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def score_trajectory(path_or_frame: Any, robot: str, *, stage: str = "v2", params: Any = None,
+                     warn: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """The performance criteria and RealAI score (``PERF_KEYS``) of a trajectory: a reference-layout CSV path or
+    a pandas DataFrame with its columns (``time, pos_meas1, pos_meas2, vel_meas1, vel_meas2, tau_con1,
+    tau_con2``). Non-finite values (a diverged run) are None. A trajectory shorter than the stage is scored, with
+    a warning (``warn``, default stderr)."""
+    from scoring.performance import score_trajectory as perf_of
+    from simulator.stage import load_stage
+    from simulator.trajectory import CSV_COLUMNS, read_trajectory_csv
+
+    st = load_stage(stage)
+    plant = load_params(robot, params, st)
+    if isinstance(path_or_frame, (str, os.PathLike)):
+        name = str(path_or_frame)
+        traj = read_trajectory_csv(path_or_frame)
+    else:
+        missing = [c for c in CSV_COLUMNS if c not in getattr(path_or_frame, "columns", ())]
+        if missing:
+            raise HarnessError(f"trajectory frame: missing columns {', '.join(missing)}")
+        name = "the trajectory"
+        with tempfile.TemporaryDirectory(prefix="dpbench-") as tmp:  # the CSV reader's checks, the same for both
+            csv = Path(tmp) / "trajectory.csv"
+            path_or_frame[list(CSV_COLUMNS)].to_csv(csv, index=False, float_format="%.17g")
+            traj = read_trajectory_csv(csv)
+    if traj.T[-1] < 0.99 * st.t_final:
+        text = (f"warning: {name} ends at t = {traj.T[-1]:g} s, before the stage's {st.t_final:g} s: scored as it "
+                "is (a run shorter than the stage never counts as swung up, as in the reference)")
+        (warn or (lambda s: print(s, file=sys.stderr)))(text)
+    with np.errstate(over="ignore", invalid="ignore"):  # huge values give inf criteria, shown as null
+        perf = perf_of(traj, plant, stage=st.source)
+    return json_safe({k: perf[k] for k in PERF_KEYS})
+
+
+__all__ = ["Evaluation", "evaluate", "parse_seeds", "score_trajectory"]
