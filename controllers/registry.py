@@ -40,6 +40,15 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "ilqr_mpc": ("controllers.ilqr.mpc", "iLQR MPC tracking the swing-up trajectory + LQR"),
     "mcpilco": ("controllers.mcpilco.deploy", "MC-PILCO policy (GP model-based RL, trained here) + LQR"),
 }
+#: name -> the files and folders (relative to the project root) a registered controller's results depend on
+#: besides the harness's shared code (its module, YAML, data; the leaderboard fingerprints them to reuse results)
+INPUTS: dict[str, tuple[str, ...]] = {
+    "lqr": (),  # controllers/lqr.py, lqr.yml, roa.py and controllers/data are shared by every "+ LQR" entry
+    "tvlqr": ("controllers/tvlqr.py", "controllers/tvlqr.yml", "controllers/riccati.py", "controllers/ilqr"),
+    "ilqr_riccati": ("controllers/riccati.py", "controllers/riccati.yml", "controllers/ilqr"),
+    "ilqr_mpc": ("controllers/ilqr",),
+    "mcpilco": ("controllers/mcpilco", "trained_policies"),
+}
 #: the published baselines the report compares against (shown next to a user's controller)
 BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco")
 
@@ -166,6 +175,16 @@ def check_overrides(name: str, overrides: Mapping[str, Any] | Iterable[str] | No
         except ValueError as err:
             raise ControllerSpecError(f"--set {key}: {err}") from None
     return out
+
+
+def input_files(name: str) -> list[str]:
+    """The inputs a registered controller declares (:data:`INPUTS`; default its module and YAML)."""
+    if name not in CONTROLLERS:
+        raise ControllerSpecError(f"unknown controller '{name}' (valid: {', '.join(CONTROLLERS)})")
+    if name in INPUTS:
+        return list(INPUTS[name])
+    module = CONTROLLERS[name][0].replace(".", "/")
+    return [f"{module}.py", f"{module}.yml"]
 
 
 def is_available(name: str) -> bool:

@@ -1,12 +1,15 @@
 """``python -m leaderboard.build``: every registered controller on each robot, as tables, charts and a static site.
 
     python -m leaderboard.build [--robots pendubot acrobot] [--controllers tvlqr mcpilco ...] [--out DIR]
-                                [--jobs N] [--seed 0] [--force]
+                                [--jobs N] [--seed 0 | --seeds 0-4] [--scheduler local:N|tcp://HOST:8786] [--force]
 
-For each (robot, controller) it runs ``scoring.run`` into ``<out>/results/<robot>/<controller>/`` unless the stored
-result's inputs (stage, seed, and a hash of the code and data the controller depends on) are unchanged, in which
-case it is reused. Then it writes the tables (``<out>/tables/*.md|csv``), the comparison charts (``<out>/charts``)
-and the site (``<out>/site/index.html``), and refreshes the tables in README.md (default ``--out`` only).
+For each (robot, controller) it scores the controller (:func:`scoring.evaluate`, over ``--seeds`` when given: the
+tables then rank by the mean and show mean ± std) into ``<out>/results/<robot>/<controller>/`` unless the stored
+result's inputs (stage, seeds, and a hash of the harness code and of the input files the controller declares in
+the registry, ``controllers.registry.INPUTS``) are unchanged, in which case it is reused. With ``--scheduler`` all
+the (robot, controller, seed) evaluations are spread over one Dask cluster at once. Then it writes the tables
+(``<out>/tables/*.md|csv``), the comparison charts (``<out>/charts``) and the site (``<out>/site/index.html``), and
+refreshes the tables in README.md (default ``--out`` only).
 """
 
 from __future__ import annotations
@@ -16,32 +19,28 @@ import hashlib
 import json
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
-import yaml
-
-from simulator.common import HarnessError, write_atomic
+from simulator.common import HarnessError, one_line, write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 #: what every result depends on (the gymnasium env and the simulator CLI do not enter any score)
 COMMON = ["simulator/parameters.py", "simulator/plant.py", "simulator/integrators.py", "simulator/disturbances.py",
           "simulator/simulate.py", "simulator/stage.py", "simulator/trajectory.py", "simulator/errors.py",
-          "simulator/data", "simulator/stages", "scoring/robustness.py", "scoring/performance.py", "scoring/runner.py", "scoring/run.py",
+          "simulator/common.py", "simulator/controller.py", "simulator/data", "simulator/stages",
+          "scoring/robustness.py", "scoring/performance.py", "scoring/runner.py", "scoring/api.py",
           "controllers/base.py", "controllers/registry.py", "controllers/lqr.py", "controllers/lqr.yml",
           "controllers/roa.py", "controllers/switching.py", "controllers/data"]
-DEPENDS = {
-    "lqr": [],
-    "tvlqr": ["controllers/tvlqr.py", "controllers/tvlqr.yml", "controllers/riccati.py", "controllers/ilqr"],
-    "ilqr_riccati": ["controllers/riccati.py", "controllers/riccati.yml", "controllers/ilqr"],
-    "ilqr_mpc": ["controllers/ilqr"],
-    "mcpilco": ["controllers/mcpilco", "trained_policies"],
-}
 README_START, README_END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
 
 
-def input_fingerprint(name: str, robot: str, stage: str, seed: int) -> str:
+def input_fingerprint(name: str, robot: str, stage: str, seed: int | list[int]) -> str:
+    from controllers.registry import input_files
+
     h = hashlib.sha256(json.dumps([name, robot, stage, seed]).encode())
-    for rel in COMMON + DEPENDS.get(name, [f"controllers/{name}.py", f"controllers/{name}.yml"]):
+    for rel in COMMON + input_files(name):
         path = ROOT / rel
         files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
         for p in files:
@@ -51,11 +50,13 @@ def input_fingerprint(name: str, robot: str, stage: str, seed: int) -> str:
     return h.hexdigest()
 
 
-def score_one(name: str, robot: str, folder: Path, seed: int, jobs: int, stage: str, force: bool) -> dict | None:
-    """Stored scores when their inputs are unchanged, else a fresh ``scoring.run``. None if it failed."""
-    from scoring import run as scoring_run
+def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, stage: str, force: bool,
+              scheduler: Any = None) -> dict | None:
+    """Stored scores when their inputs are unchanged, else a fresh evaluation. None if it failed."""
+    from scoring.api import evaluate
 
-    fp = input_fingerprint(name, robot, stage, seed)
+    seed_key: int | list[int] = seeds[0] if len(seeds) == 1 else seeds
+    fp = input_fingerprint(name, robot, stage, seed_key)
     inputs = folder / "inputs.json"
     scores = folder / "scores.json"
     if not force and inputs.is_file() and scores.is_file() and json.loads(inputs.read_text()).get("fingerprint") == fp:
@@ -63,18 +64,20 @@ def score_one(name: str, robot: str, folder: Path, seed: int, jobs: int, stage: 
         return json.loads(scores.read_text())
     print(f"[{robot}/{name}] scoring ...", flush=True)
     t0 = time.perf_counter()
-    code = scoring_run.main(["--controller", name, "--robot", robot, "--out", str(folder), "--seed", str(seed),
-                             "--jobs", str(jobs), "--stage", stage, "--quiet"])
-    if code != 0 or not scores.is_file():
-        print(f"[{robot}/{name}] failed (exit {code}); left out of the tables", file=sys.stderr)
+    try:
+        ev = evaluate(name, robot, stage=stage, seeds=seeds, jobs=jobs, out=folder, scheduler=scheduler,
+                      progress=False)
+    except HarnessError as err:
+        print(f"[{robot}/{name}] failed ({one_line(err)}); left out of the tables", file=sys.stderr)
         return None
-    write_atomic(inputs, json.dumps({"fingerprint": fp, "seed": seed, "stage": stage,
-                                     "wall_s": round(time.perf_counter() - t0, 1)}, indent=1) + "\n")
-    return json.loads(scores.read_text())
+    record = {"fingerprint": fp, "stage": stage, "wall_s": round(time.perf_counter() - t0, 1)}
+    record |= {"seed": seeds[0]} if len(seeds) == 1 else {"seeds": seeds}
+    write_atomic(inputs, json.dumps(record, indent=1) + "\n")
+    return ev.scores
 
 
-def update_readme(tables_md: str) -> None:
-    readme = ROOT / "README.md"
+def update_readme(tables_md: str, readme: Path | None = None) -> None:
+    readme = readme or ROOT / "README.md"
     text = readme.read_text()
     if README_START in text and README_END in text:
         head, rest = text.split(README_START, 1)
@@ -82,11 +85,24 @@ def update_readme(tables_md: str) -> None:
         write_atomic(readme, head + README_START + "\n" + tables_md + README_END + tail)
 
 
+def _client(scheduler: str | None, jobs: int) -> tuple[Any, Any]:
+    """One Dask client shared by every evaluation (and the LocalCluster it owns, if any)."""
+    if scheduler is None:
+        return None, None
+    from scoring.dask_backend import DaskBackend
+
+    backend = DaskBackend(scheduler, jobs, print)
+    backend._connect()
+    return backend.client, backend
+
+
 def main(argv: list[str] | None = None) -> int:
     from controllers.registry import CONTROLLERS, is_available
+    from leaderboard import compare
     from leaderboard.charts import performance_vs_robustness, robustness_bars
     from leaderboard.site import build_site
-    from leaderboard.tables import all_tables, csv_text, markdown
+    from leaderboard.tables import all_tables, csv_text, markdown, seeds_note
+    from scoring.api import parse_seeds
 
     ap = argparse.ArgumentParser(prog="python -m leaderboard.build", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -95,13 +111,19 @@ def main(argv: list[str] | None = None) -> int:
                     help="(re)score only these (default: every registered controller); the tables keep the others' stored results")
     ap.add_argument("--out", default=str(ROOT / "leaderboard"))
     ap.add_argument("--jobs", type=int, default=0)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=None)
+    ap.add_argument("--seeds", default=None, help="several seeds (0-4, 0,3,7): rank by the mean, show mean ± std")
+    ap.add_argument("--scheduler", default=None,
+                    help="spread all evaluations over a Dask cluster: local[:N] or tcp://HOST:8786")
     ap.add_argument("--stage", default="v2")
     ap.add_argument("--force", action="store_true", help="recompute even when the inputs are unchanged")
     args = ap.parse_args(argv)
     try:
         from simulator.stage import load_stage
 
+        if args.seed is not None and args.seeds is not None:
+            raise HarnessError("give --seed N or --seeds LIST, not both")
+        seeds = parse_seeds(args.seeds) if args.seeds is not None else [args.seed or 0]
         stage = load_stage(args.stage)
         for robot in args.robots:
             stage.robot_parameters(robot)
@@ -109,14 +131,18 @@ def main(argv: list[str] | None = None) -> int:
         unknown = [n for n in names if n not in CONTROLLERS]
         if unknown:
             raise HarnessError(f"unknown controller '{unknown[0]}' (valid: {', '.join(CONTROLLERS)})")
+        if args.scheduler is not None:
+            from scoring.dask_backend import parse_scheduler
+
+            parse_scheduler(args.scheduler)
     except HarnessError as err:
-        print(f"error: {err}", file=sys.stderr)
+        print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    published = yaml.safe_load((ROOT / "leaderboard" / "published_v2.yml").read_text())
-    results: dict[str, dict[str, dict]] = {}
+    published = compare.published()
+    results: dict[str, dict[str, dict]] = {robot: {} for robot in args.robots}
+    todo: list[tuple[str, str, Path]] = []
     for robot in args.robots:
-        results[robot] = {}
         for name in CONTROLLERS:
             folder = out / "results" / robot / name
             if name not in names:  # not asked for: its stored result (if any) still belongs in the tables
@@ -126,13 +152,39 @@ def main(argv: list[str] | None = None) -> int:
             if not is_available(name):
                 print(f"[{robot}/{name}] not implemented yet, left out")
                 continue
-            scores = score_one(name, robot, folder, args.seed, args.jobs, stage.name, args.force)
-            if scores is not None:
-                results[robot][name] = scores
+            todo.append((robot, name, folder))
+    jobs = args.jobs or 0
+    try:
+        client, backend = _client(args.scheduler, jobs or 2)
+    except HarnessError as err:
+        print(f"error: {one_line(err)}", file=sys.stderr)
+        return 2
+    try:
+        def one(item: tuple[str, str, Path]) -> dict | None:
+            robot, name, folder = item
+            return score_one(name, robot, folder, seeds, jobs, stage.source, args.force, scheduler=client)
+
+        if client is None:
+            scored = [one(item) for item in todo]
+        else:  # every evaluation submits its chunks to the one cluster at the same time
+            with ThreadPoolExecutor(max_workers=max(1, len(todo))) as pool:
+                scored = list(pool.map(one, todo))
+    finally:
+        if backend is not None:
+            backend.close()
+    order = {(r, n): i for i, (r, n, _) in enumerate(todo)}
+    for robot in args.robots:  # the tables list the controllers in registry order
+        res = results[robot]
+        for name in CONTROLLERS:
+            if (robot, name) in order and scored[order[(robot, name)]] is not None:
+                res[name] = scored[order[(robot, name)]]
+        results[robot] = {n: res[n] for n in CONTROLLERS if n in res}
     md_parts = []
     for robot, res in results.items():
         tables = all_tables(res, published.get(robot, {}))
         md_parts.append(f"### {robot.capitalize()}\n")
+        if seeds_note(res):
+            md_parts.append(seeds_note(res) + "\n")
         for kind, (header, rows) in tables.items():
             write_atomic(out / "tables" / f"{robot}_{kind}.md", markdown(header, rows))
             write_atomic(out / "tables" / f"{robot}_{kind}.csv", csv_text(header, rows))

@@ -29,11 +29,15 @@ def robustness_bars(robot: str, results: dict[str, dict], path: Path) -> Path:
     x = np.arange(len(ROB_CRITERIA))
     for i, name in enumerate(names):
         vals = [results[name]["robustness"][c] for c in ROB_CRITERIA]
-        ax.bar(x + (i - (len(names) - 1) / 2) * width, vals, width, label=name)
+        std = results[name].get("std")  # scored over several seeds: the bar is the mean, the error bar its std
+        yerr = [std[c] for c in ROB_CRITERIA] if std else None
+        ax.bar(x + (i - (len(names) - 1) / 2) * width, vals, width, label=name, yerr=yerr, capsize=2 if std else 0)
     ax.set_xticks(x, LABELS)
     ax.set_ylim(0, 1)
     ax.set_ylabel("Success Score")
-    ax.set_title(f"{robot}: robustness criteria (ours)")
+    seeds = {len(results[n]["seeds"]) for n in names if results[n].get("seeds")}
+    over = f", mean ± std over {'/'.join(map(str, sorted(seeds)))} seeds" if seeds else ""
+    ax.set_title(f"{robot}: robustness criteria (ours{over})")
     if names:
         ax.legend(fontsize=8, ncols=min(len(names), 5), loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False)
         fig.subplots_adjust(bottom=0.3)

@@ -13,7 +13,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from leaderboard.tables import PUBLISHED, all_tables
+from leaderboard.tables import PUBLISHED, all_tables, seeds_note
 from simulator.common import write_atomic
 
 STYLE = """
@@ -68,6 +68,8 @@ def build_site(site: Path, results_dir: Path, charts_dir: Path, results: dict[st
             '<i>(published v2)</i> are the reference leaderboard\'s published numbers, shown for comparison only.</p>')]
     for robot, res in results.items():
         tables = all_tables(res, published.get(robot, {}))
+        if seeds_note(res):
+            body.append(f'<p class="note" id="{robot}-seeds">{html.escape(seeds_note(res))}</p>')
         links = {name: f"{robot}/{name}.html" for name in res}
         body.append(f"<h2 id=\"{robot}\">{robot.capitalize()}</h2>")
         body.append("<h3>Scores</h3>" + _table(*tables["summary"], links=links, table_id=f"{robot}-summary"))
@@ -96,7 +98,9 @@ def _controller_page(site: Path, results_dir: Path, robot: str, name: str, score
         body.append(_table(("criterion", "value"), [[k, f"{v:.4g}" if isinstance(v, float) else str(v)]
                                                     for k, v in perf.items()], table_id="performance"))
     if rob:
-        body.append(_table(("robustness criterion", "score"), [[k, f"{v:.3f}"] for k, v in rob.items()],
+        std = scores.get("std") or {}
+        body.append(_table(("robustness criterion", "score" if not std else f"mean ± std over {len(scores['seeds'])} seeds"),
+                           [[k, f"{v:.3f}" + (f" ± {std[k]:.3f}" if k in std else "")] for k, v in rob.items()],
                            table_id="robustness"))
     images = ["score_plot.png", "timeseries.png", "swingup.gif", "model_robustness.png", "meas_noise_robustness.png",
               "u_noise_robustness.png", "u_responsivenesses.png", "delay_robustness.png"]

@@ -18,13 +18,42 @@ def _f(v: Any, digits: int) -> str:
     return "" if v is None else f"{float(v):.{digits}f}"
 
 
+def _pm(s: dict, key: str, digits: int, scale: float = 1.0) -> str:
+    """A robustness value of our result: ``mean ± std`` when it was scored over several seeds."""
+    v = (s.get("robustness") or {}).get(key)
+    std = (s.get("std") or {}).get(key)
+    if v is None or std is None:
+        return _f(None if v is None else scale * v, digits)
+    return f"{scale * float(v):.{digits}f} ± {scale * float(std):.{digits}f}"
+
+
+def _avg_pm(s: dict) -> str:
+    std = (s.get("std") or {}).get("overall")
+    if s.get("average") is None or std is None:
+        return _f(s.get("average"), 3)
+    return f"{float(s['average']):.3f} ± {0.5 * float(std):.3f}"  # the performance run has no seed
+
+
+def seeds_note(results: dict[str, dict]) -> str:
+    """One line saying over how many seeds our rows were scored (empty when every row has one seed)."""
+    counts = sorted({len(s["seeds"]) for s in results.values() if s.get("seeds")})
+    if not counts:
+        return ""
+    seeds = next(s["seeds"] for s in results.values() if s.get("seeds"))
+    span = f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ",".join(map(str, seeds))
+    n = " / ".join(map(str, counts))
+    return (f"Our robustness and average scores are the mean ± std (sample) over {n} seeds ({span}), ranked by the "
+            "mean; the performance run has no randomness.")
+
+
 def summary_rows(results: dict[str, dict], published: dict[str, dict]) -> list[list[str]]:
     """Controller | Perf. score | Rob. score | Avg. score, ours then published, sorted by average (descending)."""
     rows = []
     for name, s in results.items():
         perf = (s.get("performance") or {}).get("realai_score")
         rob = (s.get("robustness") or {}).get("overall")
-        rows.append((s.get("average"), [name, _f(perf, 3), _f(rob, 3), _f(s.get("average"), 3)]))
+        rows.append((s.get("average"), [name, _f(perf, 3), _pm(s, "overall", 3) if rob is not None else "",
+                                        _avg_pm(s)]))
     for name, p in published.items():
         avg = 0.5 * (p["performance"] + p["robustness"])
         rows.append((avg, [name + PUBLISHED, _f(p["performance"], 3), _f(p["robustness"], 3), _f(avg, 3)]))
@@ -56,7 +85,7 @@ def robustness_rows(results: dict[str, dict], published: dict[str, dict]) -> lis
         r = s.get("robustness") or {}
         if not r:
             continue
-        rows.append((r["overall"], [name] + [_f(100 * r[c], 1) for c in ROB_CRITERIA] + [_f(r["overall"], 3)]))
+        rows.append((r["overall"], [name] + [_pm(s, c, 1, 100.0) for c in ROB_CRITERIA] + [_pm(s, "overall", 3)]))
     for name, p in published.items():
         rows.append((p["robustness"], [name + PUBLISHED] + [_f(p[c], 1) for c in ROB_CRITERIA]
                      + [_f(p["robustness"], 3)]))

@@ -163,7 +163,7 @@ def plot_scores(scores: dict[str, float], path: str | Path,
     values = [float(scores.get(k, np.nan)) for k in SCORE_KEYS]
     yerr = None
     if spread is not None:
-        yerr = np.array([[v - spread[k][0], spread[k][1] - v] for k, v in zip(SCORE_KEYS, values)]).T
+        yerr = np.clip([[v - spread[k][0], spread[k][1] - v] for k, v in zip(SCORE_KEYS, values)], 0.0, None).T
     ax.bar(np.arange(len(values)), np.nan_to_num(values), color=SCORE_COLOURS, yerr=yerr, capsize=4 if yerr is not None else 0)
     ax.set_xticks(np.arange(len(values)), SCORE_LABELS)
     ax.set_ylim(0.0, 1.0)
