@@ -155,7 +155,7 @@ class DaskBackend:
                 self.client = Client(self.cluster)
             else:
                 try:
-                    self.client = Client(self.address, timeout="10s")
+                    self.client = Client(self.address, timeout="5s")
                 except (OSError, TimeoutError) as err:
                     raise HarnessError(f"--scheduler {self.address}: cannot reach the Dask scheduler "
                                        f"({type(err).__name__})") from None

@@ -633,12 +633,9 @@ class Benchmark:
         """Load the controller (one-line error if it cannot be used) and learn the data files it declares."""
         from controllers.registry import data_files, load_controller_spec
 
-        if self.in_memory:
-            if self.dask is not None:
-                self._backend()
-            return
-        if self.isolated:
+        if self.dask is not None or self.isolated:  # connect and load it on a worker now: errors before any run
             self._backend()
+        if self.in_memory or self.isolated:
             return
         if self.controller is None and in_process:
             self.controller = load_controller_spec(self.spec, self.robot, params=self.params, stage=self.stage.name,

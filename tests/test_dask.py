@@ -1,0 +1,107 @@
+"""The Dask backend with a real ``distributed.LocalCluster`` of worker processes: byte-identical to the embedded
+pool (a full 722-run benchmark once), a worker killed by its pid mid-benchmark, local:N, in-memory objects."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+import scoring
+from scoring.runner import rows_to_csv
+from simulator.common import HarnessError
+from tests.cli import assert_one_line_error, cli
+from tests.small_stage import small_stage_file
+
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    import dask
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 3}):
+        lc = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                      silence_logs=50)
+    yield lc
+    lc.close()
+
+
+def test_full_benchmark_byte_identical_on_a_dask_cluster_and_the_pool(cluster, tmp_path):
+    """The whole stage-v2 benchmark (nominal run + 722 runs) through the scheduler's address (the remote path:
+    workers get the spec and build the controller themselves) and through the embedded pool."""
+    dask_ev = scoring.evaluate("mcpilco", "pendubot", jobs=2, scheduler=cluster.scheduler_address, progress=False,
+                               out=tmp_path / "dask", plots=False)
+    pool_ev = scoring.evaluate("mcpilco", "pendubot", jobs=2, progress=False, out=tmp_path / "pool", plots=False)
+    assert len(dask_ev.rows) == 722 and dask_ev.simulated == 722
+    for name in ("scores.json", "robustness_runs.csv", "trajectory.csv"):
+        assert (tmp_path / "dask" / name).read_bytes() == (tmp_path / "pool" / name).read_bytes(), name
+    assert pool_ev.robustness == dask_ev.robustness
+
+
+def test_killing_a_worker_process_mid_benchmark_still_gives_identical_results(cluster, tmp_path, monkeypatch):
+    monkeypatch.setattr("scoring.runner.CHUNK_RUNS", 8)  # 12 tasks of 8 runs: the kill lands while work is left
+    stage = str(small_stage_file(tmp_path))
+    reference = scoring.evaluate("mcpilco", "pendubot", stage=stage, seeds=[0, 1], jobs=1, progress=False)
+    client = distributed.Client(cluster)
+    try:
+        before = sorted(client.run(os.getpid).values())
+        result: dict = {}
+
+        def run() -> None:
+            result["ev"] = scoring.evaluate("mcpilco", "pendubot", stage=stage, seeds=[0, 1], jobs=2,
+                                            scheduler=client, progress=False)
+
+        thread = threading.Thread(target=run)
+        thread.start()
+        deadline = time.monotonic() + 60
+        while not any(client.processing().values()):  # a chunk is being simulated
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        busy = next(addr for addr, tasks in client.processing().items() if tasks)
+        victim = client.run(os.getpid, workers=[busy])[busy]
+        os.kill(victim, signal.SIGKILL)
+        killed_while_running = thread.is_alive()
+        thread.join(timeout=240)
+        assert not thread.is_alive()
+        assert killed_while_running
+        deadline = time.monotonic() + 30
+        while len(client.run(os.getpid)) < 2 and time.monotonic() < deadline:  # the nanny starts a new worker
+            time.sleep(0.2)
+        after = sorted(client.run(os.getpid).values())
+    finally:
+        client.close()
+    assert victim in before and victim not in after
+    ev = result["ev"]
+    assert not any(r["failure"] for r in ev.rows)
+    assert rows_to_csv(ev.rows) == rows_to_csv(reference.rows)
+    assert ev.to_json() == reference.to_json()
+
+
+class Damped:
+    """An in-memory controller object (no file): runs in-process on the pool, pickled to a local cluster."""
+
+    def get_control(self, t, x):
+        return [-0.4 * x[2] + 0.2, 0.0]
+
+
+def test_local_n_cluster_and_in_memory_objects(tmp_path):
+    stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+    inproc = scoring.evaluate(Damped(), "pendubot", stage=stage, seeds="0-1", jobs=2, progress=False)
+    local = scoring.evaluate(Damped(), "pendubot", stage=stage, seeds="0-1", scheduler="local:2", progress=False)
+    assert rows_to_csv(local.rows) == rows_to_csv(inproc.rows)
+    assert local.to_json() == inproc.to_json()
+    spec = scoring.evaluate("lqr", "pendubot", stage=stage, scheduler="local:1", progress=False)
+    assert spec.simulated == len(spec.rows)
+
+
+def test_in_memory_objects_are_refused_by_a_remote_cluster_and_bad_schedulers_are_one_line_errors():
+    with pytest.raises(HarnessError, match="in-memory controller object runs only on the local backends"):
+        scoring.evaluate(Damped(), "pendubot", scheduler="tcp://127.0.0.1:1", progress=False)
+    assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--scheduler", "nonsense"),
+                          "--scheduler")
+    assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--scheduler", "tcp://127.0.0.1:9",
+                              "--criteria", "robustness"), "cannot reach the Dask scheduler")
