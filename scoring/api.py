@@ -6,7 +6,8 @@
     ev.runs                      # pandas DataFrame, one row per robustness run
     ev.save("results/mine")      # the files python -m scoring.run writes
 
-``python -m scoring.run`` is a thin layer over these two functions. The library reads no leaderboard files.
+``python -m scoring.run`` is a thin layer over these two functions. The library reads only the stage, the plant and
+the controller with its data files; comparing with stored or published results is not its business.
 """
 
 from __future__ import annotations

@@ -1,0 +1,55 @@
+"""The layers import one way: simulator/ nothing of controllers/, scoring/ (but its CLI) nothing of leaderboard/."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def imported_modules(path: Path) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            names.add(node.module)
+            names |= {f"{node.module}.{a.name}" for a in node.names}
+    return names
+
+
+def test_no_module_of_simulator_imports_controllers():
+    modules = sorted((ROOT / "simulator").rglob("*.py"))
+    assert len(modules) >= 10
+    offenders = {str(p.relative_to(ROOT)): sorted(m for m in imported_modules(p) if m.split(".")[0] == "controllers")
+                 for p in modules}
+    assert {k: v for k, v in offenders.items() if v} == {}
+
+
+def test_no_module_of_scoring_but_the_cli_names_leaderboard():
+    modules = sorted((ROOT / "scoring").rglob("*.py"))
+    named = [str(p.relative_to(ROOT)) for p in modules if "leaderboard" in p.read_text()]
+    assert named == ["scoring/run.py"]
+    assert any(m.startswith("leaderboard") for m in imported_modules(ROOT / "scoring" / "run.py"))
+
+
+def test_the_old_import_paths_still_work():
+    from controllers.base import BatchController, has_batch
+    from simulator.common import HarnessError, write_atomic
+    from simulator.controller import BatchController as Moved
+    from simulator.errors import HarnessError as Old
+    from simulator.trajectory import write_atomic as old_write
+
+    assert BatchController is Moved and callable(has_batch)
+    assert Old is HarnessError and old_write is write_atomic
+
+
+def test_leaderboard_takes_controller_inputs_from_the_registry():
+    from controllers.registry import CONTROLLERS, INPUTS, input_files
+
+    assert set(INPUTS) == set(CONTROLLERS)
+    for name in CONTROLLERS:
+        for rel in input_files(name):
+            assert (ROOT / rel).exists(), rel
+    assert "DEPENDS" not in (ROOT / "leaderboard" / "build.py").read_text()
