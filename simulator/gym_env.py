@@ -11,6 +11,15 @@
   goal (angles wrapped to the top), so the optimum is balancing upright with no torque.
 * Episode: never terminates; truncated after t_final (stage v2: 10 s = 5000 steps).
 
+* Rendering: ``render_mode="rgb_array"`` returns the two links as a (500, 500, 3) uint8 image.
+
+Registered ids (importing this module registers them): ``dpbench/Pendubot-v2`` and ``dpbench/Acrobot-v2``, one per
+robot and stage file (``simulator/stages/<stage>.yml``)::
+
+    import gymnasium, simulator.gym_env
+    env = gymnasium.make("dpbench/Pendubot-v2", render_mode="rgb_array")
+    # or, without the import: gymnasium.make("simulator.gym_env:dpbench/Pendubot-v2")
+
 Version history: v0 (this one).
 """
 
@@ -33,9 +42,13 @@ except ImportError as err:  # pragma: no cover - exercised only without the extr
 
 
 class DoublePendulumEnv(gym.Env):
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
-    def __init__(self, robot: str = "pendubot", stage: str = "v2", meas_noise_sigma: float = 0.0):
+    def __init__(self, robot: str = "pendubot", stage: str = "v2", meas_noise_sigma: float = 0.0,
+                 render_mode: str | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r}: expected one of {self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
         self.stage = load_stage(stage)
         self.params = self.stage.robot_parameters(robot)
         self.c = constants([self.params])
@@ -80,3 +93,47 @@ class DoublePendulumEnv(gym.Env):
         self.k += 1
         truncated = self.k >= len(self.times) - 1
         return self._observe(), reward, False, truncated, {"t": float(self.times[self.k])}
+
+    def render(self) -> np.ndarray | None:
+        """An RGB image (500, 500, 3) of the pendulum (``render_mode="rgb_array"``), else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        p = self.params
+        q1, q2 = self.x[0], self.x[0] + self.x[1]
+        elbow = np.array([p.l1 * np.sin(q1), -p.l1 * np.cos(q1)])
+        tip = elbow + np.array([p.l2 * np.sin(q2), -p.l2 * np.cos(q2)])
+        fig = Figure(figsize=(5, 5), dpi=100)
+        canvas = FigureCanvasAgg(fig)
+        ax = fig.add_axes((0, 0, 1, 1))
+        reach = 1.15 * (p.l1 + p.l2)
+        ax.set_xlim(-reach, reach)
+        ax.set_ylim(-reach, reach)
+        ax.set_aspect("equal")
+        ax.axis("off")
+        ax.plot([0, elbow[0], tip[0]], [0, elbow[1], tip[1]], "-o", color="C0", linewidth=4, markersize=8)
+        ax.plot([0], [0], "ks", markersize=8)
+        ax.text(-0.95 * reach, 0.9 * reach, f"t = {self.times[self.k]:.2f} s", fontsize=12)
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+def register_envs() -> list[str]:
+    """Register ``dpbench/<Robot>-<stage>`` for every robot of every stage file; returns the ids."""
+    from simulator.stage import available_stages
+
+    ids = []
+    for stage in available_stages():
+        for robot in load_stage(stage).robots:
+            env_id = f"dpbench/{robot.capitalize()}-{stage}"
+            if env_id not in gym.registry:
+                gym.register(id=env_id, entry_point="simulator.gym_env:DoublePendulumEnv",
+                             kwargs={"robot": robot, "stage": stage},
+                             max_episode_steps=None, disable_env_checker=False)
+            ids.append(env_id)
+    return ids
+
+
+ENV_IDS = register_envs()

@@ -9,10 +9,31 @@ from simulator.simulate import simulate
 from simulator.stage import load_stage
 
 
-def test_env_checker_passes():
+def test_env_checker_passes_with_the_render_check():
     from gymnasium.utils.env_checker import check_env
 
-    check_env(DoublePendulumEnv("acrobot"), skip_render_check=True)
+    check_env(DoublePendulumEnv("acrobot", render_mode="rgb_array"))
+    check_env(DoublePendulumEnv("pendubot"))
+
+
+def test_registered_ids_and_rgb_array_rendering():
+    from gymnasium.utils.env_checker import check_env
+
+    from simulator.gym_env import ENV_IDS
+
+    assert {"dpbench/Pendubot-v2", "dpbench/Acrobot-v2"} <= set(ENV_IDS)
+    env = gym.make("dpbench/Pendubot-v2", render_mode="rgb_array")
+    check_env(env.unwrapped)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (500, 500, 3) and frame.dtype == np.uint8 and frame.min() < frame.max()
+    for _ in range(300):
+        env.step(np.array([1.0]))
+    assert not np.array_equal(env.render(), frame)  # the links moved
+    acro = gym.make("simulator.gym_env:dpbench/Acrobot-v2")
+    assert acro.unwrapped.joint == 1 and acro.unwrapped.render() is None
+    with pytest.raises(ValueError, match="render_mode"):
+        DoublePendulumEnv("pendubot", render_mode="human")
 
 
 def test_env_matches_simulator_bitwise():
