@@ -78,6 +78,8 @@ def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, 
 
 def update_readme(tables_md: str, readme: Path | None = None) -> None:
     readme = readme or ROOT / "README.md"
+    if not readme.is_file():  # an installed package has no README beside it
+        return
     text = readme.read_text()
     if README_START in text and README_END in text:
         head, rest = text.split(README_START, 1)

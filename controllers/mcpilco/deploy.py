@@ -24,7 +24,18 @@ from controllers.mcpilco.io import load_policy
 from controllers.mcpilco.policy import NumpyPolicy
 from simulator.parameters import ModelParameters
 
-POLICY_DIR = Path(__file__).resolve().parents[2] / "trained_policies"  # the repository's trained_policies/
+
+def _policy_dir() -> Path:
+    """The shipped policies: the ``trained_policies`` package (installed with the wheel, or the checkout's)."""
+    from importlib import resources
+
+    try:
+        return Path(str(resources.files("trained_policies")))
+    except ModuleNotFoundError:  # an editable install made before trained_policies/ became a package
+        return Path(__file__).resolve().parents[2] / "trained_policies"
+
+
+POLICY_DIR = _policy_dir()
 
 
 class PolicyController(BatchController):

@@ -1,0 +1,62 @@
+"""A non-editable install carries every file a command reads: build the wheel, install it into a fresh virtual
+environment and score ``mcpilco`` from another folder (its dependencies come from the project's environment through
+a .pth file, so the test needs no network and no minutes of dependency installs; the wheel itself is installed
+with --no-deps and nothing of the checkout is on the path)."""
+
+from __future__ import annotations
+
+import os
+import site
+import subprocess
+import sys
+import venv
+import zipfile
+from pathlib import Path
+
+from tests.cli import ROOT
+from tests.small_stage import small_stage_file
+
+
+def run(cmd: list[str], cwd: Path, env: dict[str, str] | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout, check=False)
+    assert proc.returncode == 0, (cmd, proc.stdout[-3000:], proc.stderr[-3000:])
+    return proc
+
+
+def test_wheel_installed_elsewhere_scores_mcpilco(tmp_path):
+    dist = tmp_path / "dist"
+    run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(dist),
+         str(ROOT)], cwd=tmp_path)
+    (wheel,) = dist.glob("dpbench-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for needed in ("trained_policies/pendubot/policy.npz", "trained_policies/acrobot/policy.json",
+                   "leaderboard/published_v2.yml", "simulator/stages/v2.yml", "controllers/data/roa_pendubot.json",
+                   "controllers/mcpilco/deploy.yml", "controllers/ilqr/data/pendubot_trajectory.csv",
+                   "leaderboard/results/pendubot/tvlqr/scores.json"):
+        assert needed in names, needed
+    env_dir = tmp_path / "venv"
+    venv.EnvBuilder(with_pip=False).create(env_dir)
+    py = env_dir / "bin" / "python"
+    run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps", str(wheel)], cwd=tmp_path)
+    purelib = run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd=tmp_path)
+    deps = [p for p in site.getsitepackages() if Path(p).is_dir()]
+    (Path(purelib.stdout.strip()) / "_dpbench_test_deps.pth").write_text("\n".join(deps) + "\n")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "DPBENCH_DEBUG")}
+    env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", NUMBA_NUM_THREADS="1", MPLBACKEND="Agg")
+    where = run([str(py), "-c", "import simulator, trained_policies, scoring; print(simulator.__file__); "
+                 "print(trained_policies.__file__)"], cwd=elsewhere, env=env)
+    assert all(str(env_dir) in line for line in where.stdout.split()), where.stdout
+    stage = small_stage_file(tmp_path)
+    args = ["--controller", "mcpilco", "--robot", "pendubot", "--stage", str(stage), "--jobs", "2", "--no-plots",
+            "--quiet", "--out"]
+    installed = run([str(py), "-m", "scoring.run", *args, "out"], cwd=elsewhere, env=env)
+    assert "(published)" in installed.stdout and "ours (stored" in installed.stdout
+    checkout = run([sys.executable, "-m", "scoring.run", *args, str(tmp_path / "checkout")], cwd=ROOT,
+                   env=dict(env, PYTHONPATH=str(ROOT)))
+    assert checkout.returncode == 0
+    for name in ("scores.json", "robustness_runs.csv", "trajectory.csv"):
+        assert (elsewhere / "out" / name).read_bytes() == (tmp_path / "checkout" / name).read_bytes(), name
+    listed = run([str(py), "-m", "scoring.run", "--list"], cwd=elsewhere, env=env)
+    assert "mcpilco" in listed.stdout
