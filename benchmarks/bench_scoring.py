@@ -69,7 +69,11 @@ def overhead_per_call(runs: int = 722) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--dask", action="store_true", help="only the Dask LocalCluster overhead (bench_dask.py)")
     args = ap.parse_args()
+    if args.dask:
+        dask_benchmark(args.jobs)
+        return
     spec = f"{ROOT / 'tests' / 'fixtures' / 'reference_mcpilco.py'}:batch_controller"
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()
@@ -87,6 +91,14 @@ def main() -> None:
     over, total = overhead_per_call()
     print(f"unbatched trivial controller: harness overhead {over * 1e6:.2f} us per get_control call "
           f"(total {total * 1e6:.2f} us per run-step including the batched dynamics)")
+
+
+def dask_benchmark(workers: int = 2) -> None:
+    """The Dask LocalCluster against the embedded pool, 722 runs, start-up apart (see bench_dask.py)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_dask import dask_overhead, report
+
+    report(dask_overhead(workers), workers)
 
 
 if __name__ == "__main__":

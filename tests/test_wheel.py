@@ -45,8 +45,8 @@ def test_wheel_installed_elsewhere_scores_mcpilco(tmp_path):
     elsewhere.mkdir()
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "DPBENCH_DEBUG")}
     env.update(OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", NUMBA_NUM_THREADS="1", MPLBACKEND="Agg")
-    where = run([str(py), "-c", "import simulator, trained_policies, scoring; print(simulator.__file__); "
-                 "print(trained_policies.__file__)"], cwd=elsewhere, env=env)
+    probe = "import simulator, trained_policies, scoring; print(simulator.__file__); print(trained_policies.__file__)"
+    where = run([str(py), "-c", probe], cwd=elsewhere, env=env)
     assert all(str(env_dir) in line for line in where.stdout.split()), where.stdout
     stage = small_stage_file(tmp_path)
     args = ["--controller", "mcpilco", "--robot", "pendubot", "--stage", str(stage), "--jobs", "2", "--no-plots",
