@@ -111,24 +111,29 @@ def _article(robot: str) -> str:
 def _resolve_controller(controller: Any, robot: str) -> tuple[str, Any]:
     """(spec or label, in-memory object or None). A string is a spec; an object of either protocol is used as
     it is (a reference-style one adapted); any other callable is a factory of the robot name."""
-    from controllers.registry import ControllerSpecError
+    from controllers.registry import ControllerSpecError, FactoryPerRun, _check_copyable
     from simulator.controller import NotAController, as_controller, is_controller
 
     if isinstance(controller, (str, os.PathLike)):
         return str(controller), None
+    factory = None
     if not is_controller(controller) and callable(controller):
+        factory = controller
         name = getattr(controller, "__name__", type(controller).__name__)
         try:
-            made = controller(robot)
+            controller = factory(robot)
         except Exception as err:  # noqa: BLE001 - the user's factory: one line
             raise ControllerSpecError(f"factory {name} raised {type(err).__name__}: {err}".splitlines()[0]) from None
-        controller = made
     else:
         name = type(controller).__name__
     try:
-        return name, as_controller(controller, f"controller {name}")
+        made = as_controller(controller, f"controller {name}")
     except NotAController as err:
         raise ControllerSpecError(str(err)) from None
+    # every run needs its own copy of a plain controller: a factory's product that cannot be copied is made anew
+    if not _check_copyable(name, made, factory=factory is not None):
+        made = FactoryPerRun(name, lambda r: as_controller(factory(r), f"controller {name}"), robot, made)
+    return name, made
 
 
 def open_out(out: Path) -> Any:

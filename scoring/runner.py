@@ -374,9 +374,15 @@ class _Worker:
             old_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
         except ValueError:  # not the main thread
             pass
+        main = sys.modules.get("__main__")
+        main_file = getattr(main, "__file__", None) if getattr(main, "__spec__", None) is None else None
         try:
+            if main_file is not None:  # a user's script: the worker builds its controller from the spec and needs
+                del main.__file__      # nothing of it, so it is not re-run there (no __main__ guard needed)
             self.proc.start()
         finally:
+            if main_file is not None:
+                main.__file__ = main_file
             if old_sigint is not None:
                 signal.signal(signal.SIGINT, old_sigint)
             for v, old in saved_env.items():

@@ -53,3 +53,18 @@ def test_leaderboard_takes_controller_inputs_from_the_registry():
         for rel in input_files(name):
             assert (ROOT / rel).exists(), rel
     assert "DEPENDS" not in (ROOT / "leaderboard" / "build.py").read_text()
+
+
+def test_list_prints_every_registered_controller_and_help_names_the_choices():
+    from controllers.registry import CONTROLLERS
+    from tests.cli import cli
+
+    listed = cli("--list")
+    assert listed.returncode == 0
+    for name, (_, description) in CONTROLLERS.items():
+        assert any(line.startswith(name) and description in line for line in listed.stdout.splitlines()), name
+    helped = cli("--help")
+    assert helped.returncode == 0
+    text = " ".join(helped.stdout.split())
+    assert "--robot ROBOT one of: pendubot, acrobot" in text
+    assert "--stage STAGE one of: v2, or a stage .yml file" in text

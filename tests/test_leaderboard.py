@@ -111,3 +111,55 @@ def test_build_reuses_unchanged_results(tmp_path, capsys):
 def test_build_rejects_unknown_names(capsys):
     assert build.main(["--controllers", "nope"]) == 2
     assert "unknown controller 'nope'" in capsys.readouterr().err
+
+
+def seeded(perf: float, per_seed: list[float]) -> dict:
+    """A several-seed scores.json: robustness is the mean, with std/min/max."""
+    s = fake_scores(perf, float(np.mean(per_seed)))
+    del s["seed"]
+    s["seeds"] = list(range(len(per_seed)))
+    s["std"] = {k: 0.0 for k in s["robustness"]} | {"overall": float(np.std(per_seed, ddof=1))}
+    return s
+
+
+def test_several_seeds_rank_by_the_mean_and_show_mean_and_std(tmp_path):
+    from leaderboard.tables import seeds_note
+
+    # b is better on seed 0 (0.9) but worse on the mean: the mean decides
+    res = {"a": seeded(0.5, [0.6, 0.6, 0.6]), "b": seeded(0.5, [0.9, 0.1, 0.2])}
+    tables = all_tables(res, {})
+    rows = tables["summary"][1]
+    assert [r[0] for r in rows] == ["a", "b"]
+    assert rows[1][2] == f"{np.mean([0.9, 0.1, 0.2]):.3f} ± {np.std([0.9, 0.1, 0.2], ddof=1):.3f}"
+    assert "±" in tables["robustness"][1][0][-1]
+    note = seeds_note(res)
+    assert "over 3 seeds (0-2)" in note and "mean" in note
+    pages = build_site(tmp_path / "site", tmp_path / "results", tmp_path / "charts", {"pendubot": res}, {})
+    index = pages[0].read_text()
+    assert "over 3 seeds" in index and "±" in index
+    readme = tmp_path / "README.md"
+    readme.write_text(f"head\n{build.README_START}\nold\n{build.README_END}\ntail\n")
+    build.update_readme(note + "\n" + markdown(*tables["summary"]), readme=readme)
+    text = readme.read_text()
+    assert "old" not in text and "over 3 seeds" in text and "0.600 ± 0.000" in text and text.endswith("tail\n")
+
+
+def test_build_with_seeds_and_a_scheduler(tmp_path):
+    from tests.small_stage import small_stage_file
+
+    stage = small_stage_file(tmp_path, reps=2, profiles=2)
+    out = tmp_path / "lb"
+    code = build.main(["--robots", "pendubot", "--controllers", "lqr", "--seeds", "0-1", "--stage", str(stage),
+                       "--out", str(out), "--scheduler", "local:1"])
+    assert code == 0
+    scores = json.loads((out / "results" / "pendubot" / "lqr" / "scores.json").read_text())
+    assert scores["seeds"] == [0, 1] and set(scores["per_seed"]) == {"0", "1"}
+    assert "0.000 ± 0.000" in (out / "tables" / "pendubot_summary.md").read_text()  # lqr fails every run
+    assert "over 2 seeds" in (out / "site" / "index.html").read_text()
+    inputs = json.loads((out / "results" / "pendubot" / "lqr" / "inputs.json").read_text())
+    assert inputs["seeds"] == [0, 1]
+    again = build.main(["--robots", "pendubot", "--controllers", "lqr", "--seeds", "0-1", "--stage", str(stage),
+                        "--out", str(out)])
+    assert again == 0  # unchanged inputs: reused
+    assert build.main(["--seeds", "2-1"]) == 2
+    assert build.main(["--scheduler", "bogus"]) == 2
