@@ -37,7 +37,7 @@ def dask_overhead(workers: int = 2, repeats: int = 2, controller: str = "mcpilco
     t0 = time.perf_counter()
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
         cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=50)
+                                           dashboard_address=":0", silence_logs=50)
     client = distributed.Client(cluster)
     startup = time.perf_counter() - t0
     pool_s, dask_s, same = [], [], True

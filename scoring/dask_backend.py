@@ -41,7 +41,7 @@ def _load(setup: dict[str, Any], obj: Any) -> Any:
     from scoring.runner import build_jobs, seed_list
     from simulator.controller import CONTROLLER_FAULTS, fault_text
     from simulator.parameters import ModelParameters
-    from simulator.stage import Stage, load_stage
+    from simulator.stage import load_stage, stage_from_dict
 
     key = _setup_key(setup) + ("" if obj is None else f":{id(obj)}")
     if key in _CACHE:
@@ -50,11 +50,7 @@ def _load(setup: dict[str, Any], obj: Any) -> Any:
         os.environ.setdefault(var, "1")
     try:
         if "stage_raw" in setup:  # a remote worker gets the stage file's content, not its path
-            raw = setup["stage_raw"]
-            stage = Stage(name=str(raw["name"]), dt=float(raw["dt"]), t0=float(raw.get("t0", 0.0)),
-                          t_final=float(raw["t_final"]), x0=tuple(float(v) for v in raw["x0"]),
-                          goal=tuple(float(v) for v in raw["goal"]), integrator=str(raw.get("integrator", "rk4")),
-                          robots=tuple(raw["robots"]), raw=raw, source=setup["stage"])
+            stage = stage_from_dict(setup["stage_raw"], setup["stage"])
         else:
             stage = load_stage(setup["stage"])
         params = ModelParameters.from_dict(setup["params"])
@@ -150,7 +146,7 @@ class DaskBackend:
                 with dask.config.set({"distributed.scheduler.allowed-failures": 1,
                                       "distributed.worker.daemon": False}):
                     self.cluster = LocalCluster(n_workers=self.n_workers, threads_per_worker=1, processes=True,
-                                                dashboard_address=None, silence_logs=50,
+                                                dashboard_address=":0", silence_logs=50,
                                                 env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
                 self.client = Client(self.cluster)
             else:

@@ -88,6 +88,12 @@ def load_stage(name_or_path: str | Path = "v2") -> Stage:
         if name not in available_stages():
             raise StageError(f"unknown stage '{name}' (valid: {', '.join(available_stages())})")
         raw = _stage_file(name)
+    source = str(path.resolve()) if path.suffix in (".yml", ".yaml") and path.exists() else str(name_or_path)
+    return stage_from_dict(raw, source, label=str(name_or_path))
+
+
+def stage_from_dict(raw: Any, source: str, label: str | None = None) -> Stage:
+    """A :class:`Stage` from a stage file's content (e.g. sent to a remote worker); ``source`` as load_stage's."""
     try:
         return Stage(
             name=str(raw["name"]),
@@ -99,10 +105,10 @@ def load_stage(name_or_path: str | Path = "v2") -> Stage:
             integrator=str(raw.get("integrator", "rk4")),
             robots=tuple(raw["robots"]),
             raw=raw,
-            source=str(path.resolve()) if path.suffix in (".yml", ".yaml") and path.exists() else str(name_or_path),
+            source=source,
         )
     except (KeyError, TypeError, ValueError) as err:
-        raise StageError(f"stage file {name_or_path}: missing or malformed entry ({err})") from None
+        raise StageError(f"stage file {label or source}: missing or malformed entry ({err})") from None
 
 
 @functools.cache

@@ -24,7 +24,7 @@ def cluster():
     import dask
 
     with dask.config.set({"distributed.scheduler.allowed-failures": 3}):
-        lc = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+        lc = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                                       silence_logs=50)
     yield lc
     lc.close()
@@ -105,3 +105,21 @@ def test_in_memory_objects_are_refused_by_a_remote_cluster_and_bad_schedulers_ar
                           "--scheduler")
     assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--scheduler", "tcp://127.0.0.1:9",
                               "--criteria", "robustness"), "cannot reach the Dask scheduler")
+
+
+def test_remote_path_sends_the_stage_file_and_file_specs_and_records_dying_workers(cluster, tmp_path):
+    """Through the scheduler's address (as from another machine): a custom stage file travels with the task, a
+    file.py:NAME controller is built by the workers from its path, and a controller that ends its worker process
+    (os._exit in every run) gives failed runs (`worker died`), the benchmark complete."""
+    from tests.cli import FIXTURES
+
+    stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+    spec = f"{FIXTURES / 'zero_batch.py'}:CONTROLLER"
+    remote = scoring.evaluate(spec, "pendubot", stage=stage, scheduler=cluster.scheduler_address, progress=False)
+    pool = scoring.evaluate(spec, "pendubot", stage=stage, jobs=2, progress=False)
+    assert remote.to_json() == pool.to_json() and rows_to_csv(remote.rows) == rows_to_csv(pool.rows)
+    dying = scoring.evaluate(f"{FIXTURES / 'osexit_nominal.py'}:CONTROLLER", "pendubot", stage=stage,
+                             criteria="robustness", scheduler="local:1", progress=False)
+    assert len(dying.rows) == 3 * 10 + 3 + 3 + 2 * 3 * 2 + 2
+    assert all(r["failure"].startswith("worker died") and not r["success"] for r in dying.rows)
+    assert dying.robustness["overall"] == 0.0
