@@ -104,6 +104,9 @@ def test_cli_seeds_writes_the_same_files_as_the_api_and_error_bars(tmp_path):
     assert (tmp_path / "cli" / "scores.json").read_text() == ev.to_json()
     assert (tmp_path / "cli" / "robustness_runs.csv").read_text() == rows_to_csv(ev.rows)
     assert (tmp_path / "cli" / "score_plot.png").stat().st_size > 1000
+    ev.save(tmp_path / "saved", plots=False)  # Evaluation.save writes the CLI's files
+    for name in ("scores.json", "robustness_runs.csv", "trajectory.csv"):
+        assert (tmp_path / "saved" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name
     assert list(ev.runs.columns)[:6] == ["run", "criterion", "parameter", "value", "repetition", "seed"]
     assert len(ev.runs) == len(ev.rows)
     assert set(ev.per_seed) == {0, 3}
