@@ -176,7 +176,12 @@ def main() -> None:
     ap.add_argument("--sample", type=int, default=12, help="runs of the naive loop (spread over the 722)")
     ap.add_argument("--repeat", type=int, default=2, help="CLI timings: best of this many")
     ap.add_argument("--no-cli", action="store_true", help="skip the scoring.run timings")
+    ap.add_argument("--jobs", type=int, default=2, help="workers of the Dask comparison (--dask)")
+    ap.add_argument("--dask", action="store_true", help="only the Dask LocalCluster overhead (bench_dask.py)")
     args = ap.parse_args()
+    if args.dask:
+        dask_benchmark(args.jobs)
+        return
     robot = args.robot
     print(f"machine: {machine()}")
     stage = load_stage("v2")
@@ -249,6 +254,14 @@ def main() -> None:
     print(f"unbatched trivial controller: harness overhead {over * 1e6:.2f} us per get_control call "
           f"(total {total * 1e6:.2f} us per run-step including the batched dynamics)")
     print(f"machine at the end: {machine()}")
+
+
+def dask_benchmark(workers: int = 2) -> None:
+    """The Dask LocalCluster against the embedded pool, 722 runs, start-up apart (see bench_dask.py)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_dask import dask_overhead, report
+
+    report(dask_overhead(workers), workers)
 
 
 if __name__ == "__main__":

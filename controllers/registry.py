@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from controllers.base import CONTROLLER_FAULTS, fault_text
-from simulator.errors import HarnessError
+from simulator.common import HarnessError
+from simulator.controller import CONTROLLER_FAULTS, fault_text
 from simulator.parameters import ModelParameters
 
 #: name -> (module, short description)
@@ -39,6 +39,15 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "ilqr_riccati": ("controllers.riccati", "iLQR Riccati feedback gains along the swing-up trajectory + LQR"),
     "ilqr_mpc": ("controllers.ilqr.mpc", "iLQR MPC tracking the swing-up trajectory + LQR"),
     "mcpilco": ("controllers.mcpilco.deploy", "MC-PILCO policy (GP model-based RL, trained here) + LQR"),
+}
+#: name -> the files and folders (relative to the project root) a registered controller's results depend on
+#: besides the harness's shared code (its module, YAML, data; the leaderboard fingerprints them to reuse results)
+INPUTS: dict[str, tuple[str, ...]] = {
+    "lqr": (),  # controllers/lqr.py, lqr.yml, roa.py and controllers/data are shared by every "+ LQR" entry
+    "tvlqr": ("controllers/tvlqr.py", "controllers/tvlqr.yml", "controllers/riccati.py", "controllers/ilqr"),
+    "ilqr_riccati": ("controllers/riccati.py", "controllers/riccati.yml", "controllers/ilqr"),
+    "ilqr_mpc": ("controllers/ilqr",),
+    "mcpilco": ("controllers/mcpilco", "trained_policies"),
 }
 #: the published baselines the report compares against (shown next to a user's controller)
 BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco")
@@ -168,6 +177,16 @@ def check_overrides(name: str, overrides: Mapping[str, Any] | Iterable[str] | No
     return out
 
 
+def input_files(name: str) -> list[str]:
+    """The inputs a registered controller declares (:data:`INPUTS`; default its module and YAML)."""
+    if name not in CONTROLLERS:
+        raise ControllerSpecError(f"unknown controller '{name}' (valid: {', '.join(CONTROLLERS)})")
+    if name in INPUTS:
+        return list(INPUTS[name])
+    module = CONTROLLERS[name][0].replace(".", "/")
+    return [f"{module}.py", f"{module}.yml"]
+
+
 def is_available(name: str) -> bool:
     """True if the registered controller's module exists (a baseline not implemented yet is not)."""
     return name in CONTROLLERS and importlib.util.find_spec(CONTROLLERS[name][0]) is not None
@@ -269,6 +288,7 @@ def load_controller_spec(spec: str, robot: str, params: ModelParameters | None =
         raise ControllerSpecError(f"'{path}' has no object named '{attr}'")
     obj = getattr(module, attr)
     if not isinstance(obj, type) and _is_controller(obj):
+        obj = _adapt(spec, obj)
         _check_copyable(spec, obj, factory=False)
         return obj
     if callable(obj):
@@ -276,7 +296,8 @@ def load_controller_spec(spec: str, robot: str, params: ModelParameters | None =
         if not _check_copyable(spec, made, factory=True):
             return FactoryPerRun(spec, obj, robot, made)
         return made
-    raise ControllerSpecError(f"'{spec}' is neither a controller (get_control(t, x)) nor a factory of one")
+    raise ControllerSpecError(f"'{spec}' is neither a controller (get_control(t, x), or the reference's "
+                              "get_control_output(x, t)) nor a factory of one")
 
 
 def _call_factory(spec: str, factory: Any, robot: str) -> Any:
@@ -285,14 +306,25 @@ def _call_factory(spec: str, factory: Any, robot: str) -> Any:
     except CONTROLLER_FAULTS as err:
         raise ControllerSpecError(f"'{spec}' raised {fault_text(err)} when called with '{robot}'") from None
     if not _is_controller(made):
-        raise ControllerSpecError(f"'{spec}' returned {type(made).__name__}, which has no get_control(t, x)")
-    return made
+        raise ControllerSpecError(f"'{spec}' returned {type(made).__name__}, which has neither get_control(t, x) "
+                                  "nor the reference's get_control_output(x, t)")
+    return _adapt(spec, made)
+
+
+def _adapt(spec: str, obj: Any) -> Any:
+    """``obj`` in this protocol (a reference-style controller wrapped), or a one-line error."""
+    from simulator.controller import NotAController, as_controller
+
+    try:
+        return as_controller(obj, f"'{spec}'")
+    except NotAController as err:
+        raise ControllerSpecError(str(err)) from None
 
 
 def _check_copyable(spec: str, obj: Any, factory: bool) -> bool:
     """True if ``obj`` can be given one copy per run (batch controllers need none). A plain controller that
     cannot be deep-copied: False for a factory's product, else :class:`ControllerSpecError`."""
-    from controllers.base import has_batch
+    from simulator.controller import has_batch
 
     if has_batch(obj):
         return True
@@ -325,6 +357,6 @@ class FactoryPerRun:
 
 
 def _is_controller(obj: Any) -> bool:
-    from controllers.base import has_batch
+    from simulator.controller import is_controller
 
-    return callable(getattr(obj, "get_control", None)) or has_batch(obj)
+    return is_controller(obj)
