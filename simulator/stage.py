@@ -1,13 +1,26 @@
-"""Stage definitions (data files in ``simulator/stages``), loaded by name: ``load_stage("v2")``.
+"""Stage definitions: one YAML file is the whole definition of a stage (``simulator/stages/{v2,v3,hw}.yml``, or a
+user's copy given by path). ``load_stage("v2")`` / ``load_stage("my_stage.yml")``.
 
 A stage fixes the plant (identified model + overrides + per-robot torque limits), the simulation (integrator,
-dt, horizon, start and goal), and the scoring rules (performance weights and normalisations, robustness sweeps).
+dt, horizon, start and goal), and the scoring rules of its ``kind``:
+
+* ``v2``: performance weights and normalisations, the six robustness sweeps (benchmark.md C);
+* ``v3``: the global-policy test of stages.md V3 (60 s runs, random resets by a PID, uptime score), section ``v3``;
+* ``hw``: the hardware-like stage of stages.md HW (identified plant, experiments with pulses on both joints,
+  noise and delay), section ``hw``.
+
+Every file is validated when it is loaded: a missing or unknown key, a value of the wrong type, a non-positive
+step, an unknown kind or integrator raise :class:`StageError` with one line naming the file and the key. A loaded
+stage carries the sha256 of its file's bytes (``Stage.sha256``) so results can name exactly what they ran.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
+import math
+from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -15,13 +28,16 @@ from typing import Any
 import numpy as np
 import yaml
 
-from simulator.errors import StageError
-from simulator.parameters import ModelParameters
+from simulator.errors import ParameterError, StageError, one_line
+from simulator.parameters import KEYS, ModelParameters
+
+KINDS = ("v2", "v3", "hw")
+ROBOTS = ("pendubot", "acrobot")
 
 
 @dataclasses.dataclass(frozen=True)
 class Stage:
-    """A loaded stage. ``raw`` holds the whole file; typed fields the values every part needs."""
+    """A loaded stage. ``raw`` holds the whole (validated) file; typed fields the values every part needs."""
 
     name: str
     dt: float
@@ -33,22 +49,48 @@ class Stage:
     robots: tuple[str, ...]
     raw: dict[str, Any]
     source: str = "v2"  # what load_stage was given (a name or a yml path): enough to load it again elsewhere
+    kind: str = "v2"
+    sha256: str = ""  # of the stage file's bytes
 
-    def robot_parameters(self, robot: str) -> ModelParameters:
-        """The nominal plant of ``robot`` in this stage."""
+    def _parameters(self, robot: str, extra: Mapping[str, Any] | None) -> ModelParameters:
         if robot not in self.robots:
             raise StageError(f"unknown robot '{robot}' (valid: {', '.join(self.robots)})")
         base = _model_file(self.raw["model"])
-        values = base.to_dict() | dict(self.raw.get("overrides", {})) | dict(self.raw["robots"][robot])
-        return ModelParameters.from_dict(values, source=f"stage {self.name} robot {robot}")
+        values = base.to_dict() | dict(self.raw.get("overrides", {})) | dict(extra or {}) | dict(self.raw["robots"][robot])
+        return ModelParameters.from_dict(values, source=f"the {robot} plant of stage {self.name}")
+
+    def robot_parameters(self, robot: str) -> ModelParameters:
+        """The nominal plant of ``robot`` in this stage (the scoring model; its torque limits make the robot)."""
+        return self._parameters(robot, None)
+
+    def controller_parameters(self, robot: str) -> ModelParameters:
+        """The plant the controllers are built for: the stage's robot, or for a ``hw`` stage the design model
+        (``hw.controller_overrides`` applied to the stage's model), since a controller does not know the robot."""
+        if self.kind == "hw":
+            return self._parameters(robot, self.raw["hw"].get("controller_overrides"))
+        return self.robot_parameters(robot)
+
+    def _section(self, key: str, kinds: tuple[str, ...]) -> dict[str, Any]:
+        if self.kind not in kinds or key not in self.raw:
+            raise StageError(f"stage '{self.name}' is of kind {self.kind}: it has no '{key}' section "
+                             f"(that needs a stage of kind {' or '.join(kinds)})")
+        return self.raw[key]
 
     @property
     def performance(self) -> dict[str, Any]:
-        return self.raw["performance"]
+        return self._section("performance", ("v2", "hw"))
 
     @property
     def robustness(self) -> dict[str, Any]:
-        return self.raw["robustness"]
+        return self._section("robustness", ("v2",))
+
+    @property
+    def v3(self) -> dict[str, Any]:
+        return self._section("v3", ("v3",))
+
+    @property
+    def hw(self) -> dict[str, Any]:
+        return self._section("hw", ("hw",))
 
     def time_grid(self) -> np.ndarray:
         """Controller times of every step, accumulated in floating point exactly as the reference does
@@ -68,7 +110,14 @@ def time_grid(t0: float, t_final: float, dt: float) -> np.ndarray:
 
 
 def available_stages() -> list[str]:
+    """Names of the packaged stages: v2, v3, hw first, then any others alphabetically."""
     folder = resources.files("simulator").joinpath("stages")
+    names = [p.name[:-4] for p in folder.iterdir() if p.name.endswith(".yml")]
+    return sorted(names, key=lambda n: (KINDS.index(n) if n in KINDS else len(KINDS), n))
+
+
+def available_models() -> list[str]:
+    folder = resources.files("simulator").joinpath("data")
     return sorted(p.name[:-4] for p in folder.iterdir() if p.name.endswith(".yml"))
 
 
@@ -78,33 +127,308 @@ def _model_file(name: str) -> ModelParameters:
     return ModelParameters.from_dict(yaml.safe_load(text), source=f"{name}.yml")
 
 
-def load_stage(name_or_path: str | Path = "v2") -> Stage:
-    """Load a stage by name (``v2``) or from a yml path."""
-    path = Path(str(name_or_path))
-    if path.suffix in (".yml", ".yaml") and path.exists():
-        raw = yaml.safe_load(path.read_text())
-    else:
-        name = str(name_or_path)
-        if name not in available_stages():
-            raise StageError(f"unknown stage '{name}' (valid: {', '.join(available_stages())})")
-        raw = _stage_file(name)
+# ------------------------------------------------------------------------------------------------ validation
+class _Check:
+    """Type checks of one stage file; every failure is a one-line StageError naming the file and the key."""
+
+    def __init__(self, where: str):
+        self.where = where
+
+    def fail(self, key: str, text: str) -> None:
+        raise StageError(one_line(f"stage file {self.where}: '{key}' {text}"))
+
+    def mapping(self, data: Any, key: str, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
+        if not isinstance(data, dict):
+            self.fail(key, f"must be a mapping, got {_show(data)}")
+        for k in required:
+            if k not in data:
+                self.fail(f"{key}.{k}" if key else k, "is missing")
+        for k in data:
+            if k not in required and k not in optional:
+                valid = ", ".join(required + optional)
+                self.fail(f"{key}.{k}" if key else str(k), f"is not a key of this section (valid: {valid})")
+        return data
+
+    def number(self, value: Any, key: str, low: float | None = None, positive: bool = False,
+               integer: bool = False) -> float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if integer and ok and value != int(value):
+            ok = False
+        if not ok:
+            self.fail(key, f"must be {'an integer' if integer else 'a finite number'}, got {_show(value)}")
+        if positive and value <= 0:
+            self.fail(key, f"must be positive, got {value!r}")
+        if low is not None and value < low:
+            self.fail(key, f"must be >= {low:g}, got {value!r}")
+        return float(value)
+
+    def numbers(self, value: Any, key: str, n: int, low: float | None = None, positive: bool = False) -> list:
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            self.fail(key, f"must be a list of {n} numbers, got {_show(value)}")
+        return [self.number(v, f"{key}[{i}]", low=low, positive=positive) for i, v in enumerate(value)]
+
+    def text(self, value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
+        if not isinstance(value, str) or not value:
+            self.fail(key, f"must be a non-empty string, got {_show(value)}")
+        if choices is not None and value not in choices:
+            self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
+        return value
+
+    def flag(self, value: Any, key: str) -> bool:
+        if not isinstance(value, bool):
+            self.fail(key, f"must be true or false, got {_show(value)}")
+        return value
+
+    def params(self, value: Any, key: str) -> None:
+        """A mapping of model-parameter keys to numbers."""
+        if not isinstance(value, dict):
+            self.fail(key, f"must be a mapping of model-parameter keys, got {_show(value)}")
+        for k, v in value.items():
+            if k not in KEYS:
+                self.fail(f"{key}.{k}", f"is not a model parameter (valid: {' '.join(KEYS)})")
+            self.number(v, f"{key}.{k}")
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _check_performance(c: _Check, perf: Any) -> None:
+    from_names = ("swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost", "max_torque",
+                  "integrated_torque")
+    c.mapping(perf, "performance", ("weights", "normalisations"), ("height_fraction", "score_version"))
+    if "height_fraction" in perf:
+        hf = c.number(perf["height_fraction"], "performance.height_fraction", positive=True)
+        if hf > 1.0:
+            c.fail("performance.height_fraction", f"must be at most 1, got {hf!r}")
+    if "score_version" in perf:
+        c.text(perf["score_version"], "performance.score_version", ("v1", "v2"))
+    c.mapping(perf["weights"], "performance.weights", (), from_names)
+    c.mapping(perf["normalisations"], "performance.normalisations", (), from_names)
+    for k, v in perf["weights"].items():
+        c.number(v, f"performance.weights.{k}", low=0.0)
+        if float(v) != 0.0 and k not in perf["normalisations"]:
+            c.fail(f"performance.normalisations.{k}", "is missing (its weight is not zero)")
+    for k, v in perf["normalisations"].items():
+        c.number(v, f"performance.normalisations.{k}", positive=True)
+
+
+def _check_sweep(c: _Check, data: Any, key: str, extra: tuple[str, ...] = (), reps: bool = False) -> None:
+    c.mapping(data, key, ("lo", "hi", "n") + (("repetitions",) if reps else ()) + extra)
+    c.number(data["lo"], f"{key}.lo")
+    c.number(data["hi"], f"{key}.hi")
+    c.number(data["n"], f"{key}.n", positive=True, integer=True)
+    if reps:
+        c.number(data["repetitions"], f"{key}.repetitions", positive=True, integer=True)
+
+
+def _check_pulses(c: _Check, data: Any, key: str, required: tuple[str, ...], optional: tuple[str, ...]) -> None:
+    c.mapping(data, key, required, optional)
+    c.number(data["n_per_joint"], f"{key}.n_per_joint", positive=True, integer=True)
+    c.number(data["min_t_dist"], f"{key}.min_t_dist", low=0.0)
+    lo, hi = c.numbers(data["sigma"], f"{key}.sigma", 2, positive=True)
+    if hi < lo:
+        c.fail(f"{key}.sigma", f"must be [low, high] with low <= high, got {data['sigma']!r}")
+    lo, hi = c.numbers(data["amplitude"], f"{key}.amplitude", 2, low=0.0)
+    if hi < lo:
+        c.fail(f"{key}.amplitude", f"must be [low, high] with low <= high, got {data['amplitude']!r}")
+
+
+def _check_robustness(c: _Check, rob: Any) -> None:
+    c.mapping(rob, "robustness", ("success_epsilon", "cost", "model", "measurement_noise", "torque_noise",
+                                  "responsiveness", "delay", "perturbation"), ("noise_success_fraction",))
+    c.numbers(rob["success_epsilon"], "robustness.success_epsilon", 4, positive=True)
+    cost = c.mapping(rob["cost"], "robustness.cost", ("Q", "R", "Qf"))
+    for k, n in (("Q", 4), ("R", 2), ("Qf", 4)):
+        c.numbers(cost[k], f"robustness.cost.{k}", n, low=0.0)
+    if "noise_success_fraction" in rob:
+        f = c.number(rob["noise_success_fraction"], "robustness.noise_success_fraction", low=0.0)
+        if f >= 1.0:
+            c.fail("robustness.noise_success_fraction", f"must be below 1, got {f!r}")
+    model = c.mapping(rob["model"], "robustness.model", ("n_values", "parameters"))
+    c.number(model["n_values"], "robustness.model.n_values", positive=True, integer=True)
+    if not isinstance(model["parameters"], list) or not model["parameters"]:
+        c.fail("robustness.model.parameters", f"must be a non-empty list, got {_show(model['parameters'])}")
+    swept = ("Ir", "m1r1", "I1", "b1", "cf1", "m2r2", "m2", "I2", "b2", "cf2", "r1", "r2", "m1", "l1", "l2", "g")
+    for i, p in enumerate(model["parameters"]):
+        key = f"robustness.model.parameters[{i}]"
+        c.mapping(p, key, ("name", "kind", "lo", "hi"))
+        c.text(p["name"], f"{key}.name", swept)
+        c.text(p["kind"], f"{key}.kind", ("linspace", "relative"))
+        c.number(p["lo"], f"{key}.lo")
+        c.number(p["hi"], f"{key}.hi")
+    _check_sweep(c, rob["measurement_noise"], "robustness.measurement_noise", ("mode",), reps=True)
+    c.text(rob["measurement_noise"]["mode"], "robustness.measurement_noise.mode", ("vel", "posvel"))
+    _check_sweep(c, rob["torque_noise"], "robustness.torque_noise", reps=True)
+    _check_sweep(c, rob["responsiveness"], "robustness.responsiveness")
+    _check_sweep(c, rob["delay"], "robustness.delay", ("mode",))
+    c.text(rob["delay"]["mode"], "robustness.delay.mode", ("vel", "posvel"))
+    _check_pulses(c, rob["perturbation"], "robustness.perturbation",
+                  ("n_profiles", "n_per_joint", "min_t_dist", "sigma", "amplitude"), ("passive_joint_effect",))
+    c.number(rob["perturbation"]["n_profiles"], "robustness.perturbation.n_profiles", low=0.0, integer=True)
+    if "passive_joint_effect" in rob["perturbation"]:
+        c.flag(rob["perturbation"]["passive_joint_effect"], "robustness.perturbation.passive_joint_effect")
+
+
+def _check_v3(c: _Check, v3: Any) -> None:
+    c.mapping(v3, "v3", ("plant_torque_limit", "controller_passive_limit", "n_resets", "reset_length",
+                         "reset_jitter", "n_targets_factor", "pid", "repetitions", "height_fraction",
+                         "swingup_deadtime"))
+    c.numbers(v3["plant_torque_limit"], "v3.plant_torque_limit", 2, low=0.0)
+    c.number(v3["controller_passive_limit"], "v3.controller_passive_limit", low=0.0)
+    c.number(v3["n_resets"], "v3.n_resets", low=0.0, integer=True)
+    c.number(v3["reset_length"], "v3.reset_length", positive=True)
+    c.number(v3["reset_jitter"], "v3.reset_jitter", low=0.0)
+    c.number(v3["n_targets_factor"], "v3.n_targets_factor", positive=True, integer=True)
+    pid = c.mapping(v3["pid"], "v3.pid", ("kp", "ki", "kd", "dt", "torque_limit", "gravity_compensation"))
+    for k in ("kp", "ki", "kd"):
+        c.number(pid[k], f"v3.pid.{k}")
+    c.number(pid["dt"], "v3.pid.dt", positive=True)
+    c.numbers(pid["torque_limit"], "v3.pid.torque_limit", 2, low=0.0)
+    c.flag(pid["gravity_compensation"], "v3.pid.gravity_compensation")
+    c.number(v3["repetitions"], "v3.repetitions", positive=True, integer=True)
+    hf = c.number(v3["height_fraction"], "v3.height_fraction", positive=True)
+    if hf > 1.0:
+        c.fail("v3.height_fraction", f"must be at most 1, got {hf!r}")
+    c.number(v3["swingup_deadtime"], "v3.swingup_deadtime", low=0.0)
+
+
+def _check_hw(c: _Check, hw: Any) -> None:
+    c.mapping(hw, "hw", ("n_experiments", "controller_passive_limit", "pulses", "measurement_noise", "delay",
+                         "responsiveness"), ("controller_overrides",))
+    c.number(hw["n_experiments"], "hw.n_experiments", positive=True, integer=True)
+    c.number(hw["controller_passive_limit"], "hw.controller_passive_limit", low=0.0)
+    _check_pulses(c, hw["pulses"], "hw.pulses", ("n_per_joint", "min_t_dist", "sigma", "amplitude", "on_both_joints"), ())
+    c.flag(hw["pulses"]["on_both_joints"], "hw.pulses.on_both_joints")
+    mn = c.mapping(hw["measurement_noise"], "hw.measurement_noise", ("mode", "sigma"))
+    c.text(mn["mode"], "hw.measurement_noise.mode", ("vel", "posvel"))
+    c.number(mn["sigma"], "hw.measurement_noise.sigma", low=0.0)
+    dl = c.mapping(hw["delay"], "hw.delay", ("mode", "seconds"))
+    c.text(dl["mode"], "hw.delay.mode", ("vel", "posvel"))
+    c.number(dl["seconds"], "hw.delay.seconds", low=0.0)
+    rs = c.mapping(hw["responsiveness"], "hw.responsiveness", ("k",))
+    c.number(rs["k"], "hw.responsiveness.k")
+    if "controller_overrides" in hw:
+        c.params(hw["controller_overrides"], "hw.controller_overrides")
+
+
+_KIND_SECTIONS: dict[str, tuple[tuple[str, ...], Callable[[_Check, dict], None]]] = {
+    "v2": (("performance", "robustness"), lambda c, raw: (_check_performance(c, raw["performance"]),
+                                                         _check_robustness(c, raw["robustness"]))),
+    "v3": (("v3",), lambda c, raw: _check_v3(c, raw["v3"])),
+    "hw": (("performance", "hw"), lambda c, raw: (_check_performance(c, raw["performance"]), _check_hw(c, raw["hw"]))),
+}
+_COMMON = ("name", "kind", "model", "robots", "dt", "t_final", "x0", "goal")
+_COMMON_OPTIONAL = ("description", "overrides", "integrator", "t0")
+
+
+def validate(raw: Any, where: str) -> dict[str, Any]:
+    """Check a stage file's contents (module docstring); returns it unchanged or raises :class:`StageError`."""
+    from simulator.integrators import INTEGRATORS
+
+    c = _Check(where)
+    if not isinstance(raw, dict):
+        raise StageError(one_line(f"stage file {where}: expected a mapping of stage keys, got {_show(raw)}"))
+    kind = c.text(raw.get("kind"), "kind", KINDS) if "kind" in raw else c.fail("kind", "is missing")
+    sections, check_sections = _KIND_SECTIONS[kind]
+    c.mapping(raw, "", _COMMON + sections, _COMMON_OPTIONAL)
+    c.text(raw["name"], "name")
+    if "description" in raw:
+        c.text(raw["description"], "description")
+    c.text(raw["model"], "model", tuple(available_models()))
+    if "overrides" in raw:
+        c.params(raw["overrides"], "overrides")
+    robots = c.mapping(raw["robots"], "robots", (), ROBOTS)
+    if not robots:
+        c.fail("robots", "must name at least one robot (pendubot, acrobot)")
+    for robot, limits in robots.items():
+        c.mapping(limits, f"robots.{robot}", ("tl1", "tl2"))
+        c.number(limits["tl1"], f"robots.{robot}.tl1", low=0.0)
+        c.number(limits["tl2"], f"robots.{robot}.tl2", low=0.0)
+    if "integrator" in raw:
+        c.text(raw["integrator"], "integrator", tuple(INTEGRATORS))
+    c.number(raw["dt"], "dt", positive=True)
+    t0 = c.number(raw.get("t0", 0.0), "t0")
+    t_final = c.number(raw["t_final"], "t_final")
+    if t_final <= t0:
+        c.fail("t_final", f"must be after t0 ({t0:g} s), got {t_final!r}")
+    if (t_final - t0) / float(raw["dt"]) > 1e7:
+        c.fail("dt", f"makes more than 10 million steps ({t_final - t0:g} s at {raw['dt']!r} s)")
+    c.numbers(raw["x0"], "x0", 4)
+    c.numbers(raw["goal"], "goal", 4)
+    check_sections(c, raw)
+    stage = _build(raw, where, "", "")
+    for robot in robots:  # the plants must be valid parameter sets
+        try:
+            stage.robot_parameters(robot)
+            stage.controller_parameters(robot)
+        except ParameterError as err:
+            raise StageError(one_line(f"stage file {where}: {err}")) from None
+    return raw
+
+
+def _build(raw: dict[str, Any], source: str, sha: str, where: str) -> Stage:
+    return Stage(
+        name=str(raw["name"]),
+        dt=float(raw["dt"]),
+        t0=float(raw.get("t0", 0.0)),
+        t_final=float(raw["t_final"]),
+        x0=tuple(float(v) for v in raw["x0"]),
+        goal=tuple(float(v) for v in raw["goal"]),
+        integrator=str(raw.get("integrator", "rk4")),
+        robots=tuple(raw["robots"]),
+        raw=raw,
+        source=source,
+        kind=str(raw["kind"]),
+        sha256=sha,
+    )
+
+
+def _parse(data: bytes, where: str) -> Any:
     try:
-        return Stage(
-            name=str(raw["name"]),
-            dt=float(raw["dt"]),
-            t0=float(raw.get("t0", 0.0)),
-            t_final=float(raw["t_final"]),
-            x0=tuple(float(v) for v in raw["x0"]),
-            goal=tuple(float(v) for v in raw["goal"]),
-            integrator=str(raw.get("integrator", "rk4")),
-            robots=tuple(raw["robots"]),
-            raw=raw,
-            source=str(path.resolve()) if path.suffix in (".yml", ".yaml") and path.exists() else str(name_or_path),
-        )
-    except (KeyError, TypeError, ValueError) as err:
-        raise StageError(f"stage file {name_or_path}: missing or malformed entry ({err})") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise StageError(one_line(f"stage file {where}: not a UTF-8 text file (byte {err.start})")) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        first = str(err).splitlines()[0] if str(err) else "invalid yaml"
+        raise StageError(one_line(f"stage file {where}: not valid yaml ({first})")) from None
+
+
+def is_stage_path(name_or_path: str | Path) -> bool:
+    """True if ``name_or_path`` names a file (ends in .yml/.yaml or contains a path separator)."""
+    text = str(name_or_path)
+    return text.endswith((".yml", ".yaml")) or "/" in text or "\\" in text
+
+
+def load_stage(name_or_path: str | Path = "v2") -> Stage:
+    """Load and validate a stage by name (``v2``, ``v3``, ``hw``) or from a yml path (a user's stage file)."""
+    if is_stage_path(name_or_path):
+        path = Path(str(name_or_path)).expanduser()
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            raise StageError(one_line(f"stage file {path} does not exist")) from None
+        except OSError as err:
+            raise StageError(one_line(f"stage file {path}: cannot read it ({err.strerror or err})")) from None
+        return _load_bytes(data, str(path.resolve()), str(path))
+    name = str(name_or_path)
+    if name not in available_stages():
+        raise StageError(one_line(f"unknown stage '{name}' (valid: {', '.join(available_stages())}, "
+                                  "or a path to a stage .yml file)"))
+    raw, sha = _builtin(name)
+    return _build(raw, name, sha, f"{name}.yml")
 
 
 @functools.cache
-def _stage_file(name: str) -> dict[str, Any]:
-    return yaml.safe_load(resources.files("simulator").joinpath(f"stages/{name}.yml").read_text())
+def _builtin(name: str) -> tuple[dict[str, Any], str]:
+    """A packaged stage file, validated once per process: (contents, sha256)."""
+    data = resources.files("simulator").joinpath(f"stages/{name}.yml").read_bytes()
+    return validate(_parse(data, f"{name}.yml"), f"{name}.yml"), hashlib.sha256(data).hexdigest()
+
+
+def _load_bytes(data: bytes, source: str, where: str) -> Stage:
+    raw = validate(_parse(data, where), where)
+    return _build(raw, source, hashlib.sha256(data).hexdigest(), where)

@@ -1,6 +1,8 @@
 # Stage v2 of the AI Olympics / RealAIGym double pendulum (IROS 2024 simulation stage).
-# One data file defines the whole stage; other stages are new files beside this one (loaded by name).
+# One data file defines the whole stage: copy it, change it and give its path (--stage my_stage.yml).
+# Other stages are files beside this one (loaded by name): v3.yml, hw.yml.
 name: v2
+kind: v2                             # v2: performance + robustness sweeps; v3: global-policy resets; hw: hardware-like
 description: AI Olympics IROS 2024 simulation stage (RealAI score v2, robustness v2)
 model: design_C.1_model_1.0          # file in simulator/data
 overrides: {Ir: 0.0, b1: 0.0, b2: 0.0, cf1: 0.0, cf2: 0.0}
