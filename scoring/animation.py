@@ -43,11 +43,14 @@ def animate_swingup(
     fps: int = 25,
     size: int = 320,
     height_fraction: float = 0.9,
+    shade: np.ndarray | None = None,
+    shade_label: str = "reset",
 ) -> Path:
     """Write a GIF of ``traj`` (a Trajectory or reference-layout CSV) to ``path`` and return the path.
 
     ``size`` is the square image side in pixels; the view spans ±1.15 (l1 + l2) around the shoulder.
-    For 10 s at 25 fps this is 250 frames.
+    For 10 s at 25 fps this is 250 frames. ``shade`` (bool per sample, e.g. a v3 run's reset steps) marks the
+    frames where it holds with ``shade_label`` in the corner.
     """
     traj = traj if isinstance(traj, Trajectory) else read_trajectory_csv(traj)
     T, X, _ = traj.rows()
@@ -82,6 +85,8 @@ def animate_swingup(
         d.ellipse([ex - rj, ey - rj, ex + rj, ey + rj], fill=INK)
         d.ellipse([px - rj, py - rj, px + rj, py + rj], fill=UP if is_up[k] else DOWN)
         d.text((6, 6), f"t = {T[idx[k]]:5.2f} s", fill=INK)
+        if shade is not None and idx[k] < len(shade) and shade[idx[k]]:
+            d.text((6, 20), shade_label, fill=DOWN)
         frames.append(im)
     buf = io.BytesIO()
     frames[0].save(

@@ -221,3 +221,66 @@ def plot_timeseries(
         ax.grid(True, alpha=0.3)
     fig.subplots_adjust(left=0.11, right=0.97, bottom=0.06, top=0.98, hspace=0.12)
     return _save(fig, Path(path))
+
+
+def plot_v3_timeseries(
+    traj: Trajectory,
+    params: ModelParameters,
+    intervals: Sequence[tuple[float, float, int]],
+    path: str | Path,
+    height_fraction: float = 0.9,
+) -> Path:
+    """``v3_timeseries.png`` of one stage-v3 run: positions, velocities, torques and end-effector height against
+    time, with the reset intervals (the PID driving to a random pose) shaded grey in every panel."""
+    T, X, U = traj.rows()
+    h = -params.l1 * np.cos(X[:, 0]) - params.l2 * np.cos(X[:, 0] + X[:, 1])
+    fig = _figure(10.0, 8.0)
+    axes: Sequence = fig.subplots(4, 1, sharex=True)
+    panels = (
+        (X[:, 0:2], ("q1", "q2"), "position [rad]"),
+        (X[:, 2:4], ("dq1", "dq2"), "velocity [rad/s]"),
+        (U, ("u1", "u2"), "torque [Nm]"),
+    )
+    for ax, (data, names, label) in zip(axes, panels):
+        for j, name in enumerate(names):
+            ax.plot(T, data[:, j], label=name, linewidth=0.7)
+        ax.set_ylabel(label)
+        ax.legend(loc="upper right", fontsize="small")
+    line = height_fraction * (params.l1 + params.l2)
+    up = h > line
+    axes[3].plot(T, h, color="C2", linewidth=0.7, label="end effector")
+    axes[3].fill_between(T, -0.5, 0.5, where=up, color="C2", alpha=0.15, linewidth=0, label="up")
+    axes[3].axhline(line, color="grey", linestyle="--", label=f"{line:.2f} m")
+    axes[3].set_ylabel("height [m]")
+    axes[3].set_xlabel("time [s]")
+    end = float(T[-1])
+    for ax in axes:
+        for k, (a, b, _) in enumerate(intervals):
+            ax.axvspan(a, min(b, end), color="grey", alpha=0.3, linewidth=0, label="reset" if k == 0 and ax is axes[3] else None)
+        ax.grid(True, alpha=0.3)
+    axes[3].legend(loc="lower right", fontsize="small", ncol=4)
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.06, top=0.98, hspace=0.12)
+    return _save(fig, Path(path))
+
+
+def plot_uptime_bars(summary: dict, path: str | Path) -> Path:
+    """``v3_uptime.png``: the v3 score (uptime / t_final) of every repetition as bars, with the mean (line) and
+    the mean +- std (band)."""
+    runs = summary["runs"]
+    scores = np.array([r["score"] for r in runs])
+    labels = [f"{r['seed']}/{r['repetition']}" for r in runs]
+    fig = _figure(max(4.0, 0.35 * len(runs) + 2.0), 3.5)
+    ax = fig.subplots()
+    x = np.arange(len(runs))
+    ax.bar(x, scores, color="C0")
+    mean, std = summary["score_mean"], summary["score_std"]
+    ax.axhspan(mean - std, mean + std, color="C1", alpha=0.2, linewidth=0)
+    ax.axhline(mean, color="C1", label=f"mean {mean:.3f} ± {std:.3f}")
+    ax.set_xticks(x)
+    ax.set_xticklabels(labels, rotation=90 if len(runs) > 12 else 0, fontsize="small")
+    ax.set_ylim(0.0, 1.0)
+    ax.set_xlabel("seed / repetition")
+    ax.set_ylabel("uptime / t_final")
+    ax.legend(loc="upper right", fontsize="small")
+    fig.subplots_adjust(left=0.12, right=0.98, bottom=0.2, top=0.96)
+    return _save(fig, Path(path))

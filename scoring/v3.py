@@ -1,0 +1,188 @@
+"""Stage v3 (stages.md V3): simulate K repetitions of the 60 s global-policy test, score uptime and swing-ups.
+
+    from scoring.v3 import evaluate_v3
+    result = evaluate_v3("mcpilco", "pendubot", seeds=(0,), repetitions=10, out="results/v3")
+
+Each (seed, repetition) draws its reset schedule from its own stream (:func:`simulator.v3.v3_rng`); all
+repetitions of all seeds are simulated as one batch through :func:`simulator.simulate.simulate_batch`.
+
+* up: end-effector height > height_fraction (l1 + l2) (0.45 m), on the reference-layout rows (T, X) of the run;
+* uptime = sum(DT[up]) with DT = diff(T, prepend=0); **score = uptime / t_final**;
+* swing-ups: rising edges of "up" (a run that starts up counts one at t = 0) that come at least
+  ``swingup_deadtime`` (1 s) after the previous counted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from simulator.parameters import ModelParameters
+from simulator.simulate import BatchResult, SimConfig, simulate_batch
+from simulator.stage import Stage, load_stage
+from simulator.v3 import ResetController, ResetSchedule, draw_schedule, v3_rng
+
+
+def up_mask(X: np.ndarray, params: ModelParameters, height_fraction: float) -> np.ndarray:
+    """[N] bool: end effector strictly above ``height_fraction (l1 + l2)``."""
+    h = -params.l1 * np.cos(X[:, 0]) - params.l2 * np.cos(X[:, 0] + X[:, 1])
+    return h > height_fraction * (params.l1 + params.l2)
+
+
+def uptime(T: np.ndarray, up: np.ndarray) -> float:
+    """sum(DT[up]) [s] with DT = diff(T, prepend=0)."""
+    return float(np.sum(np.diff(T, prepend=0.0)[up]))
+
+
+def swingup_count(T: np.ndarray, up: np.ndarray, deadtime: float) -> int:
+    """Rising edges of ``up`` at least ``deadtime`` s after the previous counted one."""
+    rising = np.flatnonzero(up & ~np.concatenate(([False], up[:-1])))
+    count, last = 0, -math.inf
+    for k in rising:
+        if T[k] - last >= deadtime:
+            count += 1
+            last = T[k]
+    return count
+
+
+def score_run(T: np.ndarray, X: np.ndarray, params: ModelParameters, cfg: dict[str, Any], t_final: float) -> dict:
+    """Uptime [s], score (uptime / t_final) and swing-up count of one run's rows T [N], X [N, 4]."""
+    up = up_mask(X, params, float(cfg["height_fraction"]))
+    up_s = uptime(T, up)
+    return {"uptime": up_s, "score": up_s / t_final, "n_swingups": swingup_count(T, up, float(cfg["swingup_deadtime"]))}
+
+
+@dataclasses.dataclass
+class V3Run:
+    """A simulated v3 batch: run i is (seeds[i], repetitions[i]) with ``schedules[i]``; ``result`` holds the
+    records, ``intervals[i]`` the resets [(start, end, target index)], ``in_reset`` [n, N] the reset steps."""
+
+    stage: Stage
+    robot: str
+    params: ModelParameters
+    seeds: list[int]
+    repetitions: list[int]
+    schedules: list[ResetSchedule]
+    result: BatchResult
+    intervals: list[list[tuple[float, float, int]]]
+    in_reset: np.ndarray
+
+
+def _stage(stage: Stage | str) -> Stage:
+    from simulator.errors import StageError
+
+    st = load_stage(stage) if not isinstance(stage, Stage) else stage
+    if st.kind != "v3":
+        raise StageError(f"stage '{st.name}' is of kind {st.kind}, not v3")
+    return st
+
+
+def build_controller(controller: Any, robot: str, stage: Stage, params: ModelParameters | None = None) -> Any:
+    """A controller instance: ``controller`` itself, or a registered name / ``file.py:NAME`` spec built for the
+    stage's robot (the scoring model: the robot's own torque limits)."""
+    if isinstance(controller, str):
+        from controllers.registry import load_controller_spec
+
+        return load_controller_spec(controller, robot, params=params or stage.robot_parameters(robot),
+                                    stage=stage.source)
+    return controller
+
+
+def simulate_v3(controller: Any, robot: str, stage: Stage | str = "v3", seeds: Sequence[int] = (0,),
+                repetitions: int | None = None, params: ModelParameters | None = None,
+                progress: Callable[[int], None] | None = None) -> V3Run:
+    """Simulate ``len(seeds) x repetitions`` v3 runs (default repetitions: the stage's) as one batch."""
+    st = _stage(stage)
+    cfg = st.v3
+    reps = int(cfg["repetitions"] if repetitions is None else repetitions)
+    if reps < 1:
+        raise ValueError(f"repetitions must be >= 1, got {reps}")
+    robot_params = params or st.robot_parameters(robot)
+    tl1, tl2 = (float(v) for v in cfg["plant_torque_limit"])
+    plant_params = robot_params.replace(tl1=tl1, tl2=tl2)
+    ctrl = build_controller(controller, robot, st, robot_params)
+    run_seeds = [int(s) for s in seeds for _ in range(reps)]
+    run_reps = [r for _ in seeds for r in range(reps)]
+    schedules = [draw_schedule(v3_rng(s, r), cfg, st.t_final) for s, r in zip(run_seeds, run_reps)]
+    config = SimConfig.from_stage(st)
+    n_steps = len(st.time_grid()) - 1
+    wrapper = ResetController(ctrl, schedules, cfg, plant_params, robot_params, n_steps)
+    with np.errstate(over="ignore", invalid="ignore"):
+        result = simulate_batch(wrapper, plant_params, config=config, n=len(schedules), progress=progress)
+    intervals = [[(float(a), float(b), int(c)) for a, b, c in iv] for iv in wrapper.intervals]
+    return V3Run(st, robot, robot_params, run_seeds, run_reps, schedules, result, intervals, wrapper.in_reset)
+
+
+def score_v3(run: V3Run) -> dict[str, Any]:
+    """Per-run rows and the summary (mean and population std over all runs) of a simulated batch."""
+    st, cfg = run.stage, run.stage.v3
+    rows = []
+    for i in range(len(run.seeds)):
+        T, X, _ = run.result.trajectory(i).rows()
+        with np.errstate(invalid="ignore"):
+            s = score_run(T, X, run.params, cfg, st.t_final)
+        failure = run.result.failure[i]
+        if failure:
+            s = {"uptime": 0.0, "score": 0.0, "n_swingups": 0}
+        rows.append({"seed": run.seeds[i], "repetition": run.repetitions[i], **s,
+                     "reset_times": [float(v) for v in run.schedules[i].times[:-1]],
+                     "intervals": [list(iv) for iv in run.intervals[i]], "failure": failure or ""})
+    scores = np.array([r["score"] for r in rows])
+    return {
+        "stage": st.name, "stage_sha256": st.sha256, "robot": run.robot,
+        "controller_passive_limit": float(cfg["controller_passive_limit"]),
+        "seeds": sorted(set(run.seeds)), "repetitions": len(rows) // max(1, len(set(run.seeds))),
+        "score_mean": float(scores.mean()), "score_std": float(scores.std()),
+        "score_min": float(scores.min()), "score_max": float(scores.max()),
+        "uptime_mean": float(np.mean([r["uptime"] for r in rows])),
+        "swingups_mean": float(np.mean([r["n_swingups"] for r in rows])),
+        "n_failed": sum(1 for r in rows if r["failure"]),
+        "runs": rows,
+    }
+
+
+def evaluate_v3(controller: Any, robot: str, stage: Stage | str = "v3", seeds: Sequence[int] = (0,),
+                repetitions: int | None = None, params: ModelParameters | None = None,
+                out: str | Path | None = None, plots: bool = True,
+                progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+    """Simulate and score stage v3 (see :func:`simulate_v3`, :func:`score_v3`); with ``out``, also write
+    ``v3_runs.csv``, ``trajectory.csv`` (the first run) and, with ``plots``, ``v3_timeseries.png``,
+    ``v3_uptime.png`` and ``swingup.gif`` there (:func:`write_v3_outputs`)."""
+    run = simulate_v3(controller, robot, stage, seeds, repetitions, params, progress)
+    summary = score_v3(run)
+    if out is not None:
+        write_v3_outputs(run, summary, Path(out), plots=plots)
+    return summary
+
+
+def write_v3_outputs(run: V3Run, summary: dict[str, Any], out: Path, plots: bool = True, gif: bool = True) -> list[Path]:
+    """The v3 outputs into ``out``: runs table, first run's trajectory, plots and GIF. Returns the paths."""
+    from simulator.trajectory import write_atomic
+
+    out.mkdir(parents=True, exist_ok=True)
+    lines = ["seed,repetition,uptime,score,n_swingups,n_resets,failure"]
+    for r in summary["runs"]:
+        lines.append(f"{r['seed']},{r['repetition']},{r['uptime']!r},{r['score']!r},{r['n_swingups']},"
+                     f"{len(r['intervals'])},{r['failure']}")
+    paths = [out / "v3_runs.csv"]
+    write_atomic(paths[0], "\n".join(lines) + "\n")
+    traj = run.result.trajectory(0)
+    traj.save_csv(out / "trajectory.csv")
+    paths.append(out / "trajectory.csv")
+    if plots:
+        from scoring.plots import plot_uptime_bars, plot_v3_timeseries
+
+        hf = float(run.stage.v3["height_fraction"])
+        paths.append(plot_v3_timeseries(traj, run.params, run.intervals[0], out / "v3_timeseries.png", hf))
+        paths.append(plot_uptime_bars(summary, out / "v3_uptime.png"))
+        if gif:
+            from scoring.animation import animate_swingup
+
+            paths.append(animate_swingup(traj, run.params, out / "swingup.gif", height_fraction=hf,
+                                         shade=run.in_reset[0]))
+    return paths
