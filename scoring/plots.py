@@ -284,3 +284,22 @@ def plot_uptime_bars(summary: dict, path: str | Path) -> Path:
     ax.legend(loc="upper right", fontsize="small")
     fig.subplots_adjust(left=0.12, right=0.98, bottom=0.2, top=0.96)
     return _save(fig, Path(path))
+
+
+def plot_experiment_scores(summary: dict, path: str | Path) -> Path:
+    """``hw_scores.png``: the RealAI score of every hardware-like experiment (red: no swing-up), with the mean."""
+    rows = summary["experiments"]
+    scores = np.array([r["score"] for r in rows])
+    fig = _figure(max(4.0, 0.35 * len(rows) + 2.0), 3.5)
+    ax = fig.subplots()
+    x = np.arange(len(rows))
+    ax.bar(x, scores, color=["C0" if r["success"] else "C3" for r in rows])
+    ax.axhline(summary["mean"], color="C1",
+               label=f"mean {summary['mean']:.3f}, best {summary['best']:.3f}, {summary['successes']}/{len(rows)}")
+    ax.set_xticks(x)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_xlabel("experiment")
+    ax.set_ylabel("RealAI score")
+    ax.legend(loc="upper right", fontsize="small")
+    fig.subplots_adjust(left=0.12, right=0.98, bottom=0.15, top=0.96)
+    return _save(fig, Path(path))
