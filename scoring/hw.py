@@ -30,7 +30,7 @@ from scoring.performance import performance_criteria, realai_score
 from simulator.disturbances import Delay, Disturbances, MeasurementNoise, Responsiveness, gaussian_pulses
 from simulator.parameters import ModelParameters
 from simulator.simulate import BatchResult, SimConfig, simulate_batch
-from simulator.stage import Stage, load_stage
+from simulator.stage import Stage, load_stage_of_kind
 
 
 class _PassiveLimitBatch(BatchController):
@@ -83,15 +83,6 @@ class HWRun:
     result: BatchResult
 
 
-def _stage(stage: Stage | str) -> Stage:
-    from simulator.errors import StageError
-
-    st = load_stage(stage) if not isinstance(stage, Stage) else stage
-    if st.kind != "hw":
-        raise StageError(f"stage '{st.name}' is of kind {st.kind}, not hw")
-    return st
-
-
 def experiment_disturbances(stage: Stage, seed: int, n: int) -> tuple[list[Disturbances], list[np.random.Generator]]:
     """The disturbances and noise generators of experiments 0 ... n-1 (module docstring)."""
     cfg = stage.hw
@@ -116,7 +107,7 @@ def simulate_hw(controller: Any, robot: str, stage: Stage | str = "hw", seed: in
                 n_experiments: int | None = None, params: ModelParameters | None = None,
                 progress: Callable[[int], None] | None = None) -> HWRun:
     """Simulate the stage's experiments (default: ``hw.n_experiments``) as one batch."""
-    st = _stage(stage)
+    st = load_stage_of_kind(stage, "hw")
     cfg = st.hw
     n = int(cfg["n_experiments"] if n_experiments is None else n_experiments)
     if n < 1:

@@ -188,6 +188,30 @@ def plot_robustness(
     return paths
 
 
+def _state_panels(fig: Figure, T: np.ndarray, X: np.ndarray, U: np.ndarray, params: ModelParameters,
+                  height_fraction: float, linewidth: float) -> tuple[Sequence, np.ndarray, float]:
+    """Positions, velocities and torques in the first three of four shared-x panels; the fourth gets the
+    end-effector height and the "up" line. Returns (axes, height [N], line height)."""
+    h = -params.l1 * np.cos(X[:, 0]) - params.l2 * np.cos(X[:, 0] + X[:, 1])
+    axes: Sequence = fig.subplots(4, 1, sharex=True)
+    panels = (
+        (X[:, 0:2], ("q1", "q2"), "position [rad]"),
+        (X[:, 2:4], ("dq1", "dq2"), "velocity [rad/s]"),
+        (U, ("u1", "u2"), "torque [Nm]"),
+    )
+    for ax, (data, names, label) in zip(axes, panels):
+        for j, name in enumerate(names):
+            ax.plot(T, data[:, j], label=name, linewidth=linewidth)
+        ax.set_ylabel(label)
+        ax.legend(loc="upper right", fontsize="small")
+    line = height_fraction * (params.l1 + params.l2)
+    axes[3].plot(T, h, color="C2", linewidth=linewidth, label="end effector")
+    axes[3].axhline(line, color="grey", linestyle="--", label=f"{line:.2f} m")
+    axes[3].set_ylabel("height [m]")
+    axes[3].set_xlabel("time [s]")
+    return axes, h, line
+
+
 def plot_timeseries(
     traj: Trajectory | str | Path,
     params: ModelParameters,
@@ -198,24 +222,8 @@ def plot_timeseries(
     height [m] with the "up" line at ``height_fraction (l1 + l2)`` (0.45 m for stage v2), against time [s]."""
     traj = traj if isinstance(traj, Trajectory) else read_trajectory_csv(traj)
     T, X, U = traj.rows()
-    h = -params.l1 * np.cos(X[:, 0]) - params.l2 * np.cos(X[:, 0] + X[:, 1])
     fig = _figure(7.0, 8.0)
-    axes: Sequence = fig.subplots(4, 1, sharex=True)
-    panels = (
-        (X[:, 0:2], ("q1", "q2"), "position [rad]"),
-        (X[:, 2:4], ("dq1", "dq2"), "velocity [rad/s]"),
-        (U, ("u1", "u2"), "torque [Nm]"),
-    )
-    for ax, (data, names, label) in zip(axes, panels):
-        for j, name in enumerate(names):
-            ax.plot(T, data[:, j], label=name, linewidth=1.0)
-        ax.set_ylabel(label)
-        ax.legend(loc="upper right", fontsize="small")
-    line = height_fraction * (params.l1 + params.l2)
-    axes[3].plot(T, h, color="C2", linewidth=1.0, label="end effector")
-    axes[3].axhline(line, color="grey", linestyle="--", label=f"{line:.2f} m")
-    axes[3].set_ylabel("height [m]")
-    axes[3].set_xlabel("time [s]")
+    axes, _, _ = _state_panels(fig, T, X, U, params, height_fraction, 1.0)
     axes[3].legend(loc="lower right", fontsize="small")
     for ax in axes:
         ax.grid(True, alpha=0.3)
@@ -233,26 +241,9 @@ def plot_v3_timeseries(
     """``v3_timeseries.png`` of one stage-v3 run: positions, velocities, torques and end-effector height against
     time, with the reset intervals (the PID driving to a random pose) shaded grey in every panel."""
     T, X, U = traj.rows()
-    h = -params.l1 * np.cos(X[:, 0]) - params.l2 * np.cos(X[:, 0] + X[:, 1])
     fig = _figure(10.0, 8.0)
-    axes: Sequence = fig.subplots(4, 1, sharex=True)
-    panels = (
-        (X[:, 0:2], ("q1", "q2"), "position [rad]"),
-        (X[:, 2:4], ("dq1", "dq2"), "velocity [rad/s]"),
-        (U, ("u1", "u2"), "torque [Nm]"),
-    )
-    for ax, (data, names, label) in zip(axes, panels):
-        for j, name in enumerate(names):
-            ax.plot(T, data[:, j], label=name, linewidth=0.7)
-        ax.set_ylabel(label)
-        ax.legend(loc="upper right", fontsize="small")
-    line = height_fraction * (params.l1 + params.l2)
-    up = h > line
-    axes[3].plot(T, h, color="C2", linewidth=0.7, label="end effector")
-    axes[3].fill_between(T, -0.5, 0.5, where=up, color="C2", alpha=0.15, linewidth=0, label="up")
-    axes[3].axhline(line, color="grey", linestyle="--", label=f"{line:.2f} m")
-    axes[3].set_ylabel("height [m]")
-    axes[3].set_xlabel("time [s]")
+    axes, h, line = _state_panels(fig, T, X, U, params, height_fraction, 0.7)
+    axes[3].fill_between(T, -0.5, 0.5, where=h > line, color="C2", alpha=0.15, linewidth=0, label="up")
     end = float(T[-1])
     for ax in axes:
         for k, (a, b, _) in enumerate(intervals):
@@ -263,43 +254,40 @@ def plot_v3_timeseries(
     return _save(fig, Path(path))
 
 
-def plot_uptime_bars(summary: dict, path: str | Path) -> Path:
-    """``v3_uptime.png``: the v3 score (uptime / t_final) of every repetition as bars, with the mean (line) and
-    the mean +- std (band)."""
-    runs = summary["runs"]
-    scores = np.array([r["score"] for r in runs])
-    labels = [f"{r['seed']}/{r['repetition']}" for r in runs]
-    fig = _figure(max(4.0, 0.35 * len(runs) + 2.0), 3.5)
+def _score_bars(scores: np.ndarray, colours: Sequence[str], ticks: Sequence[str], xlabel: str, ylabel: str,
+                mean: float, label: str, band: float | None, path: str | Path) -> Path:
+    """Bars of per-run scores in [0, 1] with a line at ``mean`` (and a band of +- ``band``)."""
+    fig = _figure(max(4.0, 0.35 * len(scores) + 2.0), 3.5)
     ax = fig.subplots()
-    x = np.arange(len(runs))
-    ax.bar(x, scores, color="C0")
-    mean, std = summary["score_mean"], summary["score_std"]
-    ax.axhspan(mean - std, mean + std, color="C1", alpha=0.2, linewidth=0)
-    ax.axhline(mean, color="C1", label=f"mean {mean:.3f} ± {std:.3f}")
+    x = np.arange(len(scores))
+    ax.bar(x, scores, color=list(colours))
+    if band is not None:
+        ax.axhspan(mean - band, mean + band, color="C1", alpha=0.2, linewidth=0)
+    ax.axhline(mean, color="C1", label=label)
     ax.set_xticks(x)
-    ax.set_xticklabels(labels, rotation=90 if len(runs) > 12 else 0, fontsize="small")
+    ax.set_xticklabels(ticks, rotation=90 if len(scores) > 12 else 0, fontsize="small")
     ax.set_ylim(0.0, 1.0)
-    ax.set_xlabel("seed / repetition")
-    ax.set_ylabel("uptime / t_final")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     ax.legend(loc="upper right", fontsize="small")
     fig.subplots_adjust(left=0.12, right=0.98, bottom=0.2, top=0.96)
     return _save(fig, Path(path))
 
 
+def plot_uptime_bars(summary: dict, path: str | Path) -> Path:
+    """``v3_uptime.png``: the v3 score (uptime / t_final) of every repetition as bars, with the mean (line) and
+    the mean +- std (band)."""
+    runs = summary["runs"]
+    mean, std = summary["score_mean"], summary["score_std"]
+    return _score_bars(np.array([r["score"] for r in runs]), ["C0"] * len(runs),
+                       [f"{r['seed']}/{r['repetition']}" for r in runs], "seed / repetition", "uptime / t_final",
+                       mean, f"mean {mean:.3f} ± {std:.3f}", std, path)
+
+
 def plot_experiment_scores(summary: dict, path: str | Path) -> Path:
     """``hw_scores.png``: the RealAI score of every hardware-like experiment (red: no swing-up), with the mean."""
     rows = summary["experiments"]
-    scores = np.array([r["score"] for r in rows])
-    fig = _figure(max(4.0, 0.35 * len(rows) + 2.0), 3.5)
-    ax = fig.subplots()
-    x = np.arange(len(rows))
-    ax.bar(x, scores, color=["C0" if r["success"] else "C3" for r in rows])
-    ax.axhline(summary["mean"], color="C1",
-               label=f"mean {summary['mean']:.3f}, best {summary['best']:.3f}, {summary['successes']}/{len(rows)}")
-    ax.set_xticks(x)
-    ax.set_ylim(0.0, 1.0)
-    ax.set_xlabel("experiment")
-    ax.set_ylabel("RealAI score")
-    ax.legend(loc="upper right", fontsize="small")
-    fig.subplots_adjust(left=0.12, right=0.98, bottom=0.15, top=0.96)
-    return _save(fig, Path(path))
+    label = f"mean {summary['mean']:.3f}, best {summary['best']:.3f}, {summary['successes']}/{len(rows)}"
+    return _score_bars(np.array([r["score"] for r in rows]), ["C0" if r["success"] else "C3" for r in rows],
+                       [str(r["experiment"]) for r in rows], "experiment", "RealAI score", summary["mean"], label,
+                       None, path)

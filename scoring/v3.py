@@ -24,7 +24,7 @@ import numpy as np
 
 from simulator.parameters import ModelParameters
 from simulator.simulate import BatchResult, SimConfig, simulate_batch
-from simulator.stage import Stage, load_stage
+from simulator.stage import Stage, load_stage_of_kind
 from simulator.v3 import ResetController, ResetSchedule, draw_schedule, v3_rng
 
 
@@ -73,15 +73,6 @@ class V3Run:
     in_reset: np.ndarray
 
 
-def _stage(stage: Stage | str) -> Stage:
-    from simulator.errors import StageError
-
-    st = load_stage(stage) if not isinstance(stage, Stage) else stage
-    if st.kind != "v3":
-        raise StageError(f"stage '{st.name}' is of kind {st.kind}, not v3")
-    return st
-
-
 def build_controller(controller: Any, robot: str, stage: Stage, params: ModelParameters | None = None) -> Any:
     """A controller instance: ``controller`` itself, or a registered name / ``file.py:NAME`` spec built for the
     stage's robot (the scoring model: the robot's own torque limits)."""
@@ -97,7 +88,7 @@ def simulate_v3(controller: Any, robot: str, stage: Stage | str = "v3", seeds: S
                 repetitions: int | None = None, params: ModelParameters | None = None,
                 progress: Callable[[int], None] | None = None) -> V3Run:
     """Simulate ``len(seeds) x repetitions`` v3 runs (default repetitions: the stage's) as one batch."""
-    st = _stage(stage)
+    st = load_stage_of_kind(stage, "v3")
     cfg = st.v3
     reps = int(cfg["repetitions"] if repetitions is None else repetitions)
     if reps < 1:

@@ -422,6 +422,14 @@ def load_stage(name_or_path: str | Path = "v2") -> Stage:
     return _build(raw, name, sha, f"{name}.yml")
 
 
+def load_stage_of_kind(stage: Stage | str | Path, kind: str) -> Stage:
+    """``stage`` (a Stage, name or path) loaded, or a one-line StageError if it is not of ``kind``."""
+    st = stage if isinstance(stage, Stage) else load_stage(stage)
+    if st.kind != kind:
+        raise StageError(one_line(f"stage '{st.name}' is of kind {st.kind}, not {kind}"))
+    return st
+
+
 @functools.cache
 def _builtin(name: str) -> tuple[dict[str, Any], str]:
     """A packaged stage file, validated once per process: (contents, sha256)."""
