@@ -51,7 +51,7 @@ def test_experiments_have_four_pulses_two_per_joint_seeded():
         assert d.delay.steps(STAGE.dt) == 2 and d.responsiveness.k == 1.0
 
 
-def test_pulses_act_on_the_passive_joint_and_the_controller_torque_there_is_zero():
+def test_pulses_act_on_the_passive_joint_and_the_controller_torque_there_is_zero(tmp_path):
     class Both(ZeroController):  # asks for torque on both joints
         def get_control_batch(self, t, x):
             return np.full((len(x), 2), 0.7)
@@ -65,18 +65,10 @@ def test_pulses_act_on_the_passive_joint_and_the_controller_torque_there_is_zero
     # without the passive-joint pulses the motion differs: they act physically
     raw = copy.deepcopy(STAGE.raw)
     raw["hw"]["pulses"]["on_both_joints"] = False
-    st_path = _write(raw)
+    st_path = tmp_path / "hw_copy.yml"
+    st_path.write_text(yaml.safe_dump(raw))
     other = simulate_hw(Both(), "pendubot", stage=str(st_path), n_experiments=2)
     assert np.max(np.abs(other.result.X[0] - run.result.X[0])) > 1e-3
-
-
-def _write(raw):
-    import tempfile
-    from pathlib import Path
-
-    path = Path(tempfile.mkdtemp()) / "hw_copy.yml"
-    path.write_text(yaml.safe_dump(raw))
-    return path
 
 
 def test_measurement_noise_and_delay_reach_the_controller():
