@@ -21,12 +21,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import yaml  # noqa: E402
+import yaml
 
-from controllers.registry import CONTROLLERS, make_controller  # noqa: E402
-from scoring.hw import evaluate_hw  # noqa: E402
-from scoring.v3 import evaluate_v3  # noqa: E402
-from simulator.stage import load_stage  # noqa: E402
+from controllers.registry import CONTROLLERS, make_controller
+from scoring.hw import evaluate_hw
+from scoring.v3 import evaluate_v3
+from simulator.stage import load_stage
 
 ROBOTS = ("pendubot", "acrobot")
 
@@ -85,8 +85,9 @@ def all_scores(path: Path) -> dict:
 
 
 def table(results: dict) -> str:
-    lines = ["| robot | controller | v3 score (passive limit 0) | v3 score (passive limit 6) | v3 swing-ups | "
-             "hw successes | hw best | hw mean |", "|---|---|---|---|---|---|---|---|"]
+    header = ("| robot | controller | v3 score (passive limit 0) | v3 score (passive limit 6) | v3 swing-ups | "
+              "hw successes | hw best | hw mean |")
+    lines = [header, "|---|---|---|---|---|---|---|---|"]
     for key, row in results.items():
         if key.startswith("_"):
             continue

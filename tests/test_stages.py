@@ -40,9 +40,9 @@ def test_a_copied_file_has_the_hash_of_its_own_bytes(tmp_path):
 
 def test_sections_of_another_kind_are_refused():
     with pytest.raises(StageError, match="kind v3.*no 'robustness' section"):
-        load_stage("v3").robustness
+        _ = load_stage("v3").robustness
     with pytest.raises(StageError, match="kind v2.*no 'v3' section"):
-        load_stage("v2").v3
+        _ = load_stage("v2").v3
 
 
 def edited(name: str, change) -> dict:

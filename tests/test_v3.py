@@ -17,7 +17,6 @@ STAGE = load_stage("v3")
 
 def slow_v3(controller, robot: str, seed: int, repetition: int = 0):
     """Stage v3, one run, step by step (stages.md V3.1-V3.2 and benchmark.md B.2), independent of simulator.v3."""
-    cfg = STAGE.v3
     robot_params = STAGE.robot_parameters(robot)
     sim_params = robot_params.replace(tl1=6.0, tl2=6.0)
     c = plant.constants(sim_params)
