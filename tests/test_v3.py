@@ -3,16 +3,19 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from controllers.registry import make_controller
-from scoring.v3 import evaluate_v3, simulate_v3, swingup_count, uptime
+from scoring.v3 import evaluate_v3, score_v3, simulate_v3, swingup_count, uptime
 from simulator import plant
 from simulator.integrators import rk4_step
 from simulator.stage import load_stage
 
 STAGE = load_stage("v3")
+STAGE_FILE = Path(__file__).resolve().parents[1] / "simulator" / "stages" / "v3.yml"
 
 
 def slow_v3(controller, robot: str, seed: int, repetition: int = 0):
@@ -165,3 +168,31 @@ def test_evaluate_v3_scores_and_writes_its_plots(tmp_path):
     assert all(r["score"] == pytest.approx(r["uptime"] / 60.0) for r in s["runs"])
     for name in ("v3_runs.csv", "trajectory.csv", "v3_timeseries.png", "v3_uptime.png", "swingup.gif"):
         assert (tmp_path / name).stat().st_size > 0, name
+
+
+class PassiveAsking(CountingPlain):
+    """Asks for 1 Nm on the passive joint of the pendubot."""
+
+    def get_control(self, t, x):
+        return np.array([super().get_control(t, x)[0], 1.0])
+
+
+def test_the_controllers_passive_limit_and_the_schedule_come_from_the_stage_file(tmp_path):
+    import yaml
+
+    raw = yaml.safe_load(STAGE_FILE.read_text())
+    raw.update(name="short", t_final=10.0)
+    raw["v3"].update(n_resets=2, repetitions=1)
+    runs = {}
+    for limit in (0.0, 6.0):
+        raw["v3"]["controller_passive_limit"] = limit
+        path = tmp_path / f"short_{limit:g}.yml"
+        path.write_text(yaml.safe_dump(raw))
+        runs[limit] = simulate_v3(PassiveAsking(), "pendubot", stage=str(path))
+    for limit, run in runs.items():
+        assert len(run.intervals[0]) == 2 and run.result.X.shape[1] == 5001
+        outside = ~run.in_reset[0]
+        np.testing.assert_allclose(run.result.U[0, outside, 1], min(limit, 1.0), rtol=0, atol=1e-12)  # 0 or 1 Nm
+    np.testing.assert_array_equal(runs[0.0].schedules[0].times, runs[6.0].schedules[0].times)
+    s = score_v3(runs[0.0])
+    assert s["stage"] == "short" and s["controller_passive_limit"] == 0.0 and s["repetitions"] == 1
