@@ -106,6 +106,9 @@ def simulate_v3(controller: Any, robot: str, stage: Stage | str = "v3", seeds: S
     with np.errstate(over="ignore", invalid="ignore"):
         result = simulate_batch(wrapper, plant_params, config=config, n=len(schedules), progress=progress)
     intervals = [[(float(a), float(b), int(c)) for a, b, c in iv] for iv in wrapper.intervals]
+    for i, reason in wrapper.faults.items():  # a run whose own controller copy faulted
+        if result.failure[i] is None:
+            result.failure[i] = reason
     return V3Run(st, robot, robot_params, run_seeds, run_reps, schedules, result, intervals, wrapper.in_reset)
 
 

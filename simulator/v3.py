@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import BatchController, has_batch
+from controllers.base import CONTROLLER_FAULTS, BatchController, fault_text, has_batch
 from simulator import plant
 from simulator.parameters import ModelParameters
 
@@ -102,6 +102,7 @@ class _Paused:
     def __init__(self, controller: Any):
         self.controller = controller
         self.masked = getattr(controller, "supports_active", False)
+        self.faults: dict[int, str] = {}  # a batch controller's fault fails the whole batch (the simulator's driver)
 
     def reset(self, n: int) -> None:
         self.controller.reset_batch(n)
@@ -128,29 +129,41 @@ class _PerRun:
         if not self.batch and not callable(getattr(controller, "get_control", None)):
             raise TypeError("controller has no get_control(t, x) method")
         self.instances: list[Any] = []
+        self.faults: dict[int, str] = {}
 
     def reset(self, n: int) -> None:
         self.instances = [copy.deepcopy(self.prototype) for _ in range(n)]
-        for inst in self.instances:
-            if self.batch:
-                inst.reset_batch(1)
-            elif callable(getattr(inst, "reset", None)):
-                inst.reset()
+        self.faults = {}
+        for i, inst in enumerate(self.instances):
+            try:
+                if self.batch:
+                    inst.reset_batch(1)
+                elif callable(getattr(inst, "reset", None)):
+                    inst.reset()
+            except CONTROLLER_FAULTS as err:
+                self.faults[i] = f"t=0.000 s: reset raised {fault_text(err)}"
 
     def __call__(self, t: float, X: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """Torques [n, 2]; a run whose copy faults (raises, wrong shape) is recorded in ``faults`` and gets 0."""
         u = np.zeros((len(X), 2))
         for i in np.flatnonzero(active):
+            if i in self.faults:
+                continue
             inst = self.instances[i]
-            if self.batch:
-                ui = np.asarray(inst.get_control_batch(t, X[i : i + 1]), dtype=float)
-                if ui.shape != (1, 2):
-                    raise ValueError(f"get_control_batch returned shape {ui.shape}, expected (1, 2)")
-                u[i] = ui[0]
-            else:
-                ui = np.asarray(inst.get_control(t, X[i]), dtype=float)
-                if ui.shape != (2,):
-                    raise ValueError(f"get_control returned shape {ui.shape}, expected (2,)")
-                u[i] = ui
+            try:
+                if self.batch:
+                    ui = np.asarray(inst.get_control_batch(t, X[i : i + 1]), dtype=float)
+                    if ui.shape != (1, 2):
+                        raise ValueError(f"get_control_batch returned shape {ui.shape}, expected (1, 2)")
+                    u[i] = ui[0]
+                else:
+                    ui = np.asarray(inst.get_control(t, X[i]), dtype=float)
+                    if ui.shape != (2,):
+                        raise ValueError(f"get_control returned shape {ui.shape}, expected (2,)")
+                    u[i] = ui
+            except CONTROLLER_FAULTS as err:  # a faulty copy fails its own run, not the batch
+                self.faults[int(i)] = f"t={t:.3f} s: {fault_text(err)}"
+                u[i] = 0.0
         return u
 
 
@@ -163,7 +176,8 @@ class ResetController(BatchController):
     ``cfg['controller_passive_limit']`` for the controller under test).
 
     After a simulation: ``intervals[i]`` = [(start, end, target index)] of run i's resets (end = the time of the
-    first call back to the controller, ``inf`` if the run ended resetting); ``in_reset`` [n, steps] bool.
+    first call back to the controller, ``inf`` if the run ended resetting); ``in_reset`` [n, steps] bool;
+    ``faults`` {run: reason} of runs whose own controller copy faulted (that run's controller torque is then 0).
     """
 
     def __init__(self, controller: Any, schedules: list[ResetSchedule], cfg: dict[str, Any],
@@ -199,6 +213,10 @@ class ResetController(BatchController):
         self.intervals: list[list[list[Any]]] = [[] for _ in range(n)]
         self.in_reset = np.zeros((n, self.n_steps), dtype=bool)
         self.step = 0
+
+    @property
+    def faults(self) -> dict[int, str]:
+        return dict(self.inner.faults)
 
     def _pid(self, i: int, q: np.ndarray) -> np.ndarray:
         e = self.goal[i] - q

@@ -196,3 +196,32 @@ def test_the_controllers_passive_limit_and_the_schedule_come_from_the_stage_file
     np.testing.assert_array_equal(runs[0.0].schedules[0].times, runs[6.0].schedules[0].times)
     s = score_v3(runs[0.0])
     assert s["stage"] == "short" and s["controller_passive_limit"] == 0.0 and s["repetitions"] == 1
+
+
+class FailsInRunOne:
+    """A plain controller whose copy in the second run raises after 1 s (its copies count their calls)."""
+
+    made = 0
+
+    def __init__(self):
+        self.index = None
+
+    def __deepcopy__(self, memo):
+        twin = FailsInRunOne()
+        twin.index = FailsInRunOne.made
+        FailsInRunOne.made += 1
+        return twin
+
+    def get_control(self, t, x):
+        if self.index == 1 and t > 1.0:
+            raise RuntimeError("boom")
+        return np.zeros(2)
+
+
+def test_a_fault_in_one_runs_controller_fails_only_that_run():
+    FailsInRunOne.made = 0
+    run = simulate_v3(FailsInRunOne(), "pendubot", seeds=(0,), repetitions=3)
+    assert run.result.failure[0] is None and run.result.failure[2] is None
+    assert "RuntimeError: boom" in run.result.failure[1] and run.result.failure[1].startswith("t=1.0")
+    s = score_v3(run)
+    assert s["n_failed"] == 1 and s["runs"][1]["score"] == 0.0 and s["runs"][1]["failure"]
