@@ -343,7 +343,8 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
             bench.prepare()
             if out_path is not None:
                 clear_stale_outputs(out_path, fingerprint_hash(bench.fingerprint()), criteria)
-            scores: dict[str, Any] = {"robot": robot, "controller": label, "stage": st.name}
+            scores: dict[str, Any] = {"robot": robot, "controller": label, "stage": st.name,
+                                      "stage_sha256": st.sha256}
             if len(seed_values) == 1:
                 scores["seed"] = seed_values[0]
             else:

@@ -50,7 +50,7 @@ def _load(setup: dict[str, Any], obj: Any) -> Any:
         os.environ.setdefault(var, "1")
     try:
         if "stage_raw" in setup:  # a remote worker gets the stage file's content, not its path
-            stage = stage_from_dict(setup["stage_raw"], setup["stage"])
+            stage = stage_from_dict(setup["stage_raw"], setup["stage"], sha256=setup.get("stage_sha256", ""))
         else:
             stage = load_stage(setup["stage"])
         params = ModelParameters.from_dict(setup["params"])

@@ -151,7 +151,7 @@ def run_fingerprint(spec: str, robot: str, params: ModelParameters, stage: Stage
     stage_text = json.dumps(stage.raw, sort_keys=True, default=str)
     return {
         "format": CHECKPOINT_FORMAT, "spec": spec, "robot": robot, "stage": stage.name,
-        "stage_file": hashlib.sha256(stage_text.encode()).hexdigest(), "seed": seed, "params": params.to_dict(),
+        "stage_file": hashlib.sha256(stage_text.encode()).hexdigest(), "stage_sha256": stage.sha256, "seed": seed, "params": params.to_dict(),
         "set": dict(sorted((overrides or {}).items())), "chunks": [[c[0], c[-1]] for c in chunks(runs)],
         "data_files": sorted(str(p) for p in data),
         "code": code_fingerprint(controller_files(spec) + [Path(p) for p in data]),
@@ -618,6 +618,7 @@ class Benchmark:
                  "seed": self.seeds[0] if len(self.seeds) == 1 else self.seeds, "overrides": self.overrides}
         if self.dask is not None and not self.dask.local and Path(self.stage.source).suffix in (".yml", ".yaml"):
             setup["stage_raw"] = self.stage.raw  # a remote worker need not see the harness's stage file
+            setup["stage_sha256"] = self.stage.sha256
         return setup
 
     def _backend(self) -> Any:
