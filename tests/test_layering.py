@@ -67,4 +67,4 @@ def test_list_prints_every_registered_controller_and_help_names_the_choices():
     assert helped.returncode == 0
     text = " ".join(helped.stdout.split())
     assert "--robot ROBOT one of: pendubot, acrobot" in text
-    assert "--stage STAGE one of: v2, or a stage .yml file" in text
+    assert "--stage STAGE one of: v2, v3, hw, or a stage .yml file" in text

@@ -25,6 +25,7 @@ types:                   # the type of every option (checked for --set KEY=VALUE
   N: int
   dt: float
   max_iter: int
+  max_iter_final: int
   break_cost_redu: float
   regu_init: float
   min_regu: float
