@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from simulator.controller import BatchController, has_batch
 from scoring.performance import performance_criteria, realai_score
+from simulator.controller import BatchController, has_batch
 from simulator.disturbances import Delay, Disturbances, MeasurementNoise, Responsiveness, gaussian_pulses
 from simulator.parameters import ModelParameters
 from simulator.simulate import BatchResult, SimConfig, simulate_batch

@@ -34,6 +34,7 @@ from scoring.api import (  # noqa: F401 - re-exported for earlier users of scori
     parse_seeds,
 )
 from simulator.common import HarnessError, one_line
+from simulator.stage import Stage
 
 
 class _Parser(argparse.ArgumentParser):
@@ -106,12 +107,44 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return args
 
 
+def score_stage(args: argparse.Namespace, stage: Stage, out: Path) -> int:
+    """Stages v3 and hw (no robustness sweeps): scoring/stages_cli.py."""
+    from controllers.registry import is_file_spec
+    from scoring.stages_cli import evaluate_stage
+
+    if args.params:
+        raise HarnessError(f"--params does not apply to stage {stage.name} (kind {stage.kind}): its plant is "
+                           "defined by the stage file; copy and edit that instead")
+    if args.criteria != "all":
+        raise HarnessError(f"--criteria does not apply to stage {stage.name} (kind {stage.kind})")
+    if args.scheduler is not None:
+        raise HarnessError(f"--scheduler does not apply to stage {stage.name} (kind {stage.kind}) yet")
+    t_start = time.perf_counter()
+    scores = evaluate_stage(args.controller, args.robot, stage, args.seed_list, out, plots=not args.no_plots,
+                            quiet=args.quiet, overrides=args.overrides, file_spec=is_file_spec(args.controller))
+    part = scores[stage.kind]
+    if stage.kind == "v3":
+        print(f"stage {stage.name}: score (uptime / {stage.t_final:g} s) {part['score_mean']:.3f} ± "
+              f"{part['score_std']:.3f} over {len(scores['seeds']) * part['repetitions']} runs "
+              f"[{part['score_min']:.3f}, {part['score_max']:.3f}], swing-ups {part['swingups_mean']:.1f} per run, "
+              f"controller passive-joint limit {part['controller_passive_limit']:g} Nm")
+    else:
+        print(f"stage {stage.name}: {part['successes']}/{part['n_experiments']} successful experiments, "
+              f"best {part['best']:.3f}, mean {part['mean']:.3f}")
+    print(f"wrote {out}/ in {time.perf_counter() - t_start:.1f} s")
+    return 0
+
+
 def score_controller(args: argparse.Namespace) -> int:
     from leaderboard.compare import comparison_table
     from scoring.api import evaluate
+    from simulator.stage import load_stage
 
     label = controller_label(args.controller)
     out = Path(args.out) if args.out else Path("results") / args.robot / label
+    stage = load_stage(args.stage)
+    if stage.kind in ("v3", "hw"):
+        return score_stage(args, stage, out)
     t_start = time.perf_counter()
     ev = evaluate(args.controller, args.robot, stage=args.stage, criteria=args.criteria, seeds=args.seed_list,
                   jobs=args.jobs or os.cpu_count() or 1, out=out, params=args.params, scheduler=args.scheduler,

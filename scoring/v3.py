@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from scoring.v3_resets import ResetController, ResetSchedule, draw_schedule, v3_rng
 from simulator.parameters import ModelParameters
 from simulator.simulate import BatchResult, SimConfig, simulate_batch
 from simulator.stage import Stage, load_stage_of_kind
-from scoring.v3_resets import ResetController, ResetSchedule, draw_schedule, v3_rng
 
 
 def up_mask(X: np.ndarray, params: ModelParameters, height_fraction: float) -> np.ndarray:

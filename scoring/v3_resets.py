@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from simulator.controller import CONTROLLER_FAULTS, BatchController, fault_text, has_batch
 from simulator import plant
+from simulator.controller import CONTROLLER_FAULTS, BatchController, fault_text, has_batch
 from simulator.parameters import ModelParameters
 
 

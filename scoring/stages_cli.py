@@ -1,0 +1,104 @@
+"""``scoring.run`` for the stages without robustness sweeps: v3 (uptime) and hw (hardware-like experiments).
+
+A registered controller is evaluated in this process; a ``file.py:NAME`` controller is built and evaluated in a
+child process only (as for stage v2, a controller that ends its process cannot take the harness with it): the
+child writes the outputs, the parent checks that it finished and that ``scores.json`` is complete.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+from pathlib import Path
+from typing import Any
+
+from simulator.common import HarnessError, write_atomic
+from simulator.stage import Stage
+
+SUMMARY_KEYS = {
+    "v3": ("score_mean", "score_std", "score_min", "score_max", "uptime_mean", "swingups_mean", "n_failed",
+           "controller_passive_limit", "repetitions"),
+    "hw": ("successes", "n_experiments", "best", "mean"),
+}
+
+
+def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: str, plots: bool, quiet: bool,
+              params: dict[str, Any] | None, overrides: dict[str, Any] | None) -> dict[str, Any]:
+    from tqdm import tqdm
+
+    from controllers.registry import load_controller_spec
+    from simulator.parameters import ModelParameters
+    from simulator.stage import load_stage
+
+    stage = load_stage(stage_source)
+    plant = ModelParameters.from_dict(params) if params is not None else None
+    controller = load_controller_spec(spec, robot, params=plant or stage.controller_parameters(robot),
+                                      stage=stage.source, overrides=overrides)
+    n_steps = len(stage.time_grid()) - 1
+    bar = tqdm(total=n_steps, desc=f"{stage.kind} {robot}", unit="step", disable=quiet, dynamic_ncols=True,
+               mininterval=0.5)
+
+    def progress(step: int) -> None:
+        bar.update(step - bar.n)
+
+    try:
+        if stage.kind == "v3":
+            from scoring.v3 import evaluate_v3
+
+            summary = evaluate_v3(controller, robot, stage, seeds=seeds, params=plant, out=out, plots=plots,
+                                  progress=progress)
+        else:
+            from scoring.hw import evaluate_hw
+
+            if len(seeds) != 1:
+                raise HarnessError("stage hw takes one --seed (its 10 experiments are drawn from it)")
+            summary = evaluate_hw(controller, robot, stage, seed=seeds[0], params=plant, out=out, plots=plots,
+                                  progress=progress)
+    finally:
+        bar.close()
+    scores = {"robot": robot, "controller": spec, "stage": stage.name, "stage_sha256": stage.sha256,
+              "kind": stage.kind, "seeds": seeds}
+    scores[stage.kind] = {k: summary[k] for k in SUMMARY_KEYS[stage.kind] if k in summary}
+    write_atomic(Path(out) / "scores.json", json.dumps(scores, indent=1, default=float))
+    return scores
+
+
+def _child(*args: Any) -> None:
+    import threading
+
+    from tqdm import tqdm
+
+    from simulator.common import one_line
+
+    tqdm.set_lock(threading.RLock())  # no multiprocessing lock: a controller that ends the process leaks nothing
+    try:
+        _evaluate(*args)
+    except HarnessError as err:
+        print(f"error: {one_line(err)}", flush=True)
+        raise SystemExit(2) from None
+
+
+def evaluate_stage(spec: str, robot: str, stage: Stage, seeds: list[int], out: Path, plots: bool, quiet: bool,
+                   params: Any = None, overrides: dict[str, Any] | None = None, file_spec: bool = False
+                   ) -> dict[str, Any]:
+    """Evaluate a v3 or hw stage into ``out`` and return its scores.json content."""
+    out.mkdir(parents=True, exist_ok=True)
+    scores_file = out / "scores.json"
+    if scores_file.exists():
+        scores_file.unlink()  # never leave an earlier run's scores beside new outputs
+    pdict = params.to_dict() if params is not None else None
+    args = (spec, robot, stage.source, list(seeds), str(out), plots, quiet, pdict, dict(overrides or {}))
+    if not file_spec:
+        return _evaluate(*args)
+    if ":" in spec:
+        path, attr = spec.rsplit(":", 1)
+        args = (f"{Path(path).resolve()}:{attr}",) + args[1:]
+    proc = multiprocessing.get_context("spawn").Process(target=_child, args=args)
+    proc.start()
+    proc.join()
+    if proc.exitcode == 2:
+        raise HarnessError(f"the {stage.kind} evaluation of {spec} stopped with the error above")
+    if proc.exitcode != 0 or not scores_file.exists():
+        raise HarnessError(f"the controller's process died (exit {proc.exitcode}) during the {stage.kind} "
+                           "evaluation: no scores written")
+    return json.loads(scores_file.read_text())

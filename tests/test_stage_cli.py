@@ -1,0 +1,59 @@
+"""``scoring.run --stage v3|hw`` through the real CLI: scores.json and outputs, file-spec controllers in a child
+process (one that ends its process gives a one-line error and no scores), flags that do not apply."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXTURES = ROOT / "tests" / "fixtures"
+
+
+def cli(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "scoring.run", *args, "--quiet"], cwd=cwd, capture_output=True,
+                          text=True, timeout=600)
+
+
+def test_v3_registered_controller_writes_its_scores_and_plots(tmp_path):
+    proc = cli("--controller", "tvlqr", "--robot", "pendubot", "--stage", "v3", "--out", str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    scores = json.loads((tmp_path / "scores.json").read_text())
+    assert scores["stage"] == "v3" and scores["kind"] == "v3" and len(scores["stage_sha256"]) == 64
+    v3 = scores["v3"]
+    assert v3["repetitions"] == 10 and 0.0 <= v3["score_min"] <= v3["score_mean"] <= v3["score_max"] <= 1.0
+    rows = (tmp_path / "v3_runs.csv").read_text().splitlines()
+    assert len(rows) == 11
+    for name in ("trajectory.csv", "v3_timeseries.png", "v3_uptime.png", "swingup.gif"):
+        assert (tmp_path / name).is_file(), name
+    # the same seed gives the same scores, through the API too
+    from scoring.v3 import evaluate_v3
+
+    again = evaluate_v3("tvlqr", "pendubot", "v3", seeds=(0,))
+    assert again["score_mean"] == v3["score_mean"]
+
+
+def test_hw_file_spec_controller_runs_in_a_child_process(tmp_path):
+    spec = f"{FIXTURES / 'zero_batch.py'}:CONTROLLER"
+    proc = cli("--controller", spec, "--robot", "acrobot", "--stage", "hw", "--out", str(tmp_path), "--no-plots")
+    assert proc.returncode == 0, proc.stderr
+    hw = json.loads((tmp_path / "scores.json").read_text())["hw"]
+    assert hw == {"successes": 0, "n_experiments": 10, "best": 0.0, "mean": 0.0}
+
+
+def test_a_controller_that_kills_its_process_gives_one_line_and_no_scores(tmp_path):
+    (tmp_path / "scores.json").write_text("{}")  # an earlier run's scores must not survive
+    spec = f"{FIXTURES / 'exit_in_control.py'}:KILLER"
+    proc = cli("--controller", spec, "--robot", "pendubot", "--stage", "hw", "--out", str(tmp_path), "--no-plots")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert lines[-1].startswith("error: the controller's process died (exit 3)"), proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "scores.json").exists()
+
+
+def test_flags_that_do_not_apply_to_v3_are_one_line_errors(tmp_path):
+    proc = cli("--controller", "lqr", "--robot", "pendubot", "--stage", "v3", "--criteria", "robustness",
+               "--out", str(tmp_path))
+    assert proc.returncode == 2 and "--criteria does not apply to stage v3" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
