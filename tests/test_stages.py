@@ -186,8 +186,10 @@ def test_a_broken_user_stage_is_a_one_line_error_with_exit_status_2(tmp_path, ch
                           message)
 
 
-def test_a_stage_of_another_kind_is_a_one_line_error_in_the_v2_cli(tmp_path):
-    assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--stage", "v3", "--out",
-                              str(tmp_path / "o"), "--quiet"), "kind v3", "no 'robustness' section")
+def test_a_stage_of_another_kind_is_a_one_line_error_in_the_v2_api(tmp_path):
+    import scoring
+
+    with pytest.raises(StageError, match="kind v3: it has no 'robustness' section"):
+        scoring.evaluate("lqr", "pendubot", stage="v3", progress=False)
     assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--stage", str(tmp_path / "none.yml"),
                               "--out", str(tmp_path / "o"), "--quiet"), "does not exist")
