@@ -23,13 +23,14 @@ import torch
 
 from controllers.mcpilco.deploy import PolicyController
 from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
-from controllers.mcpilco.particles import OptConfig, optimise_policy
+from controllers.mcpilco.particles import OptConfig, optimise_policy, rollout_cost
 from controllers.mcpilco.policy import NumpyPolicy, TorchPolicy
 from simulator import plant
 from simulator.simulate import SimConfig, simulate
 from simulator.stage import load_stage
 
 HOLD = 10  # simulator steps per control period
+CHECK_SEED = 900_009  # generator seed of the robust variant's in-model policy check (not a benchmark stream)
 
 
 @dataclasses.dataclass
@@ -51,6 +52,13 @@ class LoopConfig:
     start_steps: int = 150
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
     opt: OptConfig = dataclasses.field(default_factory=OptConfig)
+    #: robust variant: the randomisation/cost dict of ``robust.yml`` (None: the report's particles and cost)
+    randomise: dict[str, Any] | None = None
+    #: robust variant: particles and seed of the final in-model check of every trial's policy (see :func:`learn`)
+    check_particles: int = 400
+    #: robust variant: the first this many trials optimise with the randomisation probabilities halved and without
+    #: the score-cost terms (a curriculum: find the swing-up first, then make it robust and cheap)
+    curriculum_trials: int = 1
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -98,19 +106,53 @@ def trial_summary(trial: dict[str, np.ndarray], params) -> dict[str, float]:
     return {"max_height": float(h.max()), "t_up": float(trial["T500"][up[0]]) if len(up) else float("nan")}
 
 
-def _multi_start(cfg: LoopConfig, model, first: TorchPolicy, gen: torch.Generator, log, prog) -> TorchPolicy:
+def _multi_start(cfg: LoopConfig, model, first: TorchPolicy, gen: torch.Generator, log, prog, along=None) -> TorchPolicy:
     """Optimise ``cfg.n_starts`` random policies (``first`` and new ones) for ``start_steps``; return the best."""
     short = dataclasses.replace(cfg.opt, max_steps=cfg.start_steps, min_step=cfg.start_steps)
     best: tuple[float, TorchPolicy] | None = None
     for k in range(cfg.n_starts):
         cand = first if k == 0 else TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
-        trace = optimise_policy(model, cand, np.zeros(4), short, gen, prog)
+        trace = optimise_policy(model, cand, np.zeros(4), short, gen, prog, rand=cfg.randomise, along=along)
         score = float(np.mean(trace["J"][-10:]))
         log(f"start {k + 1}/{cfg.n_starts}: J {trace['J'][0]:.2f} -> {score:.2f}")
         if best is None or score < best[0]:
             best = (score, cand)
     assert best is not None
     return best[1]
+
+
+def curriculum(rand: dict[str, Any]) -> dict[str, Any]:
+    """The early trials' randomisation: every family's probability halved, no score-cost terms."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in rand.items()}
+    for fam in ("params", "velocity_noise", "torque_noise", "responsiveness", "delay", "pulses"):
+        out[fam]["probability"] = 0.5 * out[fam]["probability"]
+    out["cost"] = {k: 0.0 for k in out["cost"]}
+    return out
+
+
+def _choose_in_model(cfg, params, data_X, data_U, data_Xn, trial_arrays, history, rng, log):
+    """Robust variant: the policy of every trial whose real run got the end effector above 0.45 m is rolled out
+    in the model learnt from *all* data with randomised particles (``check_particles``, generator seeded from a
+    fixed validation seed, no interaction); the one with the lowest mean cost is kept. Returns (cost, arrays,
+    trial) or None if no trial reached the top."""
+    model = SpeedIntegrationModel(params, cfg.model)
+    model.fit(np.concatenate(data_X), np.concatenate(data_U), np.concatenate(data_Xn), rng)
+    ocfg = dataclasses.replace(cfg.opt, n_particles=cfg.check_particles, compile=False)
+    along = torch.as_tensor(data_X[-1])
+    best = None
+    for k, (arrays, entry) in enumerate(zip(trial_arrays, history), 1):
+        if not math.isfinite(entry["t_up"]):
+            continue
+        pol = TorchPolicy(*(torch.as_tensor(arrays[key]) for key in ("log_lengthscales", "centers", "linear_weights")),
+                          cfg.u_max)
+        with torch.no_grad():
+            J, _ = rollout_cost(model, pol, torch.zeros(4, dtype=torch.float64), ocfg,
+                                torch.Generator().manual_seed(CHECK_SEED), 0.0, rand=cfg.randomise, along=along)
+        entry["model_check_cost"] = float(J)
+        log(f"in-model check, trial {k}: randomised particle cost {float(J):.2f}")
+        if best is None or float(J) < best[0]:
+            best = (float(J), arrays, k)
+    return best
 
 
 def learn(
@@ -162,9 +204,13 @@ def learn(
                 progress(k + 1, step, J)
 
         t0 = time.perf_counter()
+        along = data_X[-1] if cfg.randomise is not None else None  # states of the last real trial
+        rand = cfg.randomise
+        if rand is not None and trial_k < cfg.curriculum_trials:
+            rand = curriculum(rand)
         if trial_k == 0 and cfg.n_starts > 1:
-            policy = _multi_start(cfg, model, policy, gen, log, prog)
-        trace = optimise_policy(model, policy, np.zeros(4), opt_cfg, gen, prog)
+            policy = _multi_start(dataclasses.replace(cfg, randomise=rand), model, policy, gen, log, prog, along)
+        trace = optimise_policy(model, policy, np.zeros(4), opt_cfg, gen, prog, rand=rand, along=along)
         t_opt = time.perf_counter() - t0
         arrays = policy.arrays()
         run = run_trial(NumpyPolicy.from_arrays(arrays, cfg.u_max), params, cfg.trial_seconds)
@@ -193,7 +239,10 @@ def learn(
         if best is None or cost < best[0]:
             best = (cost, arrays, trial_k + 1)
     assert best is not None
-    log(f"chosen policy: trial {best[2]} (real cost {best[0]:.2f})")
+    log(f"best real trial: {best[2]} (real cost {best[0]:.2f})")
+    if cfg.randomise is not None:
+        best = _choose_in_model(cfg, params, data_X, data_U, data_Xn, trial_arrays, history, rng, log) or best
+    log(f"chosen policy: trial {best[2]}")
     return {
         "arrays": best[1],
         "chosen_trial": best[2],

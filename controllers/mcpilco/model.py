@@ -54,11 +54,11 @@ class SpeedIntegrationModel:
         self.hyper: gp.Hyper | None = None
 
     # ------------------------------------------------------------------ prior
-    def prior_mean(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """Ts q''_nominal: x [N, 4], u [N] (active torque) -> [2, N]."""
+    def prior_mean(self, x: torch.Tensor, u: torch.Tensor, c: plant.PlantConstants | None = None) -> torch.Tensor:
+        """Ts q''_nominal: x [N, 4], u [N] (active torque) -> [2, N]; ``c``: other (per-particle) plant constants."""
         zero = torch.zeros_like(u)
         u1, u2 = (u, zero) if self.active == 0 else (zero, u)
-        a1, a2 = plant.accelerations(x[:, 0], x[:, 1], x[:, 2], x[:, 3], u1, u2, self.c, torch)
+        a1, a2 = plant.accelerations(x[:, 0], x[:, 1], x[:, 2], x[:, 3], u1, u2, self.c if c is None else c, torch)
         return self.config.Ts * torch.stack([a1, a2], 0)
 
     # ------------------------------------------------------------------ learning
@@ -100,11 +100,16 @@ class SpeedIntegrationModel:
 
     # ------------------------------------------------------------------ prediction
     def delta(
-        self, x: torch.Tensor, u: torch.Tensor, gp_tensors: tuple[torch.Tensor, ...] | None = None
+        self,
+        x: torch.Tensor,
+        u: torch.Tensor,
+        gp_tensors: tuple[torch.Tensor, ...] | None = None,
+        c: plant.PlantConstants | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """(mean [2, N], latent variance [2, N] or None without a GP) of the velocity change; ``gp_tensors`` overrides the GP's own
-        (:meth:`gp.SoRGP.tensors`, passed explicitly by compiled rollouts)."""
-        m = self.prior_mean(x, u)
+        (:meth:`gp.SoRGP.tensors`, passed explicitly by compiled rollouts); ``c``: plant constants of the prior mean
+        (None: the nominal plant; randomised particles pass their own)."""
+        m = self.prior_mean(x, u, c)
         if gp_tensors is None:
             if self.gp is None:
                 return m, None
@@ -118,9 +123,10 @@ class SpeedIntegrationModel:
         u: torch.Tensor,
         eps: torch.Tensor | None,
         gp_tensors: tuple[torch.Tensor, ...] | None = None,
+        c: plant.PlantConstants | None = None,
     ) -> torch.Tensor:
         """One sampled transition: x [N, 4], u [N], eps [2, N] standard normal (None: mean only) -> [N, 4]."""
-        mean, var = self.delta(x, u, gp_tensors)
+        mean, var = self.delta(x, u, gp_tensors, c)
         d = mean if (eps is None or var is None) else mean + torch.sqrt(var) * eps
         d = d.T
         Ts = self.config.Ts

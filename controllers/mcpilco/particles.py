@@ -8,6 +8,11 @@ Cost (documented choice): saturated distance on the positions with the *unwrappe
 
 The |q1| form has a non-zero gradient at the hanging rest state (the cos form 2 - 2 cos(q1 - pi) has none) and keeps
 penalising full turns. J = sum over the H states (t = 0 .. H-1) of the particle mean of c.
+
+Robust variant (``rand``, the dict of ``robust.yml``, see ``randomise.py``): every particle draws its own plant,
+noise, responsiveness, delay and pulse per rollout, starts from the hanging state, near the top or from a state of
+the last real trial, and the cost adds the score-following terms of :func:`score_cost`. With every family off, no
+cost term and all particles hanging, the randomised rollout computes today's rollout bit for bit.
 """
 
 from __future__ import annotations
@@ -19,8 +24,10 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from controllers.mcpilco import randomise
 from controllers.mcpilco.model import SpeedIntegrationModel
 from controllers.mcpilco.policy import TorchPolicy, policy_apply
+from simulator import plant
 
 
 @dataclasses.dataclass
@@ -57,6 +64,87 @@ def saturated_cost(x: torch.Tensor, lc: float) -> torch.Tensor:
     return 1.0 - torch.exp(-d2 / lc)
 
 
+def score_cost(
+    x: torch.Tensor, xn: torch.Tensor, u_cmd: torch.Tensor, u_cmd_prev: torch.Tensor, u_app: torch.Tensor,
+    weights: dict[str, float], Ts: float, active: int,
+) -> torch.Tensor:
+    """The score-following terms of one particle step [N] (RealAI criteria, benchmark.md C.7, per 50 Hz step):
+
+    velocity  w_v Ts (q1'^2 + q2'^2) of the new state      (velocity cost, Q = I)
+    torque    w_t Ts u_app^2                               (torque cost; u_app = mean applied torque of the step)
+    change    w_c (u_cmd - u_cmd_prev)^2                   (smoothness; commanded torques, u_cmd_prev = 0 at t = 0)
+    energy    w_e |(q_a(t+Ts) - q_a(t)) u_app|             (energy; q_a = the actuated joint's angle)
+
+    Terms with weight 0 are left out."""
+    out = torch.zeros_like(u_app)
+    w = weights
+    if w.get("velocity", 0.0):
+        out = out + w["velocity"] * Ts * (xn[:, 2] ** 2 + xn[:, 3] ** 2)
+    if w.get("torque", 0.0):
+        out = out + w["torque"] * Ts * u_app**2
+    if w.get("torque_change", 0.0):
+        out = out + w["torque_change"] * (u_cmd - u_cmd_prev) ** 2
+    if w.get("energy", 0.0):
+        out = out + w["energy"] * torch.abs((xn[:, active] - x[:, active]) * u_app)
+    return out
+
+
+def torque_channel(
+    u_cmd: torch.Tensor, u_last: torch.Tensor, k: torch.Tensor | None, sigma: torch.Tensor | None,
+    z: torch.Tensor | None, pulse: torch.Tensor | None, limit: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The simulator's torque path stepped at 2 ms for one held command (simulator.simulate: responsiveness ->
+    torque noise -> clip -> pulse; ``u_last`` = the previous applied torque, pulse included). z, pulse [10, N].
+    Returns (mean applied torque over the 20 ms [N], last applied torque [N])."""
+    acc = torch.zeros_like(u_cmd)
+    ul = u_last
+    for j in range(randomise.SUBSTEPS):
+        nu = u_cmd if k is None else ul + k * (u_cmd - ul)
+        if sigma is not None:
+            nu = nu + sigma * z[j]
+        nu = torch.clamp(nu, -limit, limit)
+        if pulse is not None:
+            nu = nu + pulse[j]
+        acc = acc + nu
+        ul = nu
+    return acc / randomise.SUBSTEPS, ul
+
+
+def make_robust_step(model: SpeedIntegrationModel, u_max: float, lc: float, weights: dict[str, float],
+                     pattern: tuple[bool, ...], compile: bool = False) -> Callable:
+    """One randomised particle step as a pure function (see :func:`rollout_cost`); ``pattern`` = which optional
+    inputs are present (delay, velocity noise, torque channel, per-particle constants), part of the cache key."""
+    key = ("robust", u_max, lc, tuple(sorted(weights.items())), pattern, compile)
+    cache = model.__dict__.setdefault("_step_cache", {})
+    if key in cache:
+        return cache[key]
+    limit = float(model.params.torque_limit[model.active])
+    Ts = model.config.Ts
+    active = model.active
+
+    def step(x, xh1, xh2, u_last, u_prev, mask, eps, dw, vs, vz, k, ts, tz, pulse, cst, log_ls, centers, weights_, *gpt):
+        xin = x
+        if dw is not None:
+            xin = dw[:, 0:1] * x + dw[:, 1:2] * xh1 + dw[:, 2:3] * xh2
+        if vs is not None:
+            xin = torch.cat([xin[:, :2], xin[:, 2:] + vs[:, None] * vz], 1)
+        u = policy_apply(xin, log_ls, centers, weights_, u_max, mask)
+        if k is not None or ts is not None or pulse is not None:
+            ua, ul = torque_channel(u, u_last, k, ts, tz, pulse, limit)
+        else:
+            ua, ul = u, u
+        c = None if cst is None else plant.PlantConstants(*cst)
+        xn = model.step(x, ua, eps, gpt if gpt else None, c)
+        cost = saturated_cost(xn, lc)
+        if any(weights.values()):
+            cost = cost + score_cost(x, xn, u, u_prev, ua, weights, Ts, active)
+        return xn, ul, u, cost.mean()
+
+    fn = torch.compile(step, dynamic=False) if compile else step
+    cache[key] = fn
+    return fn
+
+
 def make_step(model: SpeedIntegrationModel, u_max: float, lc: float, compile: bool = False) -> Callable:
     """One particle time step as a pure function ``step(x, mask, eps, log_ls, centers, weights, *gp_tensors) ->
     (x_next, mean cost of x_next)``; with ``compile`` it is ``torch.compile``-d once per model object and shape
@@ -85,9 +173,15 @@ def rollout_cost(
     gen: torch.Generator,
     p_drop: float,
     return_states: bool = False,
+    rand: dict | None = None,
+    along: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor | None]:
     """J = sum_t mean_n c(x_t^n) over H states of N particles; x0 [4]. Random numbers (initial states, model
-    noise, dropout masks) are drawn from ``gen`` up front. Returns (J, states [H, N, 4] if requested)."""
+    noise, dropout masks, then the randomisation draws) are drawn from ``gen`` up front. ``rand``: the robust
+    variant's randomisation/cost dict (None: the report's rollout); ``along`` [K, 4]: states of the last real
+    trial for the ``starts.along`` particles. Returns (J, states [H, N, 4] if requested)."""
+    if rand is not None:
+        return _rollout_cost_randomised(model, policy, x0, cfg, gen, p_drop, return_states, rand, along)
     N, H = cfg.n_particles, cfg.horizon
     dt = x0.dtype
     x = x0[None, :] + math.sqrt(cfg.x0_var) * torch.randn(N, 4, generator=gen, dtype=dt)
@@ -105,6 +199,45 @@ def rollout_cost(
     states = [x] if return_states else None
     for t in range(H - 1):
         x, ct = step(x, masks[t], eps[t], ll, c, w, *gpt)
+        cost = cost + ct
+        if states is not None:
+            states.append(x)
+    return cost, (torch.stack(states, 0) if states is not None else None)
+
+
+def _rollout_cost_randomised(model, policy, x0, cfg, gen, p_drop, return_states, rand, along):
+    N, H = cfg.n_particles, cfg.horizon
+    dt = x0.dtype
+    x = randomise.start_states(rand, x0, cfg.x0_var, N, gen, along)
+    eps = torch.randn(H - 1, 2, N, generator=gen, dtype=dt)
+    nb = policy.linear_weights.shape[0]
+    if p_drop > 0.0:
+        keep = torch.rand(H - 1, N, nb, generator=gen, dtype=dt) >= p_drop
+        masks = keep.to(dt) / (1.0 - p_drop)
+    else:
+        masks = torch.ones(H - 1, N, nb, dtype=dt)
+    d = randomise.draw(rand, model.params, N, H, model.config.Ts, gen)
+    cst = None
+    if d.constants is not None:
+        cst = tuple(v if torch.is_tensor(v) else torch.full((N,), float(v), dtype=dt) for v in d.constants)
+    pattern = (d.delay_w is not None, d.vel_sigma is not None, d.k is not None, d.torque_sigma is not None,
+               d.pulse is not None, cst is not None)
+    step = make_robust_step(model, policy.u_max, cfg.cost_lc, rand["cost"], pattern, cfg.compile)
+    gpt = model.gp.tensors() if model.gp is not None else ()
+    ll, c, w = policy.parameters()
+    cost = saturated_cost(x, cfg.cost_lc).mean()
+    states = [x] if return_states else None
+    xh1 = xh2 = x
+    zero = torch.zeros(N, dtype=dt)
+    u_last, u_prev = zero, zero
+    for t in range(H - 1):
+        xn, u_last, u_prev, ct = step(
+            x, xh1, xh2, u_last, u_prev, masks[t], eps[t], d.delay_w, d.vel_sigma,
+            None if d.vel_z is None else d.vel_z[t], d.k, d.torque_sigma,
+            None if d.torque_z is None else d.torque_z[t], None if d.pulse is None else d.pulse[t], cst,
+            ll, c, w, *gpt,
+        )
+        xh2, xh1, x = xh1, x, xn
         cost = cost + ct
         if states is not None:
             states.append(x)
@@ -140,6 +273,8 @@ def optimise_policy(
     cfg: OptConfig,
     gen: torch.Generator,
     progress: Callable[[int, float, float], None] | None = None,
+    rand: dict | None = None,
+    along: np.ndarray | None = None,
 ) -> dict[str, list[float]]:
     """Adam on J(theta) with the lr/dropout schedule; updates ``policy`` in place.
 
@@ -148,8 +283,10 @@ def optimise_policy(
     NaN guard: a non-finite cost or gradient is redrawn up to ``max_nan_retries`` times, then the last finite
     parameters are restored and Adam is reset. Gradients are clipped at ``clip_factor`` x the median of the last
     50 norms. ``progress(step, J, lr)`` is called every step. Returns traces of J, lr, p and gradient norm.
+    ``rand``/``along``: the randomised rollout of the robust variant (see :func:`rollout_cost`).
     """
     x0t = torch.as_tensor(np.asarray(x0, dtype=float))
+    along_t = None if along is None else torch.as_tensor(np.asarray(along, dtype=float))
     params = policy.parameters()
     lr, p, sigma_s = cfg.lr, cfg.p_drop, cfg.min_diff_cost
     opt = torch.optim.Adam(params, lr=lr)
@@ -162,7 +299,7 @@ def optimise_policy(
     for step in range(cfg.max_steps):
         for _attempt in range(cfg.max_nan_retries):
             opt.zero_grad()
-            J, _ = rollout_cost(model, policy, x0t, cfg, gen, p)
+            J, _ = rollout_cost(model, policy, x0t, cfg, gen, p, rand=rand, along=along_t)
             if not torch.isfinite(J):
                 continue
             J.backward()

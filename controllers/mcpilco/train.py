@@ -1,6 +1,10 @@
 """Train an MC-PILCO policy on the project's simulator and save it as npz + json.
 
-    python -m controllers.mcpilco.train --robot pendubot|acrobot [--seed N] [--out DIR]
+    python -m controllers.mcpilco.train --robot pendubot|acrobot [--variant robust|report] [--seed N] [--out DIR]
+
+Variants: ``report`` = the report-faithful MC-PILCO (nominal particles, saturated cost, u_M = 1.5 Nm; registry name
+``mcpilco_report``); ``robust`` (default) = randomised particles, score-following cost and start-state spread from
+``controllers/mcpilco/robust.yml`` (registry name ``mcpilco``). Default out: ``trained_policies/<robot>/<variant>``.
 
 Single-threaded float64 torch (the same seed gives the same policy bytes on the same machine). Shows a tqdm bar
 (trial, step, cost) and writes ``train.log`` next to the policy (default out: ``trained_policies/
@@ -27,8 +31,11 @@ from controllers.mcpilco.io import git_commit, save_policy
 from controllers.mcpilco.loop import LoopConfig, learn
 from controllers.mcpilco.model import ModelConfig
 from controllers.mcpilco.particles import OptConfig
+from controllers.mcpilco.randomise import default_config
 
-#: per-robot training settings
+VARIANTS = ("robust", "report")
+
+#: per-robot training settings of the report variant
 SETTINGS: dict[str, LoopConfig] = {
     "pendubot": LoopConfig(
         robot="pendubot",
@@ -55,21 +62,36 @@ SETTINGS: dict[str, LoopConfig] = {
 }
 
 
+def robust_settings(robot: str) -> LoopConfig:
+    """The robust variant: u_M = 3 Nm (a faster swing-up and room against pulses and torque noise; stage limit
+    6 Nm), horizon 2.5 s (the swing-up plus time to balance), 3 s trials (the real runs show the balancing),
+    randomised particles and score cost from ``robust.yml``."""
+    opt = OptConfig(n_particles=200, horizon=125, lr=0.02, min_step=150, num_min_diff_cost=100, compile=True)
+    model = ModelConfig(n_inducing=100, hyper_max_points=500, hyper_steps=200)
+    common = dict(robot=robot, u_max=3.0, explore_seconds=3.0, trial_seconds=3.0, n_trials=6, model=model, opt=opt,
+                  randomise=default_config())
+    if robot == "pendubot":
+        return LoopConfig(steps=(350, 300), n_starts=2, start_steps=150, **common)
+    return LoopConfig(steps=(450, 300), **common)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Train an MC-PILCO swing-up policy on the stage-v2 simulator.")
     parser.add_argument("--robot", required=True, choices=sorted(SETTINGS))
+    parser.add_argument("--variant", choices=VARIANTS, default="robust",
+                        help="robust (registry mcpilco, default) or report (registry mcpilco_report)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: trained_policies/<robot>)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: trained_policies/<robot>/<variant>)")
     parser.add_argument("--no-compile", action="store_true", help="eager torch (slower, no compile step)")
     args = parser.parse_args(argv)
 
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
     torch.set_default_dtype(torch.float64)
-    cfg = SETTINGS[args.robot]
+    cfg = SETTINGS[args.robot] if args.variant == "report" else robust_settings(args.robot)
     if args.no_compile:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, compile=False))
-    out = args.out or Path(__file__).resolve().parents[2] / "trained_policies" / args.robot
+    out = args.out or Path(__file__).resolve().parents[2] / "trained_policies" / args.robot / args.variant
     out.mkdir(parents=True, exist_ok=True)
     command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
     log_path = out / "train.log"
@@ -98,6 +120,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     meta = {
         "u_max": cfg.u_max,
         "robot": args.robot,
+        "variant": args.variant,
         "active_joint": 0 if args.robot == "pendubot" else 1,
         "control_period_s": cfg.model.Ts,
         "training_command": command,
