@@ -26,10 +26,11 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "tvlqr": ("controllers.tvlqr", "TVLQR along the project's iLQR swing-up trajectory + LQR"),
     "ilqr_riccati": ("controllers.riccati", "iLQR Riccati feedback gains along the swing-up trajectory + LQR"),
     "ilqr_mpc": ("controllers.ilqr.mpc", "iLQR MPC tracking the swing-up trajectory + LQR"),
-    "mcpilco": ("controllers.mcpilco.deploy", "MC-PILCO policy (GP model-based RL, trained here) + LQR"),
+    "mcpilco": ("controllers.mcpilco.deploy", "MC-PILCO, robust variant (randomised particles, score cost) + LQR"),
+    "mcpilco_report": ("controllers.mcpilco.deploy_report", "MC-PILCO as in the report (GP model-based RL) + LQR"),
 }
 #: the published baselines the report compares against (shown next to a user's controller)
-BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco")
+BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco", "mcpilco_report")
 
 
 class ControllerSpecError(HarnessError, ValueError):

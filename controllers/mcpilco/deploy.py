@@ -1,5 +1,7 @@
-"""Deployment of a trained MC-PILCO policy (registry name ``mcpilco``): the numpy policy with a 50 Hz zero-order
-hold, switched to the project's LQR inside its computed region of attraction (baselines.md D.8, our own ROA).
+"""Deployment of a trained MC-PILCO policy: the numpy policy with a zero-order hold, switched to the project's LQR
+inside a switch region (baselines.md D.8, our own ROA). Registry names: ``mcpilco`` (the robust variant,
+``deploy.yml``) and ``mcpilco_report`` (the report-faithful variant, ``deploy_report.py`` / ``deploy_report.yml``);
+each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
 
 * :class:`PolicyController`: batch controller; per run a call counter (reset by ``reset_batch``) and the held
   torque. A new action is computed when the run's counter is a multiple of ``hold`` (10 simulator steps = 50 Hz,
@@ -59,10 +61,10 @@ class PolicyController(BatchController):
 
 def policy_path(robot: str, config: dict[str, Any]) -> Path:
     """The configured policy file: ``config['policy']`` (absolute, or relative to the repository root) or the
-    trained policy of ``robot``."""
+    trained policy of ``robot`` and ``config['variant']`` (``robust`` when absent)."""
     given = config.get("policy")
     if not given:
-        return POLICY_DIR / robot / "policy.npz"
+        return POLICY_DIR / robot / str(config.get("variant") or "robust") / "policy.npz"
     path = Path(given)
     return path if path.is_absolute() else Path(__file__).resolve().parents[2] / path
 

@@ -58,7 +58,10 @@ class LoopConfig:
     check_particles: int = 400
     #: robust variant: the first this many trials optimise with the randomisation probabilities halved and without
     #: the score-cost terms (a curriculum: find the swing-up first, then make it robust and cheap)
-    curriculum_trials: int = 1
+    curriculum_trials: int = 0
+    #: robust variant: start from this policy file (the report variant's policy) instead of a random policy; its
+    #: policy is run once on the simulator after the exploration (a data trial), and no multi-start is done
+    init_policy: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -185,6 +188,17 @@ def learn(
     log(f"exploration: {cfg.explore_seconds:.1f} s, max height {trial_summary(explore, params)['max_height']:.3f} m")
 
     policy = TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
+    if cfg.init_policy:
+        from controllers.mcpilco.io import load_policy
+
+        init_arrays, _ = load_policy(cfg.init_policy)
+        policy = TorchPolicy(*(torch.as_tensor(init_arrays[k]) for k in ("log_lengthscales", "centers", "linear_weights")),
+                             cfg.u_max)
+        first = run_trial(NumpyPolicy.from_arrays(init_arrays, cfg.u_max), params, cfg.trial_seconds)
+        add(first)
+        interaction += cfg.trial_seconds
+        log(f"initial policy {cfg.init_policy} at u_M {cfg.u_max}: {cfg.trial_seconds:.1f} s, "
+            f"t_up {trial_summary(first, params)['t_up']:.2f} s")
     model = SpeedIntegrationModel(params, cfg.model)
     history: list[dict[str, Any]] = []
     best: tuple[float, dict[str, np.ndarray], int] | None = None
@@ -208,7 +222,7 @@ def learn(
         rand = cfg.randomise
         if rand is not None and trial_k < cfg.curriculum_trials:
             rand = curriculum(rand)
-        if trial_k == 0 and cfg.n_starts > 1:
+        if trial_k == 0 and cfg.n_starts > 1 and not cfg.init_policy:
             policy = _multi_start(dataclasses.replace(cfg, randomise=rand), model, policy, gen, log, prog, along)
         trace = optimise_policy(model, policy, np.zeros(4), opt_cfg, gen, prog, rand=rand, along=along)
         t_opt = time.perf_counter() - t0

@@ -26,7 +26,6 @@ import math
 from importlib import resources
 from typing import Any
 
-import numpy as np
 import torch
 import yaml
 

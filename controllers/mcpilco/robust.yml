@@ -45,11 +45,11 @@ starts:                      # start states of the particles (fractions; the res
   top_sigma: [0.15, 0.15, 0.6, 0.6]
   along: 0.15                # states of the last real trial (50 Hz samples, uniform) + N(0, diag(along_sigma^2))
   along_sigma: [0.05, 0.05, 0.2, 0.2]
-# Weights: about 1/10 of the score's exchange rate against swing-up time at the report policy's criteria
+# Weights: about 1/20 of the score's exchange rate against swing-up time at the report policy's criteria
 # (dS/dc_i = pi/(5 n_i) sech^2(pi c_i / n_i) divided by dS/dt_su Ts, one saturated-cost unit ~ one 20 ms below the
-# top), so that a swing-up stays much cheaper than hanging still. Trial 1 runs without them (see loop.LoopConfig).
+# top), so that a swing-up stays much cheaper than hanging still. Trials before loop.LoopConfig.curriculum_trials run without them.
 cost:                        # per 50 Hz step, added to the saturated distance cost (see particles.score_cost)
-  velocity: 0.15             # x Ts |q'|^2        (RealAI velocity cost)
-  torque: 4.0                # x Ts u^2           (RealAI torque cost; u = mean applied torque over the step)
-  torque_change: 1.0         # x (u_k - u_{k-1})^2 (RealAI smoothness; commanded torques)
-  energy: 1.0                # x |dq_active u|    (RealAI energy)
+  velocity: 0.03             # x Ts |q'|^2        (RealAI velocity cost)
+  torque: 2.0                # x Ts u^2           (RealAI torque cost; u = mean applied torque over the step)
+  torque_change: 0.5         # x (u_k - u_{k-1})^2 (RealAI smoothness; commanded torques)
+  energy: 0.7                # x |dq_active u|    (RealAI energy)

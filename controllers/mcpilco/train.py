@@ -27,7 +27,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import torch
 
-from controllers.mcpilco.io import git_commit, save_policy
+from controllers.mcpilco.io import PolicyFileError, git_commit, load_policy, save_policy
 from controllers.mcpilco.loop import LoopConfig, learn
 from controllers.mcpilco.model import ModelConfig
 from controllers.mcpilco.particles import OptConfig
@@ -62,17 +62,23 @@ SETTINGS: dict[str, LoopConfig] = {
 }
 
 
-def robust_settings(robot: str) -> LoopConfig:
-    """The robust variant: u_M = 3 Nm (a faster swing-up and room against pulses and torque noise; stage limit
-    6 Nm), horizon 2.5 s (the swing-up plus time to balance), 3 s trials (the real runs show the balancing),
-    randomised particles and score cost from ``robust.yml``."""
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def robust_settings(robot: str, init: str | None = None) -> LoopConfig:
+    """The robust variant: u_M = 1.5 Nm as in the report (the report's policy run at u_M = 3 Nm spins at about 30
+    rad/s instead of swinging up, so the warm start needs its u_M), horizon 2.5 s (the swing-up plus time to balance), 3 s trials (the real runs show the balancing),
+    randomised particles and score cost from ``robust.yml``; ``init``: start from that policy file (default: the
+    report variant's policy of the robot; from a random policy the randomised optimisation did not leave the
+    hanging state within 250 steps on either robot)."""
     opt = OptConfig(n_particles=200, horizon=125, lr=0.02, min_step=150, num_min_diff_cost=100, compile=True)
     model = ModelConfig(n_inducing=100, hyper_max_points=500, hyper_steps=200)
-    common = dict(robot=robot, u_max=3.0, explore_seconds=3.0, trial_seconds=3.0, n_trials=6, model=model, opt=opt,
-                  randomise=default_config())
-    if robot == "pendubot":
-        return LoopConfig(steps=(350, 300), n_starts=2, start_steps=150, **common)
-    return LoopConfig(steps=(450, 300), **common)
+    common = dict(robot=robot, u_max=1.5, curriculum_trials=2, explore_seconds=3.0, trial_seconds=3.0, n_trials=5, model=model, opt=opt,
+                  randomise=default_config(), init_policy=init)
+    return LoopConfig(steps=(300,), **common)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -81,6 +87,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--variant", choices=VARIANTS, default="robust",
                         help="robust (registry mcpilco, default) or report (registry mcpilco_report)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--init", default=None,
+                        help="robust variant: initial policy npz (default: trained_policies/<robot>/report/policy.npz; "
+                             "'none': a random policy)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: trained_policies/<robot>/<variant>)")
     parser.add_argument("--no-compile", action="store_true", help="eager torch (slower, no compile step)")
     args = parser.parse_args(argv)
@@ -88,7 +97,23 @@ def main(argv: Sequence[str] | None = None) -> None:
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
     torch.set_default_dtype(torch.float64)
-    cfg = SETTINGS[args.robot] if args.variant == "report" else robust_settings(args.robot)
+    root = Path(__file__).resolve().parents[2]
+    init_meta: dict = {}
+    if args.variant == "report":
+        if args.init is not None:
+            parser.error("--init is for the robust variant")
+        cfg = SETTINGS[args.robot]
+    else:
+        init = args.init or str(Path("trained_policies") / args.robot / "report" / "policy.npz")
+        init_path = None
+        if init.lower() != "none":
+            init_path = Path(init) if Path(init).is_absolute() else root / init
+            try:
+                _, init_meta = load_policy(init_path)
+            except PolicyFileError as err:
+                print(f"error: --init: {err}", file=sys.stderr)
+                sys.exit(2)
+        cfg = robust_settings(args.robot, None if init_path is None else str(init_path))
     if args.no_compile:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, compile=False))
     out = args.out or Path(__file__).resolve().parents[2] / "trained_policies" / args.robot / args.variant
@@ -125,8 +150,16 @@ def main(argv: Sequence[str] | None = None) -> None:
         "control_period_s": cfg.model.Ts,
         "training_command": command,
         "seed": args.seed,
-        "wall_time_s": round(result["wall_seconds"], 1),
-        "interaction_s": result["interaction_seconds"],
+        # totals include the initial policy's own training (robust variant started from the report's policy)
+        "wall_time_s": round(result["wall_seconds"] + float(init_meta.get("wall_time_s", 0.0)), 1),
+        "interaction_s": result["interaction_seconds"] + float(init_meta.get("interaction_s", 0.0)),
+        "own_wall_time_s": round(result["wall_seconds"], 1),
+        "own_interaction_s": result["interaction_seconds"],
+        "init_policy": None if not cfg.init_policy else {
+            "path": str(Path(cfg.init_policy).relative_to(root)) if Path(cfg.init_policy).is_relative_to(root) else cfg.init_policy,
+            "sha256": _sha256(Path(cfg.init_policy)), "wall_time_s": init_meta.get("wall_time_s"),
+            "interaction_s": init_meta.get("interaction_s"), "commit": init_meta.get("commit"),
+            "training_command": init_meta.get("training_command")},
         "commit": git_commit(),
         "chosen_trial": result["chosen_trial"],
         "config": cfg.to_dict(),
@@ -135,8 +168,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     save_policy(out / "policy.npz", result["arrays"], meta)
     for k, arrays in enumerate(result["trial_arrays"], 1):  # every trial's policy, for inspection
         save_policy(out / "trials" / f"trial_{k}.npz", arrays, {"u_max": cfg.u_max, "trial": k, "seed": args.seed})
-    log(f"saved {out / 'policy.npz'} (wall {result['wall_seconds']:.0f} s, interaction "
-        f"{result['interaction_seconds']:.1f} s)")
+    log(f"saved {out / 'policy.npz'} (wall {meta['wall_time_s']:.0f} s, interaction {meta['interaction_s']:.1f} s, "
+        f"of which this run {result['wall_seconds']:.0f} s, {result['interaction_seconds']:.1f} s)")
     log_file.close()
 
 

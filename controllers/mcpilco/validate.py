@@ -1,0 +1,191 @@
+"""Validation runs for the MC-PILCO deployment choices (switch region, hold, LQR on/off, which policy file), from a
+seed family of their own that the scored benchmark does not contain.
+
+    python -m controllers.mcpilco.validate --robot pendubot --variant robust [--n 40] [--seed 0] [--jobs 1]
+
+Runs (all 10 s, stage v2, batched):
+
+* ``performance``: ``n_perf`` runs of the nominal task with a slightly perturbed plant (every mass, centre of mass
+  and inertia x U(0.98, 1.02)) and a start state jittered by N(0, 0.01^2) per component; the RealAI v2 score of each
+  (the scored performance run is the exact nominal plant from rest: not among them);
+* one family per robustness criterion, ``n`` runs each, with *continuous* random levels over the benchmark's
+  ranges (not its grid): model (one swept parameter at a uniform value over its sweep range), velocity noise
+  sigma ~ U(0, 0.5), torque noise sigma ~ U(0, 1.1), responsiveness k ~ U(0.1, 2), delay ~ U(0, 0.04) s, torque
+  pulses (B.6 generator).
+
+Every run draws from ``SeedSequence([VALIDATION_ENTROPY, seed], spawn_key=(family, i))``; the benchmark's streams are
+``SeedSequence(seed, spawn_key=(criterion, level, repetition))`` (another entropy), so no validation run is a
+benchmark run. Scores: perf = mean RealAI score; rob = mean of the six families' success fractions;
+avg = (perf + rob) / 2. The CLI evaluates a grid of deployment options and writes ``validation.json`` beside the
+policy; the chosen options go into ``deploy.yml`` / ``deploy_report.yml`` (README: trained_policies/README.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from scoring.performance import performance_criteria, realai_score
+from scoring.robustness import changed_plant, final_state_success, model_sweep_values
+from simulator.disturbances import (
+    Delay,
+    Disturbances,
+    MeasurementNoise,
+    Responsiveness,
+    TorqueNoise,
+    gaussian_pulses,
+)
+from simulator.errors import HarnessError
+from simulator.parameters import ModelParameters
+from simulator.simulate import SimConfig, simulate_batch
+from simulator.stage import Stage, load_stage
+
+VALIDATION_ENTROPY = 90_009_009  # the validation seed family (the benchmark uses the bare seed as entropy)
+FAMILIES = ("model", "measurement_noise", "u_noise", "u_responsiveness", "delay", "perturbation")
+
+
+def _rng(seed: int, family: int, i: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([VALIDATION_ENTROPY, seed], spawn_key=(family, i)))
+
+
+def validation_runs(stage: Stage, nominal: ModelParameters, n: int, n_perf: int, seed: int) -> list[dict[str, Any]]:
+    """The runs: dicts with family, value, params, disturbances, rng (for noise) and x0."""
+    cfg = stage.robustness
+    runs: list[dict[str, Any]] = []
+    for i in range(n_perf):
+        g = _rng(seed, 100, i)
+        f = g.uniform(0.98, 1.02, 6)
+        p = nominal.replace(m1=nominal.m1 * f[0], m2=nominal.m2 * f[1], r1=nominal.r1 * f[2], r2=nominal.r2 * f[3],
+                            I1=nominal.I1 * f[4], I2=nominal.I2 * f[5])
+        x0 = tuple(float(v) for v in 0.01 * g.standard_normal(4))
+        runs.append({"family": "performance", "value": 0.0, "params": p, "dist": Disturbances(), "rng": None, "x0": x0})
+    specs = cfg["model"]["parameters"]
+    for i in range(n):
+        g = _rng(seed, 0, i)
+        spec = specs[int(g.integers(len(specs)))]
+        vals = model_sweep_values(nominal, spec, int(cfg["model"]["n_values"]))
+        v = float(g.uniform(vals.min(), vals.max()))
+        runs.append({"family": "model", "value": v, "parameter": spec["name"],
+                     "params": changed_plant(nominal, spec["name"], v), "dist": Disturbances(), "rng": None})
+    mn, un, rs, dl, pt = (cfg[k] for k in ("measurement_noise", "torque_noise", "responsiveness", "delay", "perturbation"))
+    for i in range(n):
+        g = _rng(seed, 1, i)
+        s = float(g.uniform(mn["lo"], mn["hi"]))
+        runs.append({"family": "measurement_noise", "value": s, "params": nominal,
+                     "dist": Disturbances(measurement_noise=MeasurementNoise(s, mn["mode"])), "rng": g})
+    for i in range(n):
+        g = _rng(seed, 2, i)
+        s = float(g.uniform(un["lo"], un["hi"]))
+        runs.append({"family": "u_noise", "value": s, "params": nominal, "dist": Disturbances(torque_noise=TorqueNoise(s)),
+                     "rng": g})
+    for i in range(n):
+        k = float(_rng(seed, 3, i).uniform(rs["lo"], rs["hi"]))
+        runs.append({"family": "u_responsiveness", "value": k, "params": nominal,
+                     "dist": Disturbances(responsiveness=Responsiveness(k)), "rng": None})
+    for i in range(n):
+        d = float(_rng(seed, 4, i).uniform(dl["lo"], dl["hi"]))
+        runs.append({"family": "delay", "value": d, "params": nominal, "dist": Disturbances(delay=Delay(d, dl["mode"])),
+                     "rng": None})
+    for i in range(n):
+        g = _rng(seed, 5, i)
+        pulses = gaussian_pulses(g, t_max=stage.t_final, dt=stage.dt, n_per_joint=int(pt["n_per_joint"]),
+                                 min_t_dist=float(pt["min_t_dist"]), sigma=tuple(pt["sigma"]),
+                                 amplitude=tuple(pt["amplitude"]))
+        runs.append({"family": "perturbation", "value": float(i), "params": nominal, "dist": Disturbances(pulses=pulses),
+                     "rng": None})
+    return runs
+
+
+def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, Any]:
+    """Simulate ``runs`` with the controller ``make()`` (a fresh one per batch) and score them."""
+    base = SimConfig.from_stage(stage)
+    out: dict[str, Any] = {}
+    perf_runs = [r for r in runs if r["family"] == "performance"]
+    scores = []
+    for r in perf_runs:  # each its own start state: one simulation each
+        cfg = SimConfig(dt=base.dt, t0=base.t0, t_final=base.t_final, x0=r["x0"], integrator=base.integrator)
+        res = simulate_batch(make(), [r["params"]], [r["dist"]], [None], config=cfg)
+        tr = res.trajectory(0)
+        T, X, U = tr.rows()
+        crit = performance_criteria(T, X, U, r["params"], stage.performance, t_final=stage.t_final)
+        scores.append(0.0 if res.failure[0] else realai_score(crit, stage.performance, "v2"))
+    out["perf"] = float(np.mean(scores)) if scores else float("nan")
+    rob_runs = [r for r in runs if r["family"] != "performance"]
+    res = simulate_batch(make(), [r["params"] for r in rob_runs], [r["dist"] for r in rob_runs],
+                         [r["rng"] for r in rob_runs], config=base)
+    ok = final_state_success(res.X[:, -1], stage.goal, stage.robustness["success_epsilon"])
+    ok = ok & np.array([f is None for f in res.failure])
+    fam = np.array([r["family"] for r in rob_runs])
+    for f in FAMILIES:
+        out[f] = float(ok[fam == f].mean()) if (fam == f).any() else float("nan")
+    out["rob"] = float(np.mean([out[f] for f in FAMILIES]))
+    out["avg"] = 0.5 * (out["perf"] + out["rob"])
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from controllers.mcpilco import deploy
+    from controllers.registry import controller_config
+
+    parser = argparse.ArgumentParser(description="Validate MC-PILCO deployment options on the validation runs.")
+    parser.add_argument("--robot", required=True, choices=("pendubot", "acrobot"))
+    parser.add_argument("--variant", choices=("robust", "report"), default="robust")
+    parser.add_argument("--policy", type=Path, default=None, help="policy npz (default: the variant's shipped one)")
+    parser.add_argument("--n", type=int, default=40, help="runs per robustness family (default 40)")
+    parser.add_argument("--n-perf", type=int, default=10, help="performance runs (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="validation seed (default 0)")
+    parser.add_argument("--rho-factors", default="0.5,1,2,4", help="switch levels x the computed ROA")
+    parser.add_argument("--holds", default="10,1", help="hold_steps to try")
+    parser.add_argument("--no-lqr-too", action="store_true", help="also try use_lqr: false")
+    parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
+    args = parser.parse_args(argv)
+    try:
+        if args.n < 1 or args.n_perf < 0:
+            raise HarnessError("--n must be >= 1 and --n-perf >= 0")
+        try:
+            rhos = [float(v) for v in args.rho_factors.split(",")]
+            holds = [int(v) for v in args.holds.split(",")]
+        except ValueError:
+            raise HarnessError("--rho-factors / --holds must be comma-separated numbers") from None
+        name = "mcpilco" if args.variant == "robust" else "mcpilco_report"
+        base = controller_config(name, args.robot)
+        if args.policy is not None:
+            base["policy"] = str(args.policy.resolve())
+        policy = deploy.policy_path(args.robot, base)
+        stage = load_stage("v2")
+        params = stage.robot_parameters(args.robot)
+        runs = validation_runs(stage, params, args.n, args.n_perf, args.seed)
+        options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h} for r, h in itertools.product(rhos, holds)]
+        if args.no_lqr_too:
+            options += [{"use_lqr": False, "hold_steps": h} for h in holds]
+        table = []
+        for opt in options:
+            cfg = {**base, **opt}
+            t0 = time.perf_counter()
+            res = evaluate(lambda cfg=cfg: deploy.build(args.robot, params, cfg), runs, stage)
+            row = {**opt, **res, "seconds": round(time.perf_counter() - t0, 1)}
+            table.append(row)
+            print(json.dumps({k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()}), flush=True)
+    except HarnessError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    best = max(table, key=lambda r: r["avg"])
+    print("best on validation:", json.dumps({k: best[k] for k in ("use_lqr", "rho_factor", "hold_steps", "avg") if k in best}))
+    out = args.out or policy.with_name("validation.json")
+    record = {"robot": args.robot, "variant": args.variant, "policy": str(policy), "seed": args.seed, "n": args.n,
+              "n_perf": args.n_perf, "entropy": VALIDATION_ENTROPY, "command": "python -m controllers.mcpilco.validate "
+              + " ".join(argv if argv is not None else sys.argv[1:]), "table": table, "best": best}
+    out.write_text(json.dumps(record, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
