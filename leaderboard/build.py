@@ -36,6 +36,7 @@ DEPENDS = {
     "ilqr_riccati": ["controllers/riccati.py", "controllers/riccati.yml", "controllers/ilqr"],
     "ilqr_mpc": ["controllers/ilqr"],
     "mcpilco": ["controllers/mcpilco", "trained_policies"],
+    "mcpilco_report": ["controllers/mcpilco", "trained_policies"],
 }
 README_START, README_END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
 

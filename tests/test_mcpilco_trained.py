@@ -1,4 +1,6 @@
-"""The trained MC-PILCO policies shipped in trained_policies/ (skipped with a message where they are absent)."""
+"""The trained MC-PILCO policies shipped in trained_policies/<robot>/<variant>/ (skipped with a message where they
+are absent): metadata and budgets, the report variant's fast swing-up, the deployed controllers end upright, and
+the robust variant's policy balances by itself (LQR off)."""
 
 from __future__ import annotations
 
@@ -8,32 +10,42 @@ import pytest
 from controllers.mcpilco.deploy import POLICY_DIR, PolicyController
 from controllers.mcpilco.io import load_policy
 from controllers.mcpilco.policy import NumpyPolicy
-from controllers.registry import make_controller
+from controllers.registry import controller_config, make_controller
+from controllers.mcpilco import deploy
+from scoring.robustness import final_state_success
 from simulator import plant
 from simulator.simulate import SimConfig, simulate
 from simulator.stage import load_stage
 
+ROBOTS = ["pendubot", "acrobot"]
+VARIANTS = {"robust": "mcpilco", "report": "mcpilco_report"}
 
-def _load(robot: str):
-    path = POLICY_DIR / robot / "policy.npz"
+
+def _load(robot: str, variant: str):
+    path = POLICY_DIR / robot / variant / "policy.npz"
     if not path.is_file():
-        pytest.skip(f"no trained policy at {path} (python -m controllers.mcpilco.train --robot {robot})")
+        pytest.skip(f"no trained policy at {path} (python -m controllers.mcpilco.train --robot {robot} --variant {variant})")
     return load_policy(path)
 
 
-@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
-def test_trained_policy_metadata_and_budget(robot):
-    arrays, meta = _load(robot)
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_trained_policy_metadata_and_budget(robot, variant):
+    arrays, meta = _load(robot, variant)
     assert arrays["centers"].shape == (200, 6)
     assert meta["u_max"] == 1.5 and meta["robot"] == robot
     assert meta["training_command"].startswith(f"python -m controllers.mcpilco.train --robot {robot}")
     assert meta["interaction_s"] <= 60.0
     assert meta["wall_time_s"] > 0 and isinstance(meta["seed"], int) and meta["commit"]
+    if variant == "robust":
+        assert meta["variant"] == "robust" and "--variant robust" in meta["training_command"]
+        assert meta["wall_time_s"] <= 30 * 60  # including the report policy it starts from
+        assert meta["config"]["randomise"]["params"]["enabled"]
 
 
 @pytest.mark.parametrize("robot, t_max", [("pendubot", 1.5), ("acrobot", 1.5)])
-def test_trained_policy_swings_up_fast(robot, t_max):
-    arrays, meta = _load(robot)
+def test_report_policy_swings_up_fast(robot, t_max):
+    arrays, meta = _load(robot, "report")
     params = load_stage("v2").robot_parameters(robot)
     ctrl = PolicyController(NumpyPolicy.from_arrays(arrays, meta["u_max"]), active=meta["active_joint"])
     tr = simulate(ctrl, params, config=SimConfig(t_final=t_max))
@@ -42,11 +54,23 @@ def test_trained_policy_swings_up_fast(robot, t_max):
     assert np.abs(tr.U).max() <= 1.5
 
 
-@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
-def test_deployed_mcpilco_ends_upright(robot):
-    _load(robot)
+@pytest.mark.parametrize("name", sorted(VARIANTS.values()))
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_deployed_mcpilco_ends_upright(robot, name):
+    _load(robot, "robust" if name == "mcpilco" else "report")
     params = load_stage("v2").robot_parameters(robot)
-    tr = simulate(make_controller("mcpilco", robot), params, config=SimConfig(t_final=4.0))
+    tr = simulate(make_controller(name, robot), params, config=SimConfig(t_final=6.0))
     y = tr.X[-1]
     assert abs(np.mod(y[0], 2 * np.pi) - np.pi) < 0.05 and abs(np.mod(y[1] + np.pi, 2 * np.pi) - np.pi) < 0.05
     assert np.abs(y[2:]).max() < 0.1
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_robust_policy_alone_ends_in_the_success_box(robot):
+    """use_lqr: false: the nominal 10 s run of mcpilco ends inside the stage's success box."""
+    _load(robot, "robust")
+    stage = load_stage("v2")
+    params = stage.robot_parameters(robot)
+    cfg = {**controller_config("mcpilco", robot), "use_lqr": False}
+    tr = simulate(deploy.build(robot, params, cfg), params, config=SimConfig.from_stage(stage))
+    assert final_state_success(tr.X[-1:], stage.goal, stage.robustness["success_epsilon"])[0]

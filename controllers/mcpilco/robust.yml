@@ -5,7 +5,7 @@
 # every rollout (every optimisation step); "probability" = the chance that a particle has that family at all.
 params:                      # plant parameters in the prior mean (the GP residual stays the one learnt on real data)
   enabled: true
-  probability: 0.4           # per parameter: varied with this probability, nominal otherwise (several at once)
+  probability: 0.2           # per parameter: varied with this probability, nominal otherwise (several at once)
   relative:                  # factor x nominal, uniform in [lo, hi]; m1r1 via r1, m2r2 via r2 (m2 keeps r2)
     m1r1: [0.7, 1.3]
     I1: [0.7, 1.3]
@@ -20,23 +20,23 @@ params:                      # plant parameters in the prior mean (the GP residu
     cf2: [-0.24, 0.24]
 velocity_noise:              # on the policy's input velocities, one draw per policy call (exact at 50 Hz)
   enabled: true
-  probability: 0.5
+  probability: 0.25
   sigma: [0.0, 0.55]         # rad/s, per particle uniform
 torque_noise:                # on the applied torque every 2 ms (the torque channel is sub-stepped at 2 ms)
   enabled: true
-  probability: 0.5
+  probability: 0.25
   sigma: [0.0, 1.2]          # Nm
 responsiveness:              # applied = last + k (commanded - last) every 2 ms
   enabled: true
-  probability: 0.5
+  probability: 0.25
   k: [0.1, 2.0]
 delay:                       # the policy sees the particle state this long ago (linear interpolation of 20 ms steps)
   enabled: true
-  probability: 0.5
+  probability: 0.25
   seconds: [0.0, 0.04]       # at most 2 particle steps
 pulses:                      # one gaussian torque pulse on the actuated joint (B.6 widths and amplitudes)
   enabled: true
-  probability: 0.3
+  probability: 0.15
   amplitude: [0.5, 5.0]      # Nm, random sign
   sigma: [0.05, 0.10]        # s
   centre: [0.3, 1.0]         # fraction of the horizon where the pulse centre is drawn (uniform)
@@ -45,11 +45,13 @@ starts:                      # start states of the particles (fractions; the res
   top_sigma: [0.15, 0.15, 0.6, 0.6]
   along: 0.15                # states of the last real trial (50 Hz samples, uniform) + N(0, diag(along_sigma^2))
   along_sigma: [0.05, 0.05, 0.2, 0.2]
-# Weights: about 1/20 of the score's exchange rate against swing-up time at the report policy's criteria
-# (dS/dc_i = pi/(5 n_i) sech^2(pi c_i / n_i) divided by dS/dt_su Ts, one saturated-cost unit ~ one 20 ms below the
-# top), so that a swing-up stays much cheaper than hanging still. Trials before loop.LoopConfig.curriculum_trials run without them.
+# Weights: the score's exchange rate against swing-up time at the report policy's criteria (dS/dc_i =
+# pi/(5 n_i) sech^2(pi c_i / n_i) divided by dS/dt_su Ts, one saturated-cost unit ~ one 20 ms below the top) is
+# about velocity 1.3, torque 47, torque change 10, energy 15. At 1/20 of it (velocity 0.03-0.07, torque 2, change
+# 0.5, energy 0.7) the first training run lost the swing-up as soon as the terms were switched on (trial 3 of
+# both robots: no swing-up in the real run, J rising). These weights are about 1/50 (velocity 1/250).
 cost:                        # per 50 Hz step, added to the saturated distance cost (see particles.score_cost)
-  velocity: 0.03             # x Ts |q'|^2        (RealAI velocity cost)
-  torque: 2.0                # x Ts u^2           (RealAI torque cost; u = mean applied torque over the step)
-  torque_change: 0.5         # x (u_k - u_{k-1})^2 (RealAI smoothness; commanded torques)
-  energy: 0.7                # x |dq_active u|    (RealAI energy)
+  velocity: 0.005            # x Ts |q'|^2        (RealAI velocity cost)
+  torque: 1.0                # x Ts u^2           (RealAI torque cost; u = mean applied torque over the step)
+  torque_change: 0.2         # x (u_k - u_{k-1})^2 (RealAI smoothness; commanded torques)
+  energy: 0.3                # x |dq_active u|    (RealAI energy)

@@ -70,15 +70,15 @@ def _sha256(path: Path) -> str:
 
 def robust_settings(robot: str, init: str | None = None) -> LoopConfig:
     """The robust variant: u_M = 1.5 Nm as in the report (the report's policy run at u_M = 3 Nm spins at about 30
-    rad/s instead of swinging up, so the warm start needs its u_M), horizon 2.5 s (the swing-up plus time to balance), 3 s trials (the real runs show the balancing),
+    rad/s instead of swinging up, so the warm start needs its u_M), horizon 2.0 s as the report's (2.5 s: slower per step and the first run swung up at 2.3 s), 3 s trials (the real runs show the balancing),
     randomised particles and score cost from ``robust.yml``; ``init``: start from that policy file (default: the
     report variant's policy of the robot; from a random policy the randomised optimisation did not leave the
     hanging state within 250 steps on either robot)."""
-    opt = OptConfig(n_particles=200, horizon=125, lr=0.02, min_step=150, num_min_diff_cost=100, compile=True)
+    opt = OptConfig(n_particles=200, horizon=100, lr=0.01, min_step=150, num_min_diff_cost=100, compile=True)
     model = ModelConfig(n_inducing=100, hyper_max_points=500, hyper_steps=200)
-    common = dict(robot=robot, u_max=1.5, curriculum_trials=2, explore_seconds=3.0, trial_seconds=3.0, n_trials=5, model=model, opt=opt,
+    common = dict(robot=robot, u_max=1.5, curriculum_trials=0, explore_seconds=3.0, trial_seconds=3.0, n_trials=4, model=model, opt=opt,
                   randomise=default_config(), init_policy=init)
-    return LoopConfig(steps=(300,), **common)
+    return LoopConfig(steps=(250,), **common)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
