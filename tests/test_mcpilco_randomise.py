@@ -55,7 +55,7 @@ def test_all_families_off_equals_report_rollout_bit_for_bit():
     assert torch.equal(S0, S1) and torch.equal(J0, J1)
     assert all(torch.equal(a, b) for a, b in zip(g0, g1))
     # the default configuration does change it
-    J2, S2 = rollout_cost(model, pol, x0, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True,
+    _, S2 = rollout_cost(model, pol, x0, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True,
                           rand=randomise.default_config(), along=torch.zeros(5, 4))
     assert not torch.equal(S0, S2)
 
@@ -152,8 +152,8 @@ def test_score_cost_terms_value_and_gradient():
     assert float(up.grad) == pytest.approx(-3.0 * 2.0 * 1.0)
     assert float(ua.grad) == pytest.approx(2.0 * Ts * 2 * -0.8 + 1.5 * 0.05 * -1.0)
     # each term alone
-    for k in w:
-        ck = score_cost(x, xn, u, up, ua, {k: w[k]}, Ts, active=0)
+    for k, wk in w.items():
+        ck = score_cost(x, xn, u, up, ua, {k: wk}, Ts, active=0)
         assert float(ck) > 0
     assert float(score_cost(x, xn, u, up, ua, {}, Ts, active=0)) == 0.0
 

@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from controllers.mcpilco import deploy
 from controllers.mcpilco.deploy import POLICY_DIR, PolicyController
 from controllers.mcpilco.io import load_policy
 from controllers.mcpilco.policy import NumpyPolicy
 from controllers.registry import controller_config, make_controller
-from controllers.mcpilco import deploy
 from scoring.robustness import final_state_success
 from simulator import plant
 from simulator.simulate import SimConfig, simulate

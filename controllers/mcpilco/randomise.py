@@ -280,8 +280,8 @@ def start_states(
     dt = x0.dtype
     x = x0[None, :] + math.sqrt(x0_var) * torch.randn(N, 4, generator=gen, dtype=dt)
     st = config["starts"]
-    n_top = int(round(st["top"] * N))
-    n_along = int(round(st["along"] * N)) if along is not None and len(along) else 0
+    n_top = round(st["top"] * N)
+    n_along = round(st["along"] * N) if along is not None and len(along) else 0
     if n_top == 0 and n_along == 0:
         return x
     parts = []

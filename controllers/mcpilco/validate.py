@@ -5,9 +5,9 @@ seed family of their own that the scored benchmark does not contain.
 
 Runs (all 10 s, stage v2, batched):
 
-* ``performance``: ``n_perf`` runs of the nominal task with a slightly perturbed plant (every mass, centre of mass
-  and inertia x U(0.98, 1.02)) and a start state jittered by N(0, 0.01^2) per component; the RealAI v2 score of each
-  (the scored performance run is the exact nominal plant from rest: not among them);
+* ``performance``: ``n_perf`` runs of the swing-up from rest with a slightly perturbed plant (every mass, centre of
+  mass and inertia x U(0.97, 1.03)); the RealAI v2 score of each (the scored performance run is the exact nominal
+  plant: not among them);
 * one family per robustness criterion, ``n`` runs each, with *continuous* random levels over the benchmark's
   ranges (not its grid): model (one swept parameter at a uniform value over its sweep range), velocity noise
   sigma ~ U(0, 0.5), torque noise sigma ~ U(0, 1.1), responsiveness k ~ U(0.1, 2), delay ~ U(0, 0.04) s, torque
@@ -57,16 +57,15 @@ def _rng(seed: int, family: int, i: int) -> np.random.Generator:
 
 
 def validation_runs(stage: Stage, nominal: ModelParameters, n: int, n_perf: int, seed: int) -> list[dict[str, Any]]:
-    """The runs: dicts with family, value, params, disturbances, rng (for noise) and x0."""
+    """The runs: dicts with family, value, params, disturbances and rng (for noise)."""
     cfg = stage.robustness
     runs: list[dict[str, Any]] = []
     for i in range(n_perf):
         g = _rng(seed, 100, i)
-        f = g.uniform(0.98, 1.02, 6)
+        f = g.uniform(0.97, 1.03, 6)
         p = nominal.replace(m1=nominal.m1 * f[0], m2=nominal.m2 * f[1], r1=nominal.r1 * f[2], r2=nominal.r2 * f[3],
                             I1=nominal.I1 * f[4], I2=nominal.I2 * f[5])
-        x0 = tuple(float(v) for v in 0.01 * g.standard_normal(4))
-        runs.append({"family": "performance", "value": 0.0, "params": p, "dist": Disturbances(), "rng": None, "x0": x0})
+        runs.append({"family": "performance", "value": 0.0, "params": p, "dist": Disturbances(), "rng": None})
     specs = cfg["model"]["parameters"]
     for i in range(n):
         g = _rng(seed, 0, i)
@@ -109,18 +108,18 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
     base = SimConfig.from_stage(stage)
     out: dict[str, Any] = {}
     perf_runs = [r for r in runs if r["family"] == "performance"]
-    scores = []
-    for r in perf_runs:  # each its own start state: one simulation each
-        cfg = SimConfig(dt=base.dt, t0=base.t0, t_final=base.t_final, x0=r["x0"], integrator=base.integrator)
-        res = simulate_batch(make(), [r["params"]], [r["dist"]], [None], config=cfg)
-        tr = res.trajectory(0)
-        T, X, U = tr.rows()
-        crit = performance_criteria(T, X, U, r["params"], stage.performance, t_final=stage.t_final)
-        scores.append(0.0 if res.failure[0] else realai_score(crit, stage.performance, "v2"))
-    out["perf"] = float(np.mean(scores)) if scores else float("nan")
     rob_runs = [r for r in runs if r["family"] != "performance"]
-    res = simulate_batch(make(), [r["params"] for r in rob_runs], [r["dist"] for r in rob_runs],
-                         [r["rng"] for r in rob_runs], config=base)
+    allr = [*perf_runs, *rob_runs]  # one batch
+    res = simulate_batch(make(), [r["params"] for r in allr], [r["dist"] for r in allr], [r["rng"] for r in allr],
+                         config=base)
+    scores = []
+    for i, r in enumerate(perf_runs):
+        T, X, U = res.trajectory(i).rows()
+        crit = performance_criteria(T, X, U, r["params"], stage.performance, t_final=stage.t_final)
+        scores.append(0.0 if res.failure[i] else realai_score(crit, stage.performance, "v2"))
+    out["perf"] = float(np.mean(scores)) if scores else float("nan")
+    n_p = len(perf_runs)
+    res.X, res.failure = res.X[n_p:], res.failure[n_p:]
     ok = final_state_success(res.X[:, -1], stage.goal, stage.robustness["success_epsilon"])
     ok = ok & np.array([f is None for f in res.failure])
     fam = np.array([r["family"] for r in rob_runs])
