@@ -6,9 +6,11 @@ common:
   hold_steps: 10
   use_lqr: true
   rho: null
-  # chosen per robot on the validation runs (python -m controllers.mcpilco.validate --variant report,
-  # trained_policies/<robot>/report/validation.json), not on scoring results
-  rho_factor: 1.0
+  # chosen per robot on the validation runs (python -m controllers.mcpilco.validate --robot R --variant report
+  # --rho-factors 0.5,1,2,4 --holds 10; trained_policies/<robot>/report/validation.json), not on scoring results:
+  # validation avg (perf + rob)/2 at factor 0.5 / 1 / 2 / 4: pendubot 0.263 / 0.403 / 0.431 / 0.471,
+  # acrobot 0.030 / 0.123 / 0.153 / 0.253 -> 4 for both
+  rho_factor: 4.0
   switch_back_distance: null
 pendubot: {}
 acrobot: {}
