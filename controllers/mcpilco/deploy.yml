@@ -6,9 +6,14 @@ common:
   hold_steps: 10               # simulator steps per policy update (50 Hz at dt = 2 ms), counted per run
   use_lqr: true                # switch to controllers/lqr.yml's LQR inside the region of attraction
   rho: null                    # null: controllers.roa.region_of_attraction(robot)
-  # switch to the LQR when (y-g)^T S (y-g) < rho_factor * rho (1: exactly the computed ROA); chosen per robot on
-  # the validation runs (python -m controllers.mcpilco.validate, trained_policies/<robot>/robust/validation.json)
-  rho_factor: 1.0
+  # switch to the LQR when (y-g)^T S (y-g) < rho_factor * rho (1: exactly the computed ROA). Chosen, with the
+  # trial's policy and hold_steps, on the validation runs (python -m controllers.mcpilco.validate --robot R
+  # --variant robust --policy trained_policies/R/robust/trials/trial_K.npz --rho-factors 1,2,4 --holds 10,1;
+  # trained_policies/R/robust/validation_trial_K.json), never on scoring results: best avg (perf + rob)/2 was
+  # pendubot trial 1 at factor 4, hold 10 (0.490), acrobot trial 4 at factor 4, hold 10 (0.373); factor 8: 0.386 / 0.116
+  rho_factor: 4.0
   switch_back_distance: null   # rad: back to the policy when the wrapped q1 is farther than this from the top; null: never
-pendubot: {}
-acrobot: {}
+pendubot:
+  policy: trained_policies/pendubot/robust/trials/trial_1.npz   # chosen on validation (training's in-model pick: trial 3)
+acrobot:
+  policy: trained_policies/acrobot/robust/trials/trial_4.npz    # chosen on validation (= the training's pick, policy.npz)
