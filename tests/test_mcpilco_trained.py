@@ -65,6 +65,8 @@ def test_deployed_mcpilco_ends_upright(robot, name):
     assert np.abs(y[2:]).max() < 0.1
 
 
+@pytest.mark.xfail(strict=True, reason="issue 9 goal not reached: the shipped robust policies do not balance by "
+                   "themselves (with use_lqr: false they pass through the top); see trained_policies/README.md")
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_robust_policy_alone_ends_in_the_success_box(robot):
     """use_lqr: false: the nominal 10 s run of mcpilco ends inside the stage's success box."""

@@ -1,0 +1,50 @@
+"""The validation runs of the MC-PILCO deployment choices (controllers/mcpilco/validate.py) and the training CLI's
+input checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.mcpilco import validate
+from scoring.robustness import run_definitions
+from simulator.stage import load_stage
+
+
+def test_validation_runs_are_seeded_and_not_benchmark_runs():
+    stage = load_stage("v2")
+    params = stage.robot_parameters("pendubot")
+    a = validate.validation_runs(stage, params, 5, 2, seed=0)
+    b = validate.validation_runs(stage, params, 5, 2, seed=0)
+    c = validate.validation_runs(stage, params, 5, 2, seed=1)
+    assert [r["value"] for r in a] == [r["value"] for r in b]
+    assert [r["value"] for r in a] != [r["value"] for r in c]
+    assert len(a) == 2 + 6 * 5
+    bench = run_definitions(stage, params, 0)
+    grid = {(r.criterion, round(r.value, 12)) for r in bench if r.criterion != "perturbation"}
+    ours = {(r["family"], round(r["value"], 12)) for r in a if r["family"] not in ("performance", "perturbation")}
+    assert not grid & ours  # continuous levels: none on the benchmark's grid
+    # the validation pulses are not the benchmark's pulse profiles
+    bp = [r.disturbances.pulses.profile for r in bench if r.criterion == "perturbation"]
+    vp = [r["dist"].pulses.profile for r in a if r["family"] == "perturbation"]
+    assert not any(np.array_equal(x, y) for x in vp for y in bp)
+    # the performance runs use perturbed plants, not the nominal one
+    assert all(r["params"] != params for r in a if r["family"] == "performance")
+
+
+def test_validate_cli_bad_input_exits_2(capsys):
+    assert validate.main(["--robot", "pendubot", "--n", "0"]) == 2
+    assert "error:" in capsys.readouterr().err
+    assert validate.main(["--robot", "pendubot", "--rho-factors", "a,b"]) == 2
+
+
+def test_train_cli_bad_init_exits_2(tmp_path, capsys):
+    from controllers.mcpilco import train
+
+    with pytest.raises(SystemExit) as exc:
+        train.main(["--robot", "pendubot", "--init", str(tmp_path / "missing.npz"), "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert "does not exist" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        train.main(["--robot", "pendubot", "--variant", "fast"])
+    assert exc.value.code == 2
