@@ -10,10 +10,12 @@ common:
   # trial's policy and hold_steps, on the validation runs (python -m controllers.mcpilco.validate --robot R
   # --variant robust --policy trained_policies/R/robust/trials/trial_K.npz --rho-factors 1,2,4 --holds 10,1;
   # trained_policies/R/robust/validation_trial_K.json), never on scoring results: best avg (perf + rob)/2 was
-  # pendubot trial 1 at factor 4, hold 10 (0.490), acrobot trial 4 at factor 4, hold 10 (0.373); factor 8: 0.386 / 0.116
+  # pendubot trial 1 at factor 4, hold 10 (0.490; factor 8: 0.116), acrobot trial 4 at factor 4, hold 10 (0.373),
+  # then factors 8 / 16 for that choice: 0.386 / 0.372 -> acrobot 8
   rho_factor: 4.0
   switch_back_distance: null   # rad: back to the policy when the wrapped q1 is farther than this from the top; null: never
 pendubot:
   policy: trained_policies/pendubot/robust/trials/trial_1.npz   # chosen on validation (training's in-model pick: trial 3)
 acrobot:
   policy: trained_policies/acrobot/robust/trials/trial_4.npz    # chosen on validation (= the training's pick, policy.npz)
+  rho_factor: 8.0                                               # chosen on validation (above)

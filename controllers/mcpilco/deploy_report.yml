@@ -9,8 +9,10 @@ common:
   # chosen per robot on the validation runs (python -m controllers.mcpilco.validate --robot R --variant report
   # --rho-factors 0.5,1,2,4 --holds 10; trained_policies/<robot>/report/validation.json), not on scoring results:
   # validation avg (perf + rob)/2 at factor 0.5 / 1 / 2 / 4: pendubot 0.263 / 0.403 / 0.431 / 0.471,
-  # acrobot 0.030 / 0.123 / 0.153 / 0.253 -> 4 for both
+  # acrobot 0.030 / 0.123 / 0.153 / 0.253; then factor 8 / 16: pendubot 0.104 / -, acrobot 0.294 / 0.217
+  # -> pendubot 4, acrobot 8
   rho_factor: 4.0
   switch_back_distance: null
 pendubot: {}
-acrobot: {}
+acrobot:
+  rho_factor: 8.0
