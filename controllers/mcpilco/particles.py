@@ -165,6 +165,15 @@ def make_step(model: SpeedIntegrationModel, u_max: float, lc: float, compile: bo
     return fn
 
 
+def _model_noise_and_masks(N: int, H: int, nb: int, p_drop: float, gen: torch.Generator, dt) -> tuple:
+    """The model noise eps [H-1, 2, N] and the dropout masks [H-1, N, nb] (scaled by 1/(1-p)), in this order."""
+    eps = torch.randn(H - 1, 2, N, generator=gen, dtype=dt)
+    if p_drop > 0.0:
+        keep = torch.rand(H - 1, N, nb, generator=gen, dtype=dt) >= p_drop
+        return eps, keep.to(dt) / (1.0 - p_drop)
+    return eps, torch.ones(H - 1, N, nb, dtype=dt)
+
+
 def rollout_cost(
     model: SpeedIntegrationModel,
     policy: TorchPolicy,
@@ -185,13 +194,7 @@ def rollout_cost(
     N, H = cfg.n_particles, cfg.horizon
     dt = x0.dtype
     x = x0[None, :] + math.sqrt(cfg.x0_var) * torch.randn(N, 4, generator=gen, dtype=dt)
-    eps = torch.randn(H - 1, 2, N, generator=gen, dtype=dt)
-    nb = policy.linear_weights.shape[0]
-    if p_drop > 0.0:
-        keep = torch.rand(H - 1, N, nb, generator=gen, dtype=dt) >= p_drop
-        masks = keep.to(dt) / (1.0 - p_drop)
-    else:
-        masks = torch.ones(H - 1, N, nb, dtype=dt)
+    eps, masks = _model_noise_and_masks(N, H, policy.linear_weights.shape[0], p_drop, gen, dt)
     step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile)
     gpt = model.gp.tensors() if model.gp is not None else ()
     ll, c, w = policy.parameters()
@@ -209,13 +212,7 @@ def _rollout_cost_randomised(model, policy, x0, cfg, gen, p_drop, return_states,
     N, H = cfg.n_particles, cfg.horizon
     dt = x0.dtype
     x = randomise.start_states(rand, x0, cfg.x0_var, N, gen, along)
-    eps = torch.randn(H - 1, 2, N, generator=gen, dtype=dt)
-    nb = policy.linear_weights.shape[0]
-    if p_drop > 0.0:
-        keep = torch.rand(H - 1, N, nb, generator=gen, dtype=dt) >= p_drop
-        masks = keep.to(dt) / (1.0 - p_drop)
-    else:
-        masks = torch.ones(H - 1, N, nb, dtype=dt)
+    eps, masks = _model_noise_and_masks(N, H, policy.linear_weights.shape[0], p_drop, gen, dt)
     d = randomise.draw(rand, model.params, N, H, model.config.Ts, gen)
     cst = None
     if d.constants is not None:

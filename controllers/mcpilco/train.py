@@ -76,9 +76,8 @@ def robust_settings(robot: str, init: str | None = None) -> LoopConfig:
     hanging state within 250 steps on either robot)."""
     opt = OptConfig(n_particles=200, horizon=100, lr=0.01, min_step=150, num_min_diff_cost=100, compile=True)
     model = ModelConfig(n_inducing=100, hyper_max_points=500, hyper_steps=200)
-    common = dict(robot=robot, u_max=1.5, curriculum_trials=0, explore_seconds=3.0, trial_seconds=3.0, n_trials=4, model=model, opt=opt,
-                  randomise=default_config(), init_policy=init)
-    return LoopConfig(steps=(250,), **common)
+    return LoopConfig(robot=robot, u_max=1.5, curriculum_trials=0, explore_seconds=3.0, trial_seconds=3.0, n_trials=4,
+                      model=model, opt=opt, randomise=default_config(), init_policy=init, steps=(250,))
 
 
 def main(argv: Sequence[str] | None = None) -> None:
