@@ -7,7 +7,7 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
   torque. A new action is computed when the run's counter is a multiple of ``hold`` (10 simulator steps = 50 Hz,
   counted from the start of each run); the counter only advances on calls where the run uses the policy, so it
   freezes while the LQR is active (the reference's behaviour). No state is shared between runs or batches.
-* :func:`build`: policy file (``trained_policies/<robot>/policy.npz`` or a path given as ``policy``), the LQR of
+* :func:`build`: policy file (``trained_policies/<robot>/<variant>/policy.npz`` or a path given as ``policy``), the LQR of
   ``controllers/lqr.yml``, rho from :func:`controllers.roa.region_of_attraction` (times ``rho_factor``: the switch
   level relative to the computed ROA), and the switch back to the
   policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top (null: never).

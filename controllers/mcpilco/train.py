@@ -26,12 +26,13 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import torch
+import yaml
 
 from controllers.mcpilco.io import PolicyFileError, git_commit, load_policy, save_policy
 from controllers.mcpilco.loop import LoopConfig, learn
 from controllers.mcpilco.model import ModelConfig
 from controllers.mcpilco.particles import OptConfig
-from controllers.mcpilco.randomise import default_config
+from controllers.mcpilco.randomise import RandomiseConfigError, default_config, validate_config
 
 VARIANTS = ("robust", "report")
 
@@ -68,7 +69,7 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def robust_settings(robot: str, init: str | None = None) -> LoopConfig:
+def robust_settings(robot: str, init: str | None = None, randomise: dict | None = None) -> LoopConfig:
     """The robust variant: u_M = 1.5 Nm as in the report (the report's policy run at u_M = 3 Nm spins at about 30
     rad/s instead of swinging up, so the warm start needs its u_M), horizon 2.0 s as the report's (2.5 s: slower per step and the first run swung up at 2.3 s), 3 s trials (the real runs show the balancing),
     randomised particles and score cost from ``robust.yml``; ``init``: start from that policy file (default: the
@@ -77,7 +78,7 @@ def robust_settings(robot: str, init: str | None = None) -> LoopConfig:
     opt = OptConfig(n_particles=200, horizon=100, lr=0.01, min_step=150, num_min_diff_cost=100, compile=True)
     model = ModelConfig(n_inducing=100, hyper_max_points=500, hyper_steps=200)
     return LoopConfig(robot=robot, u_max=1.5, curriculum_trials=0, explore_seconds=3.0, trial_seconds=3.0, n_trials=4,
-                      model=model, opt=opt, randomise=default_config(), init_policy=init, steps=(250,))
+                      model=model, opt=opt, randomise=randomise or default_config(), init_policy=init, steps=(250,))
 
 
 def main(argv: Sequence[str] | None = None) -> None:
@@ -86,6 +87,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--variant", choices=VARIANTS, default="robust",
                         help="robust (registry mcpilco, default) or report (registry mcpilco_report)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--randomise", type=Path, default=None,
+                        help="robust variant: a YAML in the layout of controllers/mcpilco/robust.yml (default: that file); "
+                             "e.g. for ablations")
     parser.add_argument("--init", default=None,
                         help="robust variant: initial policy npz (default: trained_policies/<robot>/report/policy.npz; "
                              "'none': a random policy)")
@@ -112,7 +116,14 @@ def main(argv: Sequence[str] | None = None) -> None:
             except PolicyFileError as err:
                 print(f"error: --init: {err}", file=sys.stderr)
                 sys.exit(2)
-        cfg = robust_settings(args.robot, None if init_path is None else str(init_path))
+        rand = None
+        if args.randomise is not None:
+            try:
+                rand = validate_config(yaml.safe_load(args.randomise.read_text()) or {}, str(args.randomise))
+            except (OSError, yaml.YAMLError, RandomiseConfigError) as err:
+                print(f"error: --randomise: {str(err).splitlines()[0]}", file=sys.stderr)
+                sys.exit(2)
+        cfg = robust_settings(args.robot, None if init_path is None else str(init_path), rand)
     if args.no_compile:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, compile=False))
     out = args.out or Path(__file__).resolve().parents[2] / "trained_policies" / args.robot / args.variant
