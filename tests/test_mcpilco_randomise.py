@@ -144,7 +144,7 @@ def test_score_cost_terms_value_and_gradient():
     ua = torch.tensor([-0.8], requires_grad=True)
     c = score_cost(x, xn, u, up, ua, w, Ts, active=0)
     expected = 0.5 * Ts * (9.0 + 16.0) + 2.0 * Ts * 0.64 + 3.0 * 1.0 + 1.5 * abs(0.05 * -0.8)
-    assert float(c) == pytest.approx(expected, rel=1e-12)
+    assert float(c.detach()) == pytest.approx(expected, rel=1e-12)
     c.sum().backward()
     assert xn.grad[0].tolist() == pytest.approx([1.5 * 0.8, 0.0, 0.5 * Ts * 6.0, 0.5 * Ts * -8.0])
     assert x.grad[0].tolist() == pytest.approx([-1.5 * 0.8, 0.0, 0.0, 0.0])
@@ -154,8 +154,8 @@ def test_score_cost_terms_value_and_gradient():
     # each term alone
     for k, wk in w.items():
         ck = score_cost(x, xn, u, up, ua, {k: wk}, Ts, active=0)
-        assert float(ck) > 0
-    assert float(score_cost(x, xn, u, up, ua, {}, Ts, active=0)) == 0.0
+        assert float(ck.detach()) > 0
+    assert float(score_cost(x, xn, u, up, ua, {}, Ts, active=0).detach()) == 0.0
 
 
 def test_policy_optimisation_never_runs_the_simulator(monkeypatch):
