@@ -38,7 +38,8 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "tvlqr": ("controllers.tvlqr", "TVLQR along the project's iLQR swing-up trajectory + LQR"),
     "ilqr_riccati": ("controllers.riccati", "iLQR Riccati feedback gains along the swing-up trajectory + LQR"),
     "ilqr_mpc": ("controllers.ilqr.mpc", "iLQR MPC tracking the swing-up trajectory + LQR"),
-    "mcpilco": ("controllers.mcpilco.deploy", "MC-PILCO policy (GP model-based RL, trained here) + LQR"),
+    "mcpilco": ("controllers.mcpilco.deploy", "MC-PILCO, robust variant (randomised particles, score cost) + LQR"),
+    "mcpilco_report": ("controllers.mcpilco.deploy_report", "MC-PILCO as in the report (GP model-based RL) + LQR"),
 }
 #: name -> the files and folders (relative to the project root) a registered controller's results depend on
 #: besides the harness's shared code (its module, YAML, data; the leaderboard fingerprints them to reuse results)
@@ -48,9 +49,10 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "ilqr_riccati": ("controllers/riccati.py", "controllers/riccati.yml", "controllers/ilqr"),
     "ilqr_mpc": ("controllers/ilqr",),
     "mcpilco": ("controllers/mcpilco", "trained_policies"),
+    "mcpilco_report": ("controllers/mcpilco", "trained_policies"),
 }
 #: the published baselines the report compares against (shown next to a user's controller)
-BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco")
+BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco", "mcpilco_report")
 
 
 class ControllerSpecError(HarnessError, ValueError):

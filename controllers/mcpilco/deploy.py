@@ -1,11 +1,13 @@
-"""Deployment of a trained MC-PILCO policy (registry name ``mcpilco``): the numpy policy with a 50 Hz zero-order
-hold, switched to the project's LQR inside its computed region of attraction (baselines.md D.8, our own ROA).
+"""Deployment of a trained MC-PILCO policy: the numpy policy with a zero-order hold, switched to the project's LQR
+inside a switch region (baselines.md D.8, our own ROA). Registry names: ``mcpilco`` (the robust variant,
+``deploy.yml``) and ``mcpilco_report`` (the report-faithful variant, ``deploy_report.py`` / ``deploy_report.yml``);
+each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
 
 * :class:`PolicyController`: batch controller; per run a call counter (reset by ``reset_batch``) and the held
   torque. A new action is computed when the run's counter is a multiple of ``hold`` (10 simulator steps = 50 Hz,
   counted from the start of each run); the counter only advances on calls where the run uses the policy, so it
   freezes while the LQR is active (the reference's behaviour). No state is shared between runs or batches.
-* :func:`build`: policy file (``trained_policies/<robot>/policy.npz`` or a path given as ``policy``), the LQR of
+* :func:`build`: policy file (``trained_policies/<robot>/<variant>/policy.npz`` or a path given as ``policy``), the LQR of
   ``controllers/lqr.yml``, rho from :func:`controllers.roa.region_of_attraction` (times ``rho_factor``: the switch
   level relative to the computed ROA), and the switch back to the
   policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top (null: never).
@@ -69,13 +71,16 @@ class PolicyController(BatchController):
 
 
 def policy_path(robot: str, config: dict[str, Any]) -> Path:
-    """The configured policy file: ``config['policy']`` (absolute, or relative to the repository root) or the
-    trained policy of ``robot``."""
+    """The configured policy file: ``config['policy']`` (absolute, relative to the current folder, or a
+    shipped file relative to the package root) or the
+    trained policy of ``robot`` and ``config['variant']`` (``robust`` when absent)."""
     given = config.get("policy")
     if not given:
-        return POLICY_DIR / robot / "policy.npz"
-    path = Path(given)
-    return path if path.is_absolute() else Path(__file__).resolve().parents[2] / path
+        return POLICY_DIR / robot / str(config.get("variant") or "robust") / "policy.npz"
+    path = Path(given).expanduser()
+    if path.is_absolute() or path.exists():  # a user's file, relative to the current folder
+        return path.resolve()
+    return Path(__file__).resolve().parents[2] / path  # a shipped file (deploy.yml), relative to the package root
 
 
 def data_files(robot: str, config: dict[str, Any]) -> list[Path]:

@@ -1,18 +1,24 @@
-# MC-PILCO policy + LQR (baselines.md D.8, with the project's LQR and its computed region of attraction).
+# MC-PILCO (robust variant) policy + LQR (baselines.md D.8, with the project's LQR and its computed region of attraction).
 common:
-  policy: null                 # null: trained_policies/<robot>/policy.npz; or a path to any compatible npz
+  variant: robust              # policy folder trained_policies/<robot>/<variant>/
+  policy: null                 # null: trained_policies/<robot>/<variant>/policy.npz; or a path to any compatible npz
   u_max: null                  # Nm; null: from the policy's json (1.5 if there is none)
   hold_steps: 10               # simulator steps per policy update (50 Hz at dt = 2 ms), counted per run
   use_lqr: true                # switch to controllers/lqr.yml's LQR inside the region of attraction
   rho: null                    # null: controllers.roa.region_of_attraction(robot)
-  # switch to the LQR when (y-g)^T S (y-g) < rho_factor * rho (1: exactly the computed ROA). 4 = twice its radius:
-  # measured with the policies of commit 82ef1d4 (python -m scoring.run, seed 0), performance / robustness:
-  #   pendubot  factor 1: 0.481 / 0.581   factor 4: 0.506 / 0.638   factor 8: 0.217 / 0.439
-  #   acrobot   factor 1: 0.377 / 0.209   factor 4: 0.370 / 0.392   factor 8: 0.361 / 0.438 (16: nominal run fails)
+  # switch to the LQR when (y-g)^T S (y-g) < rho_factor * rho (1: exactly the computed ROA). Chosen, with the
+  # trial's policy and hold_steps, on the validation runs (python -m controllers.mcpilco.validate --robot R
+  # --variant robust --policy trained_policies/R/robust/trials/trial_K.npz --rho-factors 1,2,4 --holds 10,1;
+  # trained_policies/R/robust/validation_trial_K.json), never on scoring results: best avg (perf + rob)/2 was
+  # pendubot trial 1 at factor 4, hold 10 (0.490; factor 8: 0.116), acrobot trial 4 at factor 4, hold 10 (0.373),
+  # then factors 8 / 16 for that choice: 0.386 / 0.372 -> acrobot 8
   rho_factor: 4.0
   switch_back_distance: null   # rad: back to the policy when the wrapped q1 is farther than this from the top; null: never
-pendubot: {}
-acrobot: {}
+pendubot:
+  policy: trained_policies/pendubot/robust/trials/trial_1.npz   # chosen on validation (training's in-model pick: trial 3)
+acrobot:
+  policy: trained_policies/acrobot/robust/trials/trial_4.npz    # chosen on validation (= the training's pick, policy.npz)
+  rho_factor: 8.0                                               # chosen on validation (above)
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   policy: path
   u_max: float

@@ -1,6 +1,10 @@
 """Train an MC-PILCO policy on the project's simulator and save it as npz + json.
 
-    python -m controllers.mcpilco.train --robot pendubot|acrobot [--seed N] [--out DIR]
+    python -m controllers.mcpilco.train --robot pendubot|acrobot [--variant robust|report] [--seed N] [--out DIR]
+
+Variants: ``report`` = the report-faithful MC-PILCO (nominal particles, saturated cost, u_M = 1.5 Nm; registry name
+``mcpilco_report``); ``robust`` (default) = randomised particles, score-following cost and start-state spread from
+``controllers/mcpilco/robust.yml`` (registry name ``mcpilco``). Default out: ``trained_policies/<robot>/<variant>``.
 
 Single-threaded float64 torch (the same seed gives the same policy bytes on the same machine). Shows a tqdm bar
 (trial, step, cost) and writes ``train.log`` next to the policy (default out: ``trained_policies/
@@ -22,13 +26,17 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import torch
+import yaml
 
-from controllers.mcpilco.io import git_commit, save_policy
+from controllers.mcpilco.io import PolicyFileError, git_commit, load_policy, save_policy
 from controllers.mcpilco.loop import LoopConfig, learn
 from controllers.mcpilco.model import ModelConfig
 from controllers.mcpilco.particles import OptConfig
+from controllers.mcpilco.randomise import RandomiseConfigError, default_config, validate_config
 
-#: per-robot training settings
+VARIANTS = ("robust", "report")
+
+#: per-robot training settings of the report variant
 SETTINGS: dict[str, LoopConfig] = {
     "pendubot": LoopConfig(
         robot="pendubot",
@@ -55,21 +63,70 @@ SETTINGS: dict[str, LoopConfig] = {
 }
 
 
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def robust_settings(robot: str, init: str | None = None, randomise: dict | None = None) -> LoopConfig:
+    """The robust variant: u_M = 1.5 Nm as in the report (the report's policy run at u_M = 3 Nm spins at about 30
+    rad/s instead of swinging up, so the warm start needs its u_M), horizon 2.0 s as the report's (2.5 s: slower per step and the first run swung up at 2.3 s), 3 s trials (the real runs show the balancing),
+    randomised particles and score cost from ``robust.yml``; ``init``: start from that policy file (default: the
+    report variant's policy of the robot; from a random policy the randomised optimisation did not leave the
+    hanging state within 250 steps on either robot)."""
+    opt = OptConfig(n_particles=200, horizon=100, lr=0.01, min_step=150, num_min_diff_cost=100, compile=True)
+    model = ModelConfig(n_inducing=100, hyper_max_points=500, hyper_steps=200)
+    return LoopConfig(robot=robot, u_max=1.5, curriculum_trials=0, explore_seconds=3.0, trial_seconds=3.0, n_trials=4,
+                      model=model, opt=opt, randomise=randomise or default_config(), init_policy=init, steps=(250,))
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Train an MC-PILCO swing-up policy on the stage-v2 simulator.")
     parser.add_argument("--robot", required=True, choices=sorted(SETTINGS))
+    parser.add_argument("--variant", choices=VARIANTS, default="robust",
+                        help="robust (registry mcpilco, default) or report (registry mcpilco_report)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=None, help="output folder (default: trained_policies/<robot>)")
+    parser.add_argument("--randomise", type=Path, default=None,
+                        help="robust variant: a YAML in the layout of controllers/mcpilco/robust.yml (default: that file); "
+                             "e.g. for ablations")
+    parser.add_argument("--init", default=None,
+                        help="robust variant: initial policy npz (default: trained_policies/<robot>/report/policy.npz; "
+                             "'none': a random policy)")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: trained_policies/<robot>/<variant>)")
     parser.add_argument("--no-compile", action="store_true", help="eager torch (slower, no compile step)")
     args = parser.parse_args(argv)
 
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
     torch.set_default_dtype(torch.float64)
-    cfg = SETTINGS[args.robot]
+    root = Path(__file__).resolve().parents[2]
+    init_meta: dict = {}
+    if args.variant == "report":
+        if args.init is not None:
+            parser.error("--init is for the robust variant")
+        cfg = SETTINGS[args.robot]
+    else:
+        init = args.init or str(Path("trained_policies") / args.robot / "report" / "policy.npz")
+        init_path = None
+        if init.lower() != "none":
+            init_path = Path(init) if Path(init).is_absolute() else root / init
+            try:
+                _, init_meta = load_policy(init_path)
+            except PolicyFileError as err:
+                print(f"error: --init: {err}", file=sys.stderr)
+                sys.exit(2)
+        rand = None
+        if args.randomise is not None:
+            try:
+                rand = validate_config(yaml.safe_load(args.randomise.read_text()) or {}, str(args.randomise))
+            except (OSError, yaml.YAMLError, RandomiseConfigError) as err:
+                print(f"error: --randomise: {str(err).splitlines()[0]}", file=sys.stderr)
+                sys.exit(2)
+        cfg = robust_settings(args.robot, None if init_path is None else str(init_path), rand)
     if args.no_compile:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, compile=False))
-    out = args.out or Path(__file__).resolve().parents[2] / "trained_policies" / args.robot
+    out = args.out or Path(__file__).resolve().parents[2] / "trained_policies" / args.robot / args.variant
     out.mkdir(parents=True, exist_ok=True)
     command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
     log_path = out / "train.log"
@@ -98,12 +155,21 @@ def main(argv: Sequence[str] | None = None) -> None:
     meta = {
         "u_max": cfg.u_max,
         "robot": args.robot,
+        "variant": args.variant,
         "active_joint": 0 if args.robot == "pendubot" else 1,
         "control_period_s": cfg.model.Ts,
         "training_command": command,
         "seed": args.seed,
-        "wall_time_s": round(result["wall_seconds"], 1),
-        "interaction_s": result["interaction_seconds"],
+        # totals include the initial policy's own training (robust variant started from the report's policy)
+        "wall_time_s": round(result["wall_seconds"] + float(init_meta.get("wall_time_s", 0.0)), 1),
+        "interaction_s": result["interaction_seconds"] + float(init_meta.get("interaction_s", 0.0)),
+        "own_wall_time_s": round(result["wall_seconds"], 1),
+        "own_interaction_s": result["interaction_seconds"],
+        "init_policy": None if not cfg.init_policy else {
+            "path": str(Path(cfg.init_policy).relative_to(root)) if Path(cfg.init_policy).is_relative_to(root) else cfg.init_policy,
+            "sha256": _sha256(Path(cfg.init_policy)), "wall_time_s": init_meta.get("wall_time_s"),
+            "interaction_s": init_meta.get("interaction_s"), "commit": init_meta.get("commit"),
+            "training_command": init_meta.get("training_command")},
         "commit": git_commit(),
         "chosen_trial": result["chosen_trial"],
         "config": cfg.to_dict(),
@@ -112,8 +178,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     save_policy(out / "policy.npz", result["arrays"], meta)
     for k, arrays in enumerate(result["trial_arrays"], 1):  # every trial's policy, for inspection
         save_policy(out / "trials" / f"trial_{k}.npz", arrays, {"u_max": cfg.u_max, "trial": k, "seed": args.seed})
-    log(f"saved {out / 'policy.npz'} (wall {result['wall_seconds']:.0f} s, interaction "
-        f"{result['interaction_seconds']:.1f} s)")
+    log(f"saved {out / 'policy.npz'} (wall {meta['wall_time_s']:.0f} s, interaction {meta['interaction_s']:.1f} s, "
+        f"of which this run {result['wall_seconds']:.0f} s, {result['interaction_seconds']:.1f} s)")
     log_file.close()
 
 
