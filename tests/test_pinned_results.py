@@ -76,10 +76,17 @@ def test_full_robustness_result_of_committed_result(robot, name, tmp_path):
 
 
 def test_trained_policies_readme_sha256_table_matches_the_files():
-    """Each row of the table in trained_policies/README.md names the start of the sha256 of that robot's file."""
+    """Each row of the tables in trained_policies/README.md (one per variant, under its '### ... variant' heading)
+    names the start of the sha256 of that robot's policy.npz of that variant."""
     text = (ROOT / "trained_policies" / "README.md").read_text()
-    rows = re.findall(r"^\| (pendubot|acrobot) \| ([0-9a-f]{8,})…? \|", text, flags=re.MULTILINE)
-    assert {robot for robot, _ in rows} == {"pendubot", "acrobot"}, rows
-    for robot, prefix in rows:
-        digest = hashlib.sha256((ROOT / "trained_policies" / robot / "policy.npz").read_bytes()).hexdigest()
-        assert digest.startswith(prefix), (robot, prefix, digest)
+    checked = set()
+    for variant in ("report", "robust"):
+        section = re.search(rf"^### {variant.capitalize()} variant.*?(?=^##)", text, flags=re.MULTILINE | re.DOTALL)
+        assert section is not None, variant
+        rows = re.findall(r"^\| (pendubot|acrobot) \| ([0-9a-f]{8,})…? \|", section.group(0), flags=re.MULTILINE)
+        assert {robot for robot, _ in rows} == {"pendubot", "acrobot"}, (variant, rows)
+        for robot, prefix in rows:
+            digest = hashlib.sha256((ROOT / "trained_policies" / robot / variant / "policy.npz").read_bytes()).hexdigest()
+            assert digest.startswith(prefix), (variant, robot, prefix, digest)
+            checked.add((variant, robot))
+    assert len(checked) == 4

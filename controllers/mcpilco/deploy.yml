@@ -20,6 +20,7 @@ acrobot:
   policy: trained_policies/acrobot/robust/trials/trial_4.npz    # chosen on validation (= the training's pick, policy.npz)
   rho_factor: 8.0                                               # chosen on validation (above)
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
+  variant: str
   policy: path
   u_max: float
   hold_steps: int
