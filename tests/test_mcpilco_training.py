@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from controllers.mcpilco.loop import LoopConfig, learn
@@ -83,3 +84,24 @@ def test_smoke_learning_loop_is_deterministic_and_improves():
     hist = a["history"]
     assert len(hist) == 2 and hist[-1]["model"]["n"] == (1.0 + 0.6) / 0.02
     assert all(h["J_last_mean10"] < h["J_first"] for h in hist)
+
+
+@pytest.mark.parametrize("variant", ["report", "robust"])
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_train_yml_gives_the_configuration_the_shipped_policies_were_trained_with(variant, robot):
+    """The settings live in controllers/mcpilco/train.yml; each shipped policy's json records the configuration it
+    was trained with (before the move to the YAML), which the YAML must reproduce."""
+    import json
+
+    from controllers.mcpilco.train import ROOT_POLICIES, settings
+
+    recorded = json.loads((ROOT_POLICIES / robot / variant / "policy.json").read_text())["config"]
+    ours = settings(variant, robot).to_dict()
+    for key in ("randomise", "init_policy"):  # given on the command line / by robust.yml, not by train.yml
+        recorded.pop(key, None)
+        ours.pop(key, None)
+    ours = json.loads(json.dumps(ours))
+    assert {k: ours.get(k) for k in recorded} == recorded
+    # the report policies were trained before these robust-variant fields existed; the YAML leaves them at default
+    defaults = LoopConfig().to_dict()
+    assert all(ours[k] == defaults[k] for k in set(ours) - set(recorded)), set(ours) - set(recorded)

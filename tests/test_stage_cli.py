@@ -12,7 +12,7 @@ FIXTURES = ROOT / "tests" / "fixtures"
 
 def cli(*args, cwd=ROOT):
     return subprocess.run([sys.executable, "-m", "scoring.run", *args, "--quiet"], cwd=cwd, capture_output=True,
-                          text=True, timeout=600)
+                          text=True, timeout=600, check=False)
 
 
 def test_v3_registered_controller_writes_its_scores_and_plots(tmp_path):

@@ -8,7 +8,7 @@ Variants: ``report`` = the report-faithful MC-PILCO (nominal particles, saturate
 
 Single-threaded float64 torch (the same seed gives the same policy bytes on the same machine). Shows a tqdm bar
 (trial, step, cost) and writes ``train.log`` next to the policy (default out: ``trained_policies/
-<robot>``). The per-robot settings are :data:`SETTINGS` (u_M = 1.5 Nm as in the report; horizon 2 s at 50 Hz for
+<robot>``). The per-robot settings are in ``train.yml`` (:func:`settings`) (u_M = 1.5 Nm as in the report; horizon 2 s at 50 Hz for
 both robots, see trained_policies/README.md for why not the report's 3 s for the pendubot).
 """
 
@@ -37,30 +37,23 @@ from controllers.mcpilco.randomise import RandomiseConfigError, default_config, 
 VARIANTS = ("robust", "report")
 
 #: per-robot training settings of the report variant
-SETTINGS: dict[str, LoopConfig] = {
-    "pendubot": LoopConfig(
-        robot="pendubot",
-        explore_seconds=3.0,
-        trial_seconds=3.0,
-        n_trials=6,
-        steps=(350, 300),
-        n_starts=4,
-        start_steps=150,
-        model=ModelConfig(n_inducing=100, hyper_max_points=500, hyper_steps=200),
-        # horizon 2.0 s, not the report's 3.0 s: with 3.0 s the optimisation settled on swing-ups at 2.0-2.2 s
-        # (three seeds/settings); with 2.0 s it found 1.1 s (see trained_policies/README.md)
-        opt=OptConfig(n_particles=200, horizon=100, lr=0.02, min_step=150, num_min_diff_cost=100, compile=True),
-    ),
-    "acrobot": LoopConfig(
-        robot="acrobot",
-        explore_seconds=3.0,
-        trial_seconds=2.0,
-        n_trials=6,
-        steps=(500, 350),
-        model=ModelConfig(n_inducing=100, hyper_max_points=500, hyper_steps=200),
-        opt=OptConfig(n_particles=200, horizon=100, lr=0.02, min_step=150, num_min_diff_cost=100, compile=True),
-    ),
-}
+SETTINGS_FILE = Path(__file__).with_name("train.yml")
+ROBOTS = ("acrobot", "pendubot")
+ROOT_POLICIES = Path(__file__).resolve().parents[2] / "trained_policies"
+
+
+def settings(variant: str, robot: str) -> LoopConfig:
+    """The training settings of ``variant`` for ``robot`` from ``train.yml`` (``common``, then the robot's entry)."""
+    raw = yaml.safe_load(SETTINGS_FILE.read_text())[variant]
+    values: dict = {}
+    for part in (raw.get("common") or {}, raw.get(robot) or {}):
+        for key, value in part.items():
+            values[key] = {**values.get(key, {}), **value} if isinstance(value, dict) else value
+    model = ModelConfig(**values.pop("model", {}))
+    opt = OptConfig(**values.pop("opt", {}))
+    if "steps" in values:
+        values["steps"] = tuple(int(v) for v in values["steps"])
+    return LoopConfig(robot=robot, model=model, opt=opt, **values)
 
 
 def _sha256(path: Path) -> str:
@@ -70,20 +63,14 @@ def _sha256(path: Path) -> str:
 
 
 def robust_settings(robot: str, init: str | None = None, randomise: dict | None = None) -> LoopConfig:
-    """The robust variant: u_M = 1.5 Nm as in the report (the report's policy run at u_M = 3 Nm spins at about 30
-    rad/s instead of swinging up, so the warm start needs its u_M), horizon 2.0 s as the report's (2.5 s: slower per step and the first run swung up at 2.3 s), 3 s trials (the real runs show the balancing),
-    randomised particles and score cost from ``robust.yml``; ``init``: start from that policy file (default: the
-    report variant's policy of the robot; from a random policy the randomised optimisation did not leave the
-    hanging state within 250 steps on either robot)."""
-    opt = OptConfig(n_particles=200, horizon=100, lr=0.01, min_step=150, num_min_diff_cost=100, compile=True)
-    model = ModelConfig(n_inducing=100, hyper_max_points=500, hyper_steps=200)
-    return LoopConfig(robot=robot, u_max=1.5, curriculum_trials=0, explore_seconds=3.0, trial_seconds=3.0, n_trials=4,
-                      model=model, opt=opt, randomise=randomise or default_config(), init_policy=init, steps=(250,))
+    """The robust variant (``train.yml``) with randomised particles and score cost (``randomise``, default
+    ``robust.yml``); ``init``: start from that policy file (default: the report variant's policy of the robot)."""
+    return dataclasses.replace(settings("robust", robot), randomise=randomise or default_config(), init_policy=init)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Train an MC-PILCO swing-up policy on the stage-v2 simulator.")
-    parser.add_argument("--robot", required=True, choices=sorted(SETTINGS))
+    parser.add_argument("--robot", required=True, choices=ROBOTS)
     parser.add_argument("--variant", choices=VARIANTS, default="robust",
                         help="robust (registry mcpilco, default) or report (registry mcpilco_report)")
     parser.add_argument("--seed", type=int, default=0)
@@ -105,7 +92,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     if args.variant == "report":
         if args.init is not None:
             parser.error("--init is for the robust variant")
-        cfg = SETTINGS[args.robot]
+        cfg = settings("report", args.robot)
     else:
         init = args.init or str(Path("trained_policies") / args.robot / "report" / "policy.npz")
         init_path = None
