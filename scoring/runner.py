@@ -59,7 +59,7 @@ def _context() -> Any:
     simulation modules preloaded): a fresh worker costs a fork, not a Python start-up, and nothing of a user's
     controller survives from one worker into the next."""
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["scoring.runner", "controllers.registry"])
+    ctx.set_forkserver_preload(["scoring.runner", "controllers.registry", "scoring.warm"])
     return ctx
 
 
