@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from scoring.performance import performance_criteria, realai_score
+from scoring.v3 import build_controller
 from simulator.controller import BatchController, has_batch
 from simulator.disturbances import Delay, Disturbances, MeasurementNoise, Responsiveness, gaussian_pulses
 from simulator.parameters import ModelParameters
@@ -113,12 +114,7 @@ def simulate_hw(controller: Any, robot: str, stage: Stage | str = "hw", seed: in
     if n < 1:
         raise ValueError(f"n_experiments must be >= 1, got {n}")
     robot_params = params or st.robot_parameters(robot)
-    if isinstance(controller, str):
-        from controllers.registry import load_controller_spec
-
-        controller = load_controller_spec(controller, robot, params=st.controller_parameters(robot),
-                                          stage=st.source)
-    ctrl = limit_passive(controller, robot_params, float(cfg["controller_passive_limit"]))
+    ctrl = limit_passive(build_controller(controller, robot, st), robot_params, float(cfg["controller_passive_limit"]))
     plant_params = robot_params
     if cfg["pulses"]["on_both_joints"]:  # both motors act (B = I); the controller's passive torque stays limited
         top = max(robot_params.tl1, robot_params.tl2)

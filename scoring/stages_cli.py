@@ -23,17 +23,14 @@ SUMMARY_KEYS = {
 
 
 def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: str, plots: bool, quiet: bool,
-              params: dict[str, Any] | None, overrides: dict[str, Any] | None) -> dict[str, Any]:
+              overrides: dict[str, Any] | None) -> dict[str, Any]:
     from tqdm import tqdm
 
-    from controllers.registry import load_controller_spec
-    from simulator.parameters import ModelParameters
+    from scoring.v3 import build_controller
     from simulator.stage import load_stage
 
     stage = load_stage(stage_source)
-    plant = ModelParameters.from_dict(params) if params is not None else None
-    controller = load_controller_spec(spec, robot, params=plant or stage.controller_parameters(robot),
-                                      stage=stage.source, overrides=overrides)
+    controller = build_controller(spec, robot, stage, overrides=overrides)
     n_steps = len(stage.time_grid()) - 1
     bar = tqdm(total=n_steps, desc=f"{stage.kind} {robot}", unit="step", disable=quiet, dynamic_ncols=True,
                mininterval=0.5)
@@ -45,15 +42,13 @@ def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: s
         if stage.kind == "v3":
             from scoring.v3 import evaluate_v3
 
-            summary = evaluate_v3(controller, robot, stage, seeds=seeds, params=plant, out=out, plots=plots,
-                                  progress=progress)
+            summary = evaluate_v3(controller, robot, stage, seeds=seeds, out=out, plots=plots, progress=progress)
         else:
             from scoring.hw import evaluate_hw
 
             if len(seeds) != 1:
                 raise HarnessError("stage hw takes one --seed (its 10 experiments are drawn from it)")
-            summary = evaluate_hw(controller, robot, stage, seed=seeds[0], params=plant, out=out, plots=plots,
-                                  progress=progress)
+            summary = evaluate_hw(controller, robot, stage, seed=seeds[0], out=out, plots=plots, progress=progress)
     finally:
         bar.close()
     scores = {"robot": robot, "controller": spec, "stage": stage.name, "stage_sha256": stage.sha256,
@@ -79,15 +74,13 @@ def _child(*args: Any) -> None:
 
 
 def evaluate_stage(spec: str, robot: str, stage: Stage, seeds: list[int], out: Path, plots: bool, quiet: bool,
-                   params: Any = None, overrides: dict[str, Any] | None = None, file_spec: bool = False
-                   ) -> dict[str, Any]:
+                   overrides: dict[str, Any] | None = None, file_spec: bool = False) -> dict[str, Any]:
     """Evaluate a v3 or hw stage into ``out`` and return its scores.json content."""
     out.mkdir(parents=True, exist_ok=True)
     scores_file = out / "scores.json"
     if scores_file.exists():
         scores_file.unlink()  # never leave an earlier run's scores beside new outputs
-    pdict = params.to_dict() if params is not None else None
-    args = (spec, robot, stage.source, list(seeds), str(out), plots, quiet, pdict, dict(overrides or {}))
+    args = (spec, robot, stage.source, list(seeds), str(out), plots, quiet, dict(overrides or {}))
     if not file_spec:
         return _evaluate(*args)
     if ":" in spec:

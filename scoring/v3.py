@@ -73,14 +73,16 @@ class V3Run:
     in_reset: np.ndarray
 
 
-def build_controller(controller: Any, robot: str, stage: Stage, params: ModelParameters | None = None) -> Any:
-    """A controller instance: ``controller`` itself, or a registered name / ``file.py:NAME`` spec built for the
-    stage's robot (the scoring model: the robot's own torque limits)."""
+def build_controller(controller: Any, robot: str, stage: Stage, params: ModelParameters | None = None,
+                     overrides: Any = None) -> Any:
+    """A controller instance: ``controller`` itself, or a registered name / ``file.py:NAME`` spec (with ``--set``
+    style ``overrides``) built for the plant the stage's controllers know (:meth:`Stage.controller_parameters`: the
+    robot's own torque limits; for a ``hw`` stage the design model)."""
     if isinstance(controller, str):
         from controllers.registry import load_controller_spec
 
-        return load_controller_spec(controller, robot, params=params or stage.robot_parameters(robot),
-                                    stage=stage.source)
+        return load_controller_spec(controller, robot, params=params or stage.controller_parameters(robot),
+                                    stage=stage.source, overrides=overrides)
     return controller
 
 

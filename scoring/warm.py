@@ -25,5 +25,5 @@ def warm_kernels() -> None:
 
 try:
     warm_kernels()
-except Exception:  # noqa: BLE001 - a warm-up only; a worker loads whatever it needs itself
+except Exception:  # noqa: BLE001, S110 - a warm-up only; a worker loads whatever it needs itself
     pass
