@@ -70,6 +70,7 @@ def _pause_kind(controller: Any) -> str | None:
     from controllers.base import LinearFeedback, OpenLoopController, ZeroController
     from controllers.lqr import LQRController
     from controllers.mcpilco.deploy import PolicyController
+    from controllers.rate_limit import RateLimited
     from controllers.riccati import RiccatiController
     from controllers.switching import SwitchingController
     from controllers.tvlqr import TVLQRController
@@ -80,6 +81,8 @@ def _pause_kind(controller: Any) -> str | None:
         return "stateless"
     if kind is PolicyController:
         return "masked"
+    if kind is RateLimited and _pause_kind(controller.inner):
+        return "masked"
     if kind is SwitchingController and _pause_kind(controller.first) and _pause_kind(controller.second):
         return "switch"
     return None
@@ -87,8 +90,11 @@ def _pause_kind(controller: Any) -> str | None:
 
 def _switch_states(controller: Any, out: list) -> list:
     """Every SwitchingController inside ``controller`` (itself included) with copies of its flags."""
+    from controllers.rate_limit import RateLimited
     from controllers.switching import SwitchingController
 
+    if type(controller) is RateLimited:
+        _switch_states(controller.inner, out)
     if type(controller) is SwitchingController:
         out.append((controller, controller.active_second.copy(), controller.switch_times.copy()))
         _switch_states(controller.first, out)

@@ -32,10 +32,24 @@ def test_validation_runs_are_seeded_and_not_benchmark_runs():
     assert all(r["params"] != params for r in a if r["family"] == "performance")
 
 
+def test_every_option_sees_the_same_noise_draws():
+    """The runs' noise generators are copied per evaluation: a grid row does not depend on the rows before it."""
+    from controllers.registry import make_controller
+
+    stage = load_stage("v2")
+    params = stage.robot_parameters("pendubot")
+    runs = validate.validation_runs(stage, params, 3, 1, seed=0)
+    make = lambda: make_controller("mcpilco", "pendubot")
+    first = validate.evaluate(make, runs, stage)
+    assert validate.evaluate(make, runs, stage) == first
+
+
 def test_validate_cli_bad_input_exits_2(capsys):
     assert validate.main(["--robot", "pendubot", "--n", "0"]) == 2
     assert "error:" in capsys.readouterr().err
     assert validate.main(["--robot", "pendubot", "--rho-factors", "a,b"]) == 2
+    assert validate.main(["--robot", "pendubot", "--rate-limits", "-1"]) == 2
+    assert validate.main(["--robot", "pendubot", "--lqr-steps", "x"]) == 2
 
 
 @pytest.fixture

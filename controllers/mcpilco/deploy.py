@@ -10,7 +10,8 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
 * :func:`build`: policy file (``trained_policies/<robot>/<variant>/policy.npz`` or a path given as ``policy``), the LQR of
   ``controllers/lqr.yml``, rho from :func:`controllers.roa.region_of_attraction` (times ``rho_factor``: the switch
   level relative to the computed ROA), and the switch back to the
-  policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top (null: never).
+  policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top (null: never); the whole
+  controller behind the torque rate limit ``rate_limit`` (:mod:`controllers.rate_limit`; null: none).
 """
 
 from __future__ import annotations
@@ -101,7 +102,7 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     active = 0 if params.actuation[0] == 1.0 else 1
     first = PolicyController(NumpyPolicy.from_arrays(arrays, u_max), active, int(config.get("hold_steps", 10)))
     if not config.get("use_lqr", True):
-        return first
+        return _rate_limited(first, config)
     lcfg = controller_config("lqr", robot)
     lqr = LQRController(
         params,
@@ -123,4 +124,18 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     ctrl = SwitchingController(first, lqr, in_region(lqr.S, float(rho), lqr.goal), to_first)
     ctrl.policy_meta = meta
     ctrl.rho = float(rho)
-    return ctrl
+    return _rate_limited(ctrl, config)
+
+
+def _rate_limited(ctrl: Any, config: dict[str, Any]) -> Any:
+    """``ctrl`` behind the torque rate limit ``config['rate_limit']`` (Nm per simulator step; null: none), on the
+    policy and the first ``config['rate_limit_lqr_steps']`` steps on the LQR (null: always)."""
+    step = config.get("rate_limit")
+    if step is None:
+        return ctrl
+    from controllers.rate_limit import RateLimited
+
+    lqr_steps = config.get("rate_limit_lqr_steps")
+    if lqr_steps is not None and not hasattr(ctrl, "active_second"):
+        lqr_steps = None  # use_lqr: false, the policy alone
+    return RateLimited(ctrl, float(step), None if lqr_steps is None else int(lqr_steps))

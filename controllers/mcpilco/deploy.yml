@@ -14,6 +14,8 @@ common:
   # then factors 8 / 16 for that choice: 0.386 / 0.372 -> acrobot 8
   rho_factor: 4.0
   switch_back_distance: null   # rad: back to the policy when the wrapped q1 is farther than this from the top; null: never
+  rate_limit: null             # Nm per 2 ms step: torque rate limit on the whole controller (controllers/rate_limit.py); null: none
+  rate_limit_lqr_steps: null   # the limit acts on the policy and the first N steps on the LQR (null: on every step)
 pendubot:
   policy: trained_policies/pendubot/robust/trials/trial_1.npz   # chosen on validation (training's in-model pick: trial 3)
 acrobot:
@@ -28,3 +30,5 @@ types:                       # the type of every option, null defaults included 
   rho: float
   rho_factor: float
   switch_back_distance: float
+  rate_limit: float
+  rate_limit_lqr_steps: int

@@ -13,6 +13,8 @@ common:
   # -> pendubot 4, acrobot 8
   rho_factor: 4.0
   switch_back_distance: null
+  rate_limit: null             # Nm per 2 ms step: torque rate limit on the whole controller (controllers/rate_limit.py); null: none
+  rate_limit_lqr_steps: null   # the limit acts on the policy and the first N steps on the LQR (null: on every step)
 pendubot: {}
 acrobot:
   rho_factor: 8.0
@@ -25,3 +27,5 @@ types:                       # the type of every option, null defaults included 
   rho: float
   rho_factor: float
   switch_back_distance: float
+  rate_limit: float
+  rate_limit_lqr_steps: int

@@ -1,5 +1,5 @@
-"""Validation runs for the MC-PILCO deployment choices (switch region, hold, LQR on/off, which policy file), from a
-seed family of their own that the scored benchmark does not contain.
+"""Validation runs for the MC-PILCO deployment choices (switch region, hold, LQR on/off, torque rate limit, switch
+back to the policy, which policy file), from a seed family of their own that the scored benchmark does not contain.
 
     python -m controllers.mcpilco.validate --robot pendubot --variant robust [--n 40] [--seed 0] [--jobs 1]
 
@@ -23,6 +23,7 @@ policy; the chosen options go into ``deploy.yml`` / ``deploy_report.yml`` (READM
 from __future__ import annotations
 
 import argparse
+import copy
 import itertools
 import json
 import sys
@@ -110,8 +111,10 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
     perf_runs = [r for r in runs if r["family"] == "performance"]
     rob_runs = [r for r in runs if r["family"] != "performance"]
     allr = [*perf_runs, *rob_runs]  # one batch
-    res = simulate_batch(make(), [r["params"] for r in allr], [r["dist"] for r in allr], [r["rng"] for r in allr],
-                         config=base)
+    # a copy of each run's generator: every option of a grid sees the same noise draws (paired comparisons, and a
+    # row does not depend on its position in the grid)
+    rngs = [None if r["rng"] is None else copy.deepcopy(r["rng"]) for r in allr]
+    res = simulate_batch(make(), [r["params"] for r in allr], [r["dist"] for r in allr], rngs, config=base)
     scores = []
     for i, r in enumerate(perf_runs):
         T, X, U = res.trajectory(i).rows()
@@ -143,6 +146,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="validation seed (default 0)")
     parser.add_argument("--rho-factors", default="0.5,1,2,4", help="switch levels x the computed ROA")
     parser.add_argument("--holds", default="10,1", help="hold_steps to try")
+    parser.add_argument("--rate-limits", default="none",
+                        help="torque rate limits to try, Nm per 2 ms step ('none': no limit), comma-separated")
+    parser.add_argument("--lqr-steps", default="none",
+                        help="rate_limit_lqr_steps to try: the limit also acts on the first N LQR steps ('none': on "
+                        "every step), comma-separated")
+    parser.add_argument("--switch-backs", default="none",
+                        help="switch_back_distance values to try, rad ('none': never back to the policy)")
     parser.add_argument("--no-lqr-too", action="store_true", help="also try use_lqr: false")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
     args = parser.parse_args(argv)
@@ -152,8 +162,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             rhos = [float(v) for v in args.rho_factors.split(",")]
             holds = [int(v) for v in args.holds.split(",")]
+            rates = [None if v.strip().lower() in ("none", "null") else float(v) for v in args.rate_limits.split(",")]
+            lqr_steps = [None if v.strip().lower() in ("none", "null") else int(v) for v in args.lqr_steps.split(",")]
+            backs = [None if v.strip().lower() in ("none", "null") else float(v) for v in args.switch_backs.split(",")]
         except ValueError:
-            raise HarnessError("--rho-factors / --holds must be comma-separated numbers") from None
+            raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs must be comma-separated numbers") from None
+        if any(r is not None and not r > 0 for r in rates):
+            raise HarnessError("--rate-limits must be positive (or 'none')")
+        if any(s is not None and s < 0 for s in lqr_steps):
+            raise HarnessError("--lqr-steps must be >= 0 (or 'none')")
         name = "mcpilco" if args.variant == "robust" else "mcpilco_report"
         base = controller_config(name, args.robot)
         if args.policy is not None:
@@ -162,9 +179,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         stage = load_stage("v2")
         params = stage.robot_parameters(args.robot)
         runs = validation_runs(stage, params, args.n, args.n_perf, args.seed)
-        options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h} for r, h in itertools.product(rhos, holds)]
+        options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
+                    "switch_back_distance": b}
+                   for r, h, q, s, b in itertools.product(rhos, holds, rates, lqr_steps, backs)
+                   if q is not None or s is None]
         if args.no_lqr_too:
-            options += [{"use_lqr": False, "hold_steps": h} for h in holds]
+            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q} for h, q in itertools.product(holds, rates)]
         table = []
         for opt in options:
             cfg = {**base, **opt}
@@ -177,7 +197,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     best = max(table, key=lambda r: r["avg"])
-    print("best on validation:", json.dumps({k: best[k] for k in ("use_lqr", "rho_factor", "hold_steps", "avg") if k in best}))
+    print("best on validation:", json.dumps({k: best[k] for k in ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps",
+                                                             "switch_back_distance", "avg") if k in best}))
     out = args.out or policy.with_name("validation.json")
     record = {"robot": args.robot, "variant": args.variant, "policy": str(policy), "seed": args.seed, "n": args.n,
               "n_perf": args.n_perf, "entropy": VALIDATION_ENTROPY, "command": "python -m controllers.mcpilco.validate "

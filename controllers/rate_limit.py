@@ -1,0 +1,94 @@
+"""A torque rate limit around any batch controller: per run and joint, the output may change by at most ``step``
+Nm from one simulator step to the next.
+
+    u_k = u_{k-1} + clip(raw_k - u_{k-1}, -step, step),   u_{-1} = 0 at the start of every run
+
+The RealAI smoothness criterion is std(diff(u)) over the whole run, so a few large jumps dominate it (the
+MC-PILCO policy's bang-bang switches at its 50 Hz updates, the jump to the LQR torque at the switch); the limit
+spreads each jump over several 2 ms steps. It is a deployment option like the switch level: chosen on validation
+runs (``python -m controllers.mcpilco.validate --rate-limits``), never on scoring results.
+
+The wrapper honours ``active`` (the rows an enclosing switch or the v3 reset wrapper uses): the other rows keep
+their last output, as a paused run keeps its state. Attributes it does not have are read from the wrapped
+controller (``switch_times``, ``rho``, ...).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from controllers.base import BatchController, has_batch
+
+
+@njit(cache=True)
+def _limit_rows(raw, last, use, free, step, out):
+    for r in range(raw.shape[0]):
+        for j in range(2):
+            if use[r] and free[r]:
+                last[r, j] = raw[r, j]
+            elif use[r]:
+                d = raw[r, j] - last[r, j]
+                if d > step:
+                    d = step
+                elif d < -step:
+                    d = -step
+                last[r, j] = last[r, j] + d
+            out[r, j] = last[r, j]
+
+
+class RateLimited(BatchController):
+    """``inner``'s torques with |u_k - u_{k-1}| <= ``step`` Nm per call (per run and joint).
+
+    ``second_steps`` (for a :class:`controllers.switching.SwitchingController`): None, the limit acts on every
+    step; N >= 0, it stops acting on a run once the run has used the second controller (the LQR) for more than N
+    consecutive steps, i.e. it limits the first controller and the first N steps of the handover only (0: the
+    first controller only). Noise on the measured state makes a stabilising LQR's torque jump from step to step,
+    and a limit there acts like a delay."""
+
+    supports_active = True
+
+    def __init__(self, inner: Any, step: float, second_steps: int | None = None):
+        if not has_batch(inner):
+            raise TypeError("RateLimited needs a batch controller")
+        step = float(step)
+        if not step > 0.0 or not np.isfinite(step):
+            raise ValueError(f"rate limit must be a positive number of Nm per step, got {step}")
+        if second_steps is not None and (int(second_steps) != second_steps or second_steps < 0):
+            raise ValueError(f"second_steps must be a whole number >= 0 or None, got {second_steps}")
+        if second_steps is not None and not hasattr(inner, "active_second"):
+            raise TypeError("second_steps needs a switching controller (one with active_second)")
+        self.inner = inner
+        self.step = step
+        self.second_steps = None if second_steps is None else int(second_steps)
+        self.reset_batch(1)
+
+    def __getattr__(self, name: str) -> Any:  # only called for attributes the wrapper lacks
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def reset_batch(self, n: int) -> None:
+        self.inner.reset_batch(n)
+        self.last = np.zeros((n, 2))
+        self.on_second = np.zeros(n, dtype=np.int64)  # consecutive steps on the second controller
+
+    def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        n = len(X)
+        use = np.ones(n, dtype=np.bool_) if active is None else np.ascontiguousarray(active, dtype=np.bool_)
+        if getattr(self.inner, "supports_active", False):
+            raw = self.inner.get_control_batch(t, X, active=use)
+        else:
+            raw = self.inner.get_control_batch(t, X)
+        raw = np.ascontiguousarray(raw, dtype=float).reshape(n, 2)
+        if self.second_steps is None:
+            free = np.zeros(n, dtype=np.bool_)
+        else:
+            sec = np.asarray(self.inner.active_second, dtype=bool)
+            self.on_second = np.where(use, np.where(sec, self.on_second + 1, 0), self.on_second)
+            free = self.on_second > self.second_steps
+        out = np.empty((n, 2))
+        _limit_rows(raw, self.last, use, free, self.step, out)
+        return out
