@@ -146,7 +146,9 @@ def check_overrides(name: str, overrides: Mapping[str, Any] | Iterable[str] | No
         make_controller(name, "pendubot")  # raises: unknown controller
     if name not in CONTROLLERS:
         raise ControllerSpecError(f"--set is for registered controllers ({', '.join(CONTROLLERS)}), not '{name}'")
-    types, defaults = option_types(name), option_defaults(name)
+    types = option_types(name)
+    raw = _defaults_yaml(name)  # null is a value of an option that is null in some section (e.g. common, not a robot)
+    nullable = {k for sec in ("common", "pendubot", "acrobot") for k, v in (raw.get(sec) or {}).items() if v is None}
     items: list[tuple[str, Any, bool]] = []
     if isinstance(overrides, Mapping):
         items = [(str(k), v, False) for k, v in overrides.items()]
@@ -162,7 +164,7 @@ def check_overrides(name: str, overrides: Mapping[str, Any] | Iterable[str] | No
             raise ControllerSpecError(f"--set {key}: unknown option of '{name}' (valid: {', '.join(sorted(types))})")
         type_spec = types[key]
         if value is None or (from_text and value.strip().lower() in ("null", "none", "~")):
-            if defaults.get(key) is not None:
+            if key not in nullable:
                 raise ControllerSpecError(f"--set {key}: expected {type_spec.replace('|', ' or ')}, got null")
             out[key] = None
             continue

@@ -92,3 +92,12 @@ def test_a_rate_limited_deployment_is_batched_on_v3_and_equals_the_slow_loop():
     run_ = simulate_v3(ctrl, "acrobot", seeds=(1,), repetitions=1)
     X_slow, *_ = slow_v3(make_controller("mcpilco", "acrobot", stage="v3", overrides=overrides), "acrobot", 1)
     assert np.max(np.abs(run_.result.X[0] - X_slow)) <= 1e-9
+
+
+def test_null_turns_a_per_robot_limit_off_but_not_a_non_nullable_option():
+    from controllers.registry import ControllerSpecError, check_overrides
+
+    assert check_overrides("mcpilco", ["rate_limit=null"]) == {"rate_limit": None}  # acrobot's 0.2 -> off
+    assert type(make_controller("mcpilco", "acrobot", overrides=["rate_limit=null"])) is SwitchingController
+    with pytest.raises(ControllerSpecError, match="rho_factor: expected float"):
+        check_overrides("mcpilco", ["rho_factor=null"])

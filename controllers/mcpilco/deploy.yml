@@ -11,16 +11,28 @@ common:
   # --variant robust --policy trained_policies/R/robust/trials/trial_K.npz --rho-factors 1,2,4 --holds 10,1;
   # trained_policies/R/robust/validation_trial_K.json), never on scoring results: best avg (perf + rob)/2 was
   # pendubot trial 1 at factor 4, hold 10 (0.490; factor 8: 0.116), acrobot trial 4 at factor 4, hold 10 (0.373),
-  # then factors 8 / 16 for that choice: 0.386 / 0.372 -> acrobot 8
+  # then factors 8 / 16 for that choice: 0.386 / 0.372 -> acrobot 8 (kept in the later grids at n 100 below)
   rho_factor: 4.0
   switch_back_distance: null   # rad: back to the policy when the wrapped q1 is farther than this from the top; null: never
-  rate_limit: null             # Nm per 2 ms step: torque rate limit on the whole controller (controllers/rate_limit.py); null: none
+  rate_limit: null             # Nm per 2 ms step: torque rate limit (controllers/rate_limit.py); null: none
   rate_limit_lqr_steps: null   # the limit acts on the policy and the first N steps on the LQR (null: on every step)
+# Per robot, chosen on the validation runs (python -m controllers.mcpilco.validate, n 100, n-perf 100; the json
+# files named below; README: trained_policies/README.md), never on scoring results:
 pendubot:
-  policy: trained_policies/pendubot/robust/trials/trial_1.npz   # chosen on validation (training's in-model pick: trial 3)
+  # the cost-only training row (robust loop, score-aware cost, no randomisation) validated best: 0.505 against
+  # 0.486 for the randomised run's best trial (trial 1 + rate limit 0.05 + switch back 1.5); the rate limit and the
+  # switch back did not help it (best 0.504) -> no limit (ablation_cost/validation_deploy.json,
+  # robust/validation_trial_1_deploy.json)
+  policy: trained_policies/pendubot/ablation_cost/policy.npz
 acrobot:
-  policy: trained_policies/acrobot/robust/trials/trial_4.npz    # chosen on validation (= the training's pick, policy.npz)
-  rho_factor: 8.0                                               # chosen on validation (above)
+  # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
+  # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
+  # validated 0.338 at best)
+  policy: trained_policies/acrobot/robust/trials/trial_4.npz
+  rho_factor: 8.0
+  rate_limit: 0.2
+  rate_limit_lqr_steps: 0
+  switch_back_distance: 1.5
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
