@@ -36,11 +36,11 @@ COMMON = ["simulator/parameters.py", "simulator/plant.py", "simulator/integrator
 README_START, README_END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
 
 
-def input_fingerprint(name: str, robot: str, stage: str, seed: int | list[int]) -> str:
+def input_fingerprint(name: str, robot: str, stage: str, seed: int | list[int], extra_files: list[str] = ()) -> str:
     from controllers.registry import input_files
 
     h = hashlib.sha256(json.dumps([name, robot, stage, seed]).encode())
-    for rel in COMMON + input_files(name):
+    for rel in COMMON + list(extra_files) + input_files(name):
         path = ROOT / rel
         files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
         for p in files:
@@ -76,15 +76,17 @@ def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, 
     return ev.scores
 
 
-def update_readme(tables_md: str, readme: Path | None = None) -> None:
+def update_readme(tables_md: str, readme: Path | None = None,
+                  markers: tuple[str, str] = (README_START, README_END)) -> None:
     readme = readme or ROOT / "README.md"
     if not readme.is_file():  # an installed package has no README beside it
         return
     text = readme.read_text()
-    if README_START in text and README_END in text:
-        head, rest = text.split(README_START, 1)
-        _, tail = rest.split(README_END, 1)
-        write_atomic(readme, head + README_START + "\n" + tables_md + README_END + tail)
+    start, end = markers
+    if start in text and end in text:
+        head, rest = text.split(start, 1)
+        _, tail = rest.split(end, 1)
+        write_atomic(readme, head + start + "\n" + tables_md + end + tail)
 
 
 def _client(scheduler: str | None, jobs: int) -> tuple[Any, Any]:
@@ -117,7 +119,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default=None, help="several seeds (0-4, 0,3,7): rank by the mean, show mean ± std")
     ap.add_argument("--scheduler", default=None,
                     help="spread all evaluations over a Dask cluster: local[:N] or tcp://HOST:8786")
-    ap.add_argument("--stage", default="v2")
+    ap.add_argument("--stage", default="v2", help="v2 (default), v3, hw, or a stage .yml file of one of these kinds; "
+                    "the v3 and hw results go to <out>/results/<stage>/<robot>/<controller>/ (leaderboard/stages.py)")
+    ap.add_argument("--repetitions", type=int, default=None, help="v3 only: repetitions per seed (default: the stage's)")
+    ap.add_argument("--experiments", type=int, default=None, help="hw only: experiments (default: the stage's)")
     ap.add_argument("--force", action="store_true", help="recompute even when the inputs are unchanged")
     args = ap.parse_args(argv)
     try:
@@ -137,10 +142,21 @@ def main(argv: list[str] | None = None) -> int:
             from scoring.dask_backend import parse_scheduler
 
             parse_scheduler(args.scheduler)
+        from leaderboard import stages
+
+        runs = stages.check_runs(stage, args.repetitions, args.experiments)
+        if stage.kind != "v2":
+            if args.scheduler is not None:
+                raise HarnessError(f"--scheduler does not apply to stage {stage.name} (kind {stage.kind}) yet")
+            if stage.kind == "hw" and len(seeds) != 1:
+                raise HarnessError(f"stage {stage.name} takes one --seed (its experiments are drawn from it)")
     except HarnessError as err:
         print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
     out = Path(args.out)
+    if stage.kind != "v2":  # v3 / hw: leaderboard/stages.py
+        return stages.build_stage(stage, args.robots, names, out, seeds, runs, args.force,
+                                  update_readme=out.resolve() == (ROOT / "leaderboard").resolve())
     published = compare.published()
     results: dict[str, dict[str, dict]] = {robot: {} for robot in args.robots}
     todo: list[tuple[str, str, Path]] = []
@@ -194,6 +210,9 @@ def main(argv: list[str] | None = None) -> int:
         robustness_bars(robot, res, out / "charts" / f"{robot}_robustness_bars.png")
         performance_vs_robustness(robot, res, published.get(robot, {}), out / "charts" / f"{robot}_perf_vs_rob.png")
     pages = build_site(out / "site", out / "results", out / "charts", results, published)
+    from leaderboard.site import refresh_other_pages
+
+    pages += refresh_other_pages(out, "v2", args.robots)  # the v3 / hw pages from their stored results
     if out.resolve() == (ROOT / "leaderboard").resolve():
         update_readme("\n".join(md_parts))
     print(f"wrote {len(pages)} pages; open {out / 'site' / 'index.html'}")

@@ -12,6 +12,10 @@ ROB_CRITERIA = ("model", "measurement_noise", "u_noise", "u_responsiveness", "de
 ROB_HEADERS = ("Model [%]", "Velocity Noise [%]", "Torque Noise [%]", "Torque Step Response [%]", "Time delay [%]",
                "Perturbations [%]")
 PUBLISHED = " (published v2)"
+PUBLISHED_V3 = " (published v3)"
+MEASURED = " (measured on the robot)"
+#: the suffixes of reference rows (not ours) in any stage's table: v2, v3, and the real-robot results
+MARKED = (PUBLISHED, PUBLISHED_V3, MEASURED)
 
 
 def _f(v: Any, digits: int) -> str:

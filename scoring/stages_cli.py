@@ -16,14 +16,14 @@ from simulator.common import HarnessError, write_atomic
 from simulator.stage import Stage
 
 SUMMARY_KEYS = {
-    "v3": ("score_mean", "score_std", "score_min", "score_max", "uptime_mean", "swingups_mean", "n_failed",
-           "controller_passive_limit", "repetitions"),
+    "v3": ("score_mean", "score_std", "score_min", "score_max", "uptime_mean", "swingups_mean", "swingups_std",
+           "n_failed", "controller_passive_limit", "repetitions"),
     "hw": ("successes", "n_experiments", "best", "mean"),
 }
 
 
 def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: str, plots: bool, quiet: bool,
-              overrides: dict[str, Any] | None) -> dict[str, Any]:
+              overrides: dict[str, Any] | None, runs: int | None = None) -> dict[str, Any]:
     from tqdm import tqdm
 
     from scoring.v3 import build_controller
@@ -42,13 +42,15 @@ def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: s
         if stage.kind == "v3":
             from scoring.v3 import evaluate_v3
 
-            summary = evaluate_v3(controller, robot, stage, seeds=seeds, out=out, plots=plots, progress=progress)
+            summary = evaluate_v3(controller, robot, stage, seeds=seeds, repetitions=runs, out=out, plots=plots,
+                                  progress=progress)
         else:
             from scoring.hw import evaluate_hw
 
             if len(seeds) != 1:
                 raise HarnessError("stage hw takes one --seed (its 10 experiments are drawn from it)")
-            summary = evaluate_hw(controller, robot, stage, seed=seeds[0], out=out, plots=plots, progress=progress)
+            summary = evaluate_hw(controller, robot, stage, seed=seeds[0], n_experiments=runs, out=out, plots=plots,
+                                  progress=progress)
     finally:
         bar.close()
     scores = {"robot": robot, "controller": spec, "stage": stage.name, "stage_sha256": stage.sha256,
@@ -74,13 +76,15 @@ def _child(*args: Any) -> None:
 
 
 def evaluate_stage(spec: str, robot: str, stage: Stage, seeds: list[int], out: Path, plots: bool, quiet: bool,
-                   overrides: dict[str, Any] | None = None, file_spec: bool = False) -> dict[str, Any]:
-    """Evaluate a v3 or hw stage into ``out`` and return its scores.json content."""
+                   overrides: dict[str, Any] | None = None, file_spec: bool = False,
+                   runs: int | None = None) -> dict[str, Any]:
+    """Evaluate a v3 or hw stage into ``out`` and return its scores.json content; ``runs``: the v3 repetitions or
+    hw experiments (default: the stage file's)."""
     out.mkdir(parents=True, exist_ok=True)
     scores_file = out / "scores.json"
     if scores_file.exists():
         scores_file.unlink()  # never leave an earlier run's scores beside new outputs
-    args = (spec, robot, stage.source, list(seeds), str(out), plots, quiet, dict(overrides or {}))
+    args = (spec, robot, stage.source, list(seeds), str(out), plots, quiet, dict(overrides or {}), runs)
     if not file_spec:
         return _evaluate(*args)
     if ":" in spec:

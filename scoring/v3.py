@@ -137,6 +137,7 @@ def score_v3(run: V3Run) -> dict[str, Any]:
         "score_min": float(scores.min()), "score_max": float(scores.max()),
         "uptime_mean": float(np.mean([r["uptime"] for r in rows])),
         "swingups_mean": float(np.mean([r["n_swingups"] for r in rows])),
+        "swingups_std": float(np.std([r["n_swingups"] for r in rows])),
         "n_failed": sum(1 for r in rows if r["failure"]),
         "runs": rows,
     }
