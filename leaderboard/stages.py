@@ -168,30 +168,47 @@ def stage_table(stage: Stage, results: dict[str, dict], robot: str) -> tuple[tup
     return v3_table(results, pub, stage.t_final) if stage.kind == "v3" else hw_table(results, pub)
 
 
+def chart_bars(stage: Stage, robot: str, results: dict[str, dict]) -> list[tuple[str, float, float | None, str, bool]]:
+    """(label, value, error, note, published) of each bar: ours (v3: mean score and std; hw: mean score, the success
+    count as the note) in registry order, then the published rows."""
+    pub = published(stage.kind).get(robot, {})
+    bars: list[tuple[str, float, float | None, str, bool]] = []
+    for name, s in results.items():
+        p = s[stage.kind]
+        if stage.kind == "v3":
+            bars.append((name, p["score_mean"], p["score_std"], "", False))
+        else:
+            bars.append((name, p["mean"], None, f"{p['successes']}/{p['n_experiments']}", False))
+    for name, p in pub.items():
+        if stage.kind == "v3":
+            bars.append((name + " (published)", float(p["score"]), None, "", True))
+        else:
+            bars.append((name + " (robot)", float(p["mean"]), None, f"{p['successes']}/{p['experiments']}", True))
+    return bars
+
+
 def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path) -> Path:
-    """Bars of ours (v3: mean ± std; hw: mean score, successes above) and the published rows (hatched)."""
+    """Bars of ours (v3: mean ± std; hw: mean score, successes at the bottom) and the published rows (hatched)."""
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    pub = published(stage.kind).get(robot, {})
-    key = "score" if stage.kind == "v3" else "mean"
-    names = list(results) + list(pub)
+    bars = chart_bars(stage, robot, results)
     fig = Figure(figsize=(8, 3.6))
     FigureCanvasAgg(fig)
     ax = fig.add_axes((0.08, 0.3, 0.9, 0.6))
-    x = np.arange(len(names))
-    ours = [results[n][stage.kind]["score_mean" if stage.kind == "v3" else "mean"] for n in results]
-    err = [results[n]["v3"]["score_std"] for n in results] if stage.kind == "v3" else None
-    ax.bar(x[:len(results)], ours, 0.7, yerr=err, capsize=3, color="#3b75af", label="ours")
-    ax.bar(x[len(results):], [float(pub[n][key]) for n in pub], 0.7, color="white", edgecolor="grey", hatch="//",
-           label="published v3" if stage.kind == "v3" else "measured on the robot")
-    if stage.kind == "hw":
-        for i, n in enumerate(names):
-            s = results[n]["hw"] if n in results else pub[n]
-            ax.annotate(f"{s['successes']}/{s.get('n_experiments', s.get('experiments'))}", (i, 0.01), ha="center",
-                        fontsize=7)
-    ax.set_xticks(x, names, rotation=30, ha="right", fontsize=8)
+    x = np.arange(len(bars))
+    for is_pub, style in ((False, {"color": "#3b75af", "label": "ours"}),
+                          (True, {"color": "white", "edgecolor": "grey", "hatch": "//",
+                                  "label": "published v3" if stage.kind == "v3" else "measured on the robot"})):
+        idx = [i for i, b in enumerate(bars) if b[4] == is_pub]
+        if idx:
+            err = [bars[i][2] for i in idx]
+            ax.bar(x[idx], [bars[i][1] for i in idx], 0.7, yerr=None if None in err else err, capsize=3, **style)
+    for i, b in enumerate(bars):
+        if b[3]:
+            ax.annotate(b[3], (i, 0.01), ha="center", fontsize=7)
+    ax.set_xticks(x, [b[0] for b in bars], rotation=30, ha="right", fontsize=8)
     ax.set_ylim(0, 1)
     ax.set_ylabel("score (uptime / t_final)" if stage.kind == "v3" else "mean score")
     ax.set_title(f"{robot}: stage {stage.name}" + (" (mean ± std over the runs)" if stage.kind == "v3" else

@@ -96,6 +96,12 @@ def test_hw_build_beside_the_real_robot_results(tmp_path, faulty_registry):
     assert "measured on the robot" in page and 'class="published"' in page
     assert (tmp_path / "site" / "hw" / "acrobot" / "lqr.html").is_file()
     assert (tmp_path / "tables" / "hw_acrobot.md").read_text().count("(measured on the robot)") == len(real)
+    from leaderboard.stages import chart_bars
+    from simulator.stage import load_stage
+
+    bars = {b[0]: b for b in chart_bars(load_stage("hw"), "acrobot", {"mcpilco": {"hw": lqr["hw"]}})}
+    assert bars["mcpilco"][3] == f"{lqr['hw']['successes']}/2" and not bars["mcpilco"][4]
+    assert bars["mcpilco (robot)"][1:] == (real["mcpilco"]["mean"], None, "10/10", True)  # ours and the robot's apart
 
 
 @pytest.mark.parametrize("argv, message", [
