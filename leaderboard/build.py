@@ -212,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     pages = build_site(out / "site", out / "results", out / "charts", results, published)
     from leaderboard.site import refresh_other_pages
 
-    pages += refresh_other_pages(out, "v2", args.robots)  # the v3 / hw pages from their stored results
+    pages += refresh_other_pages(out, "v2")  # the v3 / hw pages from their stored results
     if out.resolve() == (ROOT / "leaderboard").resolve():
         update_readme("\n".join(md_parts))
     print(f"wrote {len(pages)} pages; open {out / 'site' / 'index.html'}")

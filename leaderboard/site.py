@@ -205,9 +205,10 @@ def _stage_controller_page(site: Path, results_dir: Path, stage: Stage, robot: s
     return page
 
 
-def refresh_other_pages(out: Path, current: str, robots: Sequence[str]) -> list[Path]:
-    """Rewrite the other standard stages' pages from their stored results (nothing is scored), so that the
-    navigation of every page leads somewhere; a stage with no stored result gets a 'not built yet' page."""
+def refresh_other_pages(out: Path, current: str) -> list[Path]:
+    """Rewrite the other standard stages' pages from their stored results (nothing is scored; every robot of the
+    stage that has one), so that the navigation of every page leads somewhere; a stage with no stored result gets a
+    page that says so."""
     import json
 
     from controllers.registry import CONTROLLERS
@@ -222,9 +223,11 @@ def refresh_other_pages(out: Path, current: str, robots: Sequence[str]) -> list[
         stage = load_stage(name)
         if stage.kind == "v2":
             res = {robot: {c: json.loads((out / "results" / robot / c / "scores.json").read_text()) for c in CONTROLLERS
-                           if (out / "results" / robot / c / "scores.json").is_file()} for robot in robots}
-            pages += build_site(out / "site", out / "results", out / "charts", res, published())
+                           if (out / "results" / robot / c / "scores.json").is_file()} for robot in stage.robots}
+            pages += build_site(out / "site", out / "results", out / "charts", {r: v for r, v in res.items() if v},
+                                published())
         else:
+            res = stored_results(out, stage, list(stage.robots))
             pages += build_stage_site(out / "site", results_root(out, stage), out / "charts", stage,
-                                      stored_results(out, stage, list(robots)))
+                                      {r: v for r, v in res.items() if v})
     return pages

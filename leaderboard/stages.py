@@ -244,7 +244,9 @@ def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, se
     from leaderboard.site import build_stage_site, refresh_other_pages
     from leaderboard.tables import csv_text, markdown
 
-    results: dict[str, dict[str, dict]] = stored_results(out, stage, robots)
+    # the robots not asked for keep their stored results on the page and in the tables
+    stored = stored_results(out, stage, list(dict.fromkeys([*robots, *stage.robots])))
+    results = {robot: res for robot, res in stored.items() if res or robot in robots}
     for robot in robots:
         for name in CONTROLLERS:
             if name not in names:  # not asked for: its stored result (if any) stays in the tables
@@ -263,7 +265,7 @@ def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, se
         md_parts.append(f"#### {robot.capitalize()} ({stage.name})\n\n" + markdown(header, rows))
         scores_chart(stage, robot, res, out / "charts" / f"{stage.name}_{robot}_scores.png")
     pages = build_stage_site(out / "site", results_root(out, stage), out / "charts", stage, results)
-    pages += refresh_other_pages(out, stage.name, robots)
+    pages += refresh_other_pages(out, stage.name)
     if update_readme:
         from leaderboard.build import update_readme as write_readme
 

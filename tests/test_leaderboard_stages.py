@@ -67,11 +67,18 @@ def test_v3_build_scores_every_registered_controller_and_reuses(tmp_path, faulty
     assert (tmp_path / "charts" / "v3_pendubot_scores.png").is_file()
     for other in ("index.html", "hw.html"):  # the navigation leads somewhere even before those stages are built
         assert (tmp_path / "site" / other).is_file()
+    assert "Not built yet" in (tmp_path / "site" / "hw.html").read_text()
     capsys.readouterr()
     assert build.main(args) == 0
     assert capsys.readouterr().out.count("unchanged, reusing stored result") == 3
     assert build.main([*args[:-3], "3", "--out", str(tmp_path), "--controllers", "lqr"]) == 0  # another K: rescored
     assert json.loads((root / "lqr" / "scores.json").read_text())["v3"]["repetitions"] == 3
+    # one robot more: the pendubot's stored results stay on the page and in its table
+    assert build.main(["--stage", "v3", "--robots", "acrobot", "--controllers", "lqr", "--repetitions", "1",
+                       "--out", str(tmp_path)]) == 0
+    page = (tmp_path / "site" / "v3.html").read_text()
+    assert 'id="v3-pendubot"' in page and 'id="v3-acrobot"' in page and 'href="v3/pendubot/build_fails.html"' in page
+    assert (tmp_path / "tables" / "v3_acrobot.md").read_text().count("| lqr |") == 1
 
 
 def test_hw_build_beside_the_real_robot_results(tmp_path, faulty_registry):
@@ -170,7 +177,7 @@ def test_every_stage_page_in_headless_chromium(tmp_path, monkeypatch):
     for stage, results in fake_stage_results(tmp_path).values():
         build_stage_site(site, tmp_path / "results" / stage.name, tmp_path / "charts", stage, results)
     monkeypatch.setitem(registry.CONTROLLERS, "alpha", ("tests.fixtures.stage_run_fails", "test"))
-    refresh_other_pages(tmp_path, "none", ["pendubot"])  # all three from the stored results, as a build does
+    refresh_other_pages(tmp_path, "none")  # all three from the stored results, as a build does
     visits = {"index.html": ("v2", 0, ">alpha</a></td><td>0.512</td><td>0.701</td>"),
               "v3.html": ("v3", 1, ">alpha</a></td><td>0.432 ± 0.012</td><td>7.0 ± 0.0</td>"),
               "hw.html": ("hw", 1, ">alpha</a></td><td>3/10</td><td>0.543</td><td>0.123</td><td>simulated"),
