@@ -32,8 +32,23 @@ def read_csv(path: Path) -> list[list[str]]:
         return list(csv.reader(fh))
 
 
+def small_v3(folder: Path, t_final: float = 12.0) -> Path:
+    """Stage v3 with 12 s runs and 3 resets (still named v3: its results go to results/v3, its page is v3.html)."""
+    import copy
+
+    from simulator.stage import load_stage
+
+    raw = copy.deepcopy(load_stage("v3").raw)
+    raw["t_final"] = t_final
+    raw["v3"]["n_resets"] = 3
+    path = folder / "small_v3.yml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
 def test_v3_build_scores_every_registered_controller_and_reuses(tmp_path, faulty_registry, capsys):
-    args = ["--stage", "v3", "--robots", "pendubot", "--controllers", "lqr", *faulty_registry,
+    stage = small_v3(tmp_path)
+    args = ["--stage", str(stage), "--robots", "pendubot", "--controllers", "lqr", *faulty_registry,
             "--repetitions", "2", "--out", str(tmp_path)]
     assert build.main(args) == 0
     root = tmp_path / "results" / "v3" / "pendubot"
@@ -50,7 +65,7 @@ def test_v3_build_scores_every_registered_controller_and_reuses(tmp_path, faulty
     faulted = json.loads((root / "run_fails" / "scores.json").read_text())
     assert "error" not in faulted and faulted["v3"]["n_failed"] == 2  # each run failed, scored 0
     header, *rows = read_csv(tmp_path / "tables" / "v3_pendubot.csv")
-    assert header[1] == "Score (uptime / 60 s)"
+    assert header[1] == "Score (uptime / 12 s)"
     by_name = {r[0]: r for r in rows}
     assert by_name["lqr"][1] == f"{lqr['v3']['score_mean']:.3f} ± {lqr['v3']['score_std']:.3f}"
     assert by_name["lqr"][4] == "2 (seed 0)" and by_name["lqr"][5] == "0"
@@ -73,8 +88,12 @@ def test_v3_build_scores_every_registered_controller_and_reuses(tmp_path, faulty
     assert capsys.readouterr().out.count("unchanged, reusing stored result") == 3
     assert build.main([*args[:-3], "3", "--out", str(tmp_path), "--controllers", "lqr"]) == 0  # another K: rescored
     assert json.loads((root / "lqr" / "scores.json").read_text())["v3"]["repetitions"] == 3
+    small_v3(tmp_path, t_final=10.0)  # the stage file changed: rescored
+    capsys.readouterr()
+    assert build.main([*args[:-3], "3", "--out", str(tmp_path), "--controllers", "lqr"]) == 0
+    assert "[v3 pendubot/lqr] scoring" in capsys.readouterr().out
     # one robot more: the pendubot's stored results stay on the page and in its table
-    assert build.main(["--stage", "v3", "--robots", "acrobot", "--controllers", "lqr", "--repetitions", "1",
+    assert build.main(["--stage", str(stage), "--robots", "acrobot", "--controllers", "lqr", "--repetitions", "1",
                        "--out", str(tmp_path)]) == 0
     page = (tmp_path / "site" / "v3.html").read_text()
     assert 'id="v3-pendubot"' in page and 'id="v3-acrobot"' in page and 'href="v3/pendubot/build_fails.html"' in page
