@@ -2,6 +2,7 @@
 
     python -m leaderboard.build [--robots pendubot acrobot] [--controllers tvlqr mcpilco ...] [--out DIR]
                                 [--jobs N] [--seed 0 | --seeds 0-4] [--scheduler local:N|tcp://HOST:8786] [--force]
+    python -m leaderboard.build --stage v3|hw [--repetitions K | --experiments N] [...]  (leaderboard/stages.py)
 
 For each (robot, controller) it scores the controller (:func:`scoring.evaluate`, over ``--seeds`` when given: the
 tables then rank by the mean and show mean ± std) into ``<out>/results/<robot>/<controller>/`` unless the stored
@@ -100,6 +101,12 @@ def _client(scheduler: str | None, jobs: int) -> tuple[Any, Any]:
     return backend.client, backend
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit status 2
+        print(f"{self.prog}: error: {one_line(message)}", file=sys.stderr)
+        sys.exit(2)
+
+
 def main(argv: list[str] | None = None) -> int:
     from controllers.registry import CONTROLLERS, is_available
     from leaderboard import compare
@@ -108,8 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     from leaderboard.tables import all_tables, csv_text, markdown, seeds_note
     from scoring.api import parse_seeds
 
-    ap = argparse.ArgumentParser(prog="python -m leaderboard.build", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = _Parser(prog="python -m leaderboard.build", description=__doc__,
+                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--robots", nargs="+", default=["pendubot", "acrobot"])
     ap.add_argument("--controllers", nargs="+", default=None,
                     help="(re)score only these (default: every registered controller); the tables keep the others' stored results")
@@ -124,7 +131,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repetitions", type=int, default=None, help="v3 only: repetitions per seed (default: the stage's)")
     ap.add_argument("--experiments", type=int, default=None, help="hw only: experiments (default: the stage's)")
     ap.add_argument("--force", action="store_true", help="recompute even when the inputs are unchanged")
-    args = ap.parse_args(argv)
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as done:  # a bad flag (one line, status 2) or --help (status 0): returned, not raised
+        return done.code if isinstance(done.code, int) else 2
     try:
         from simulator.stage import load_stage
 

@@ -138,6 +138,7 @@ def test_hw_build_beside_the_real_robot_results(tmp_path, faulty_registry):
     (["--experiments", "2"], "--experiments is for an hw-kind stage"),
     (["--stage", "hw", "--seeds", "0-1"], "takes one --seed"),
     (["--stage", "v3", "--scheduler", "local:1"], "--scheduler does not apply to stage v3"),
+    (["--stage", "v3", "--repetitions", "two"], "argument --repetitions: invalid int value: 'two'"),
 ])
 def test_bad_flags_are_one_line_errors(argv, message, capsys):
     assert build.main(argv) == 2
