@@ -94,10 +94,13 @@ def test_v3_build_scores_every_registered_controller_and_reuses(tmp_path, faulty
     assert "[v3 pendubot/lqr] scoring" in capsys.readouterr().out
     # one robot more: the pendubot's stored results stay on the page and in its table
     assert build.main(["--stage", str(stage), "--robots", "acrobot", "--controllers", "lqr", "--repetitions", "1",
-                       "--out", str(tmp_path)]) == 0
+                       "--seeds", "0-1", "--out", str(tmp_path)]) == 0
     page = (tmp_path / "site" / "v3.html").read_text()
     assert 'id="v3-pendubot"' in page and 'id="v3-acrobot"' in page and 'href="v3/pendubot/build_fails.html"' in page
     assert (tmp_path / "tables" / "v3_acrobot.md").read_text().count("| lqr |") == 1
+    acro = json.loads((tmp_path / "results" / "v3" / "acrobot" / "lqr" / "scores.json").read_text())
+    assert acro["seeds"] == [0, 1] and acro["v3"]["repetitions"] == 1  # one repetition of each of two seeds
+    assert "| 2 (seeds 0,1) |" in (tmp_path / "tables" / "v3_acrobot.md").read_text()
 
 
 def test_hw_build_beside_the_real_robot_results(tmp_path, faulty_registry):
