@@ -68,6 +68,15 @@ def failure_scores(name: str, robot: str, stage: Stage, seeds: list[int], runs: 
             "seeds": seeds, stage.kind: part, "error": reason}
 
 
+def read_json(path: Path) -> dict | None:
+    """A stored JSON object, or None when the file is missing or unreadable (then it is rescored / left out)."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
 def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int], runs: int | None,
               force: bool) -> dict:
     """Stored scores when their inputs are unchanged, else a fresh evaluation (a failure row if it fails)."""
@@ -77,11 +86,10 @@ def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int
     n_runs = default_runs(stage) if runs is None else runs
     key = f"{stage.kind}:{stage.name}:{stage.sha256}:runs={n_runs}"
     fp = input_fingerprint(name, robot, key, seeds[0] if len(seeds) == 1 else seeds, extra_files=STAGE_CODE)
-    inputs, scores_file = folder / "inputs.json", folder / "scores.json"
-    if not force and inputs.is_file() and scores_file.is_file() and \
-            json.loads(inputs.read_text()).get("fingerprint") == fp:
+    inputs, stored = read_json(folder / "inputs.json"), read_json(folder / "scores.json")
+    if not force and inputs and stored and inputs.get("fingerprint") == fp:
         print(f"[{stage.name} {robot}/{name}] unchanged, reusing stored result")
-        return json.loads(scores_file.read_text())
+        return stored
     print(f"[{stage.name} {robot}/{name}] scoring ...", flush=True)
     t0 = time.perf_counter()
     try:
@@ -93,11 +101,11 @@ def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int
         for f in OUTPUTS:
             (folder / f).unlink(missing_ok=True)
         scores = failure_scores(name, robot, stage, seeds, n_runs, reason)
-        write_atomic(scores_file, json.dumps(scores, indent=1))
+        write_atomic(folder / "scores.json", json.dumps(scores, indent=1))
     record = {"fingerprint": fp, "stage": stage.name, "stage_sha256": stage.sha256, "runs": n_runs,
               "wall_s": round(time.perf_counter() - t0, 1)}
     record |= {"seed": seeds[0]} if len(seeds) == 1 else {"seeds": seeds}
-    write_atomic(inputs, json.dumps(record, indent=1) + "\n")
+    write_atomic(folder / "inputs.json", json.dumps(record, indent=1) + "\n")
     return scores
 
 
@@ -109,9 +117,9 @@ def stored_results(out: Path, stage: Stage, robots: list[str]) -> dict[str, dict
     for robot in robots:
         res[robot] = {}
         for name in CONTROLLERS:
-            f = results_root(out, stage) / robot / name / "scores.json"
-            if f.is_file():
-                res[robot][name] = json.loads(f.read_text())
+            scores = read_json(results_root(out, stage) / robot / name / "scores.json")
+            if scores and isinstance(scores.get(stage.kind), dict):
+                res[robot][name] = scores
     return res
 
 

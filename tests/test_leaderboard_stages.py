@@ -88,6 +88,10 @@ def test_v3_build_scores_every_registered_controller_and_reuses(tmp_path, faulty
     assert capsys.readouterr().out.count("unchanged, reusing stored result") == 3
     assert build.main([*args[:-3], "3", "--out", str(tmp_path), "--controllers", "lqr"]) == 0  # another K: rescored
     assert json.loads((root / "lqr" / "scores.json").read_text())["v3"]["repetitions"] == 3
+    (root / "build_fails" / "scores.json").write_text("{not json")  # a damaged stored result: rescored
+    capsys.readouterr()
+    assert build.main(args) == 0
+    assert "[v3 pendubot/build_fails] scoring" in capsys.readouterr().out
     small_v3(tmp_path, t_final=10.0)  # the stage file changed: rescored
     capsys.readouterr()
     assert build.main([*args[:-3], "3", "--out", str(tmp_path), "--controllers", "lqr"]) == 0
