@@ -69,6 +69,12 @@ def robust_settings(robot: str, init: str | None = None, randomise: dict | None 
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    # --- issue 12 item 5: --stage hw retrains a shipped policy on the hardware-like plant (retrain_hw.py) ---
+    from controllers.mcpilco import retrain_hw
+
+    if retrain_hw.wants_hw(sys.argv[1:] if argv is None else argv):
+        return retrain_hw.main(list(sys.argv[1:] if argv is None else argv))
+    # --- end of the hw stage's part ---
     parser = argparse.ArgumentParser(description="Train an MC-PILCO swing-up policy on the stage-v2 simulator.")
     parser.add_argument("--robot", required=True, choices=ROBOTS)
     parser.add_argument("--variant", choices=VARIANTS, default="robust",
