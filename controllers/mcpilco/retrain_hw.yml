@@ -10,7 +10,7 @@ common:
   steps: [200]               # optimisation steps per trial (the last entry repeats)
   randomise: robust.yml      # randomised particles (robust.yml beside this file) or null: the report's particles
   n_validation: 20           # hw-plant validation runs per candidate (own seed family, not the stage's experiments)
-  rho_factors: null          # switch levels validated with every trial's policy (null: the robot's deploy.yml one)
+  rho_factors: [1, 2, 4, 8]   # switch levels (x the computed ROA) validated with every trial's policy (null: deploy.yml's)
   model: {n_inducing: 100, hyper_max_points: 500, hyper_steps: 200}
   opt: {n_particles: 200, horizon: 100, lr: 0.01, min_step: 150, num_min_diff_cost: 100, compile: true}
 pendubot: {}
