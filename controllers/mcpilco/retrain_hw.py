@@ -155,15 +155,15 @@ def resolve_init(robot: str, spec: str) -> InitPolicy:
     """``spec``: a robot folder (the deployed robust policy), a variant folder (its policy.npz) or a policy npz;
     relative paths from the current folder, then from the project root. Raises :class:`RetrainError`."""
     given = Path(spec).expanduser()
-    path = given if given.is_absolute() or given.exists() else ROOT / given
+    path = (given if given.is_absolute() or given.exists() else ROOT / given).resolve()
     if not path.exists():
         raise RetrainError(f"--init: '{spec}' does not exist (a robot folder, a variant folder or a policy .npz)")
     deployed, rho_factor = _deployed(robot)
     if path.is_dir():
         if (path / "policy.npz").is_file():
             path = path / "policy.npz"
-        elif path.resolve() == deployed.resolve().parents[2]:  # trained_policies/<robot>/robust/trials/trial_K.npz
-            path = deployed
+        elif path == deployed.resolve().parents[2]:  # trained_policies/<robot>/robust/trials/trial_K.npz
+            path = deployed.resolve()
         elif any((path / r).is_dir() for r in ROBOTS) or path.name in ROBOTS:
             raise RetrainError(f"--init: '{spec}' is not the robot folder of {robot} (expected "
                                f"{deployed.parents[2]}) and holds no policy.npz")

@@ -1,0 +1,174 @@
+"""MC-PILCO retraining on the hardware-like plant (controllers/mcpilco/retrain_hw.py, ``train --stage hw``)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers.mcpilco import retrain_hw, train
+from controllers.mcpilco.io import load_policy
+from controllers.registry import controller_config
+from scoring.hw import experiment_disturbances
+from simulator.simulate import SimConfig, simulate_batch
+from simulator.stage import load_stage
+
+ROOT = Path(__file__).resolve().parents[1]
+HW = load_stage("hw")
+
+
+def tiny_settings(tmp_path: Path) -> Path:
+    """1 trial of 0.5 s after a 0.5 s run of the initial policy, 3 optimisation steps, 8 particles."""
+    path = tmp_path / "tiny.yml"
+    path.write_text(f"""common:
+  init_seconds: 0.5
+  trial_seconds: 0.5
+  n_trials: 1
+  steps: [3]
+  randomise: {ROOT / 'controllers' / 'mcpilco' / 'robust.yml'}
+  n_validation: 2
+  rho_factors: [4]
+  model: {{n_inducing: 10, hyper_max_points: 50, hyper_steps: 5}}
+  opt: {{n_particles: 8, horizon: 6, compile: false}}
+""")
+    return path
+
+
+def deployed(robot: str) -> Path:
+    return (ROOT / controller_config("mcpilco", robot)["policy"]).resolve()
+
+
+def test_stage_hw_from_the_robot_folder_trains_and_records(tmp_path):
+    out = tmp_path / "out"
+    train.main(["--robot", "pendubot", "--stage", "hw", "--init", "trained_policies/pendubot", "--out", str(out),
+                "--settings", str(tiny_settings(tmp_path)), "--no-compile"])
+    arrays, meta = load_policy(out / "policy.npz")
+    trial, _ = load_policy(out / "trials" / "trial_1.npz")
+    assert all(np.array_equal(arrays[k], trial[k]) for k in arrays)
+    init = deployed("pendubot")  # the registry's mcpilco policy of the robot (deploy.yml: a robust trial file)
+    assert meta["init_policy"]["path"] == str(init.relative_to(ROOT))
+    assert meta["init_policy"]["sha256"] == retrain_hw._sha256(init)
+    robust = json.loads((init.parent.parent / "policy.json").read_text())
+    assert meta["init_policy"]["commit"] == robust["commit"]  # the trial file's own training run
+    assert meta["variant"] == "hw" and meta["stage"] == "hw" and meta["seed"] == 0
+    assert meta["own_interaction_s"] == 1.0  # 0.5 s initial run + 1 trial of 0.5 s
+    assert meta["interaction_s"] == 1.0 + robust["interaction_s"]
+    assert meta["commit"] and meta["training_command"].startswith("python -m controllers.mcpilco.train --robot pendubot")
+    assert meta["chosen_trial"] == 1 and meta["rho_factor"] == 4.0
+    assert [(r["trial"], r["rho_factor"], r["n"]) for r in meta["validation"]] == [(0, 4.0, 2), (1, 4.0, 2)]
+    assert [h["trial"] for h in meta["history"]] == [0, 1]
+    with np.load(out / "transitions.npz") as z:
+        assert z["X"].shape == (48, 4) and z["U"].shape == (48,) and z["Xn"].shape == (48, 4)
+    assert (out / "train.log").read_text().count("validation, trial") == 2
+
+
+def test_shipped_transitions_beside_the_initial_policy_are_used(tmp_path):
+    variant = tmp_path / "variant"
+    variant.mkdir()
+    shutil.copy(deployed("acrobot"), variant / "policy.npz")
+    g = np.random.default_rng(3)
+    np.savez(variant / "transitions.npz", X=g.normal(size=(30, 4)) * 0.1, U=g.normal(size=30) * 0.1,
+             Xn=g.normal(size=(30, 4)) * 0.1)
+    out = tmp_path / "out"
+    train.main(["--robot", "acrobot", "--stage", "hw", "--init", str(variant), "--out", str(out),
+                "--settings", str(tiny_settings(tmp_path)), "--no-compile", "--u-max", "3"])
+    meta = json.loads((out / "policy.json").read_text())
+    assert meta["init_policy"]["shipped_transitions"] == 30
+    assert meta["u_max"] == 3.0 and meta["config"]["u_max"] == 3.0
+    assert meta["history"][1]["model"]["n"] == 30 + 24  # trial 1's model: shipped + the initial policy's run
+    with np.load(out / "transitions.npz") as z:
+        assert z["U"].shape == (30 + 48,)
+
+
+def _bad(tmp_path: Path, kind: str) -> str:
+    if kind == "missing":
+        return str(tmp_path / "nowhere")
+    if kind == "empty_folder":
+        (tmp_path / "empty").mkdir()
+        return str(tmp_path / "empty")
+    if kind == "other_robot":
+        return "trained_policies/acrobot"
+    if kind == "not_npz":
+        (tmp_path / "policy.txt").write_text("x")
+        return str(tmp_path / "policy.txt")
+    if kind == "corrupt_npz":
+        (tmp_path / "policy.npz").write_bytes(b"PK\x03\x04 not a zip")
+        return str(tmp_path / "policy.npz")
+    if kind == "wrong_robot_json":
+        shutil.copy(ROOT / "trained_policies" / "acrobot" / "report" / "policy.npz", tmp_path / "p.npz")
+        shutil.copy(ROOT / "trained_policies" / "acrobot" / "report" / "policy.json", tmp_path / "p.json")
+        return str(tmp_path / "p.npz")
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["missing", "empty_folder", "other_robot", "not_npz", "corrupt_npz",
+                                  "wrong_robot_json"])
+def test_a_bad_init_is_a_one_line_error_with_exit_2(tmp_path, capsys, kind):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exc:
+        train.main(["--robot", "pendubot", "--stage", "hw", "--init", _bad(tmp_path, kind), "--out", str(out)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: --init") and "\n" not in err, err
+    assert not out.exists()  # nothing started
+
+
+def test_bad_input_through_the_command_line(tmp_path):
+    """The real command: a missing --init and a --u-max over the stage's limit exit 2 with one line."""
+    for extra in (["--init", str(tmp_path / "nowhere")], ["--init", "trained_policies/pendubot", "--u-max", "7"]):
+        proc = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", "--stage",
+                               "hw", *extra, "--out", str(tmp_path / "out")], cwd=ROOT, capture_output=True, check=False,
+                              text=True, timeout=120)
+        assert proc.returncode == 2, proc.stderr
+        assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_init_forms_resolve_to_the_expected_policy():
+    assert retrain_hw.resolve_init("pendubot", "trained_policies/pendubot").path == deployed("pendubot")
+    assert retrain_hw.resolve_init("acrobot", str(ROOT / "trained_policies" / "acrobot")).path == deployed("acrobot")
+    report = retrain_hw.resolve_init("pendubot", "trained_policies/pendubot/report")
+    assert report.path == ROOT / "trained_policies" / "pendubot" / "report" / "policy.npz"
+    npz = retrain_hw.resolve_init("pendubot", "trained_policies/pendubot/robust/trials/trial_2.npz")
+    assert npz.path.name == "trial_2.npz" and npz.meta["variant"] == "robust" and npz.transitions is None
+
+
+def test_the_training_trial_runs_on_the_hw_robot_with_its_sensing():
+    """The data are the measured states of a run on the hw stage's robot (friction, motor inertia, noise, delay),
+    not of the v2 plant: redone by hand with the stage's robot, and different on the design model."""
+    def fn(X):
+        return np.full(len(X), 0.8)
+
+    data = retrain_hw.run_hw_trial(fn, HW, "pendubot", 1.0, np.random.default_rng(5))
+    robot = HW.robot_parameters("pendubot")
+    assert (robot.cf1, robot.cf2, robot.Ir) == (0.16, 0.12, 6.287203962819607e-05)
+    from controllers.mcpilco.deploy import PolicyController
+
+    def by_hand(params):
+        res = simulate_batch(PolicyController(fn, 0, 10), params, [retrain_hw.sensing(HW)],
+                             [np.random.default_rng(5)], config=SimConfig(t_final=1.0))
+        return res
+
+    res = by_hand(robot)
+    assert np.array_equal(data["X"], res.X_meas[0][::10])  # measured (noisy, delayed) states at 50 Hz
+    assert not np.array_equal(data["X"], res.X[0][:-1:10])
+    assert np.array_equal(data["U"], res.U[0][::10, 0]) and np.all(data["U"] == 0.8)
+    assert data["X"].shape == (50, 4)
+    v2 = by_hand(load_stage("v2").robot_parameters("pendubot"))
+    assert np.abs(v2.X[0][-1] - res.X[0][-1]).max() > 0.1  # the v2 plant moves differently under the same torque
+    design = by_hand(HW.controller_parameters("pendubot"))
+    assert np.array_equal(design.X[0], v2.X[0])  # what the controllers know = the v2 model
+    # noise 0.05 rad/s on the velocities only, delay 2 steps: the measured positions are the true ones 4 ms back
+    assert np.allclose(res.X_meas[0][2:, :2], res.X[0][:-3, :2])
+
+
+def test_validation_runs_are_not_the_stages_experiments():
+    dv, _ = retrain_hw.validation_disturbances(HW, 0, 3)
+    ds, _ = experiment_disturbances(HW, 0, 3)
+    for a in dv:
+        assert a.measurement_noise == ds[0].measurement_noise and a.delay == ds[0].delay
+        assert all(not np.allclose(a.pulses.profile, b.pulses.profile) for b in ds)
