@@ -32,7 +32,7 @@ def tiny_settings(tmp_path: Path) -> Path:
   steps: [3]
   randomise: {ROOT / 'controllers' / 'mcpilco' / 'robust.yml'}
   n_validation: 2
-  rho_factors: [4]
+  rho_factors: [0, 4]
   model: {{n_inducing: 10, hyper_max_points: 50, hyper_steps: 5}}
   opt: {{n_particles: 8, horizon: 6, compile: false}}
 """)
@@ -59,12 +59,13 @@ def test_stage_hw_from_the_robot_folder_trains_and_records(tmp_path):
     assert meta["own_interaction_s"] == 1.0  # 0.5 s initial run + 1 trial of 0.5 s
     assert meta["interaction_s"] == 1.0 + robust["interaction_s"]
     assert meta["commit"] and meta["training_command"].startswith("python -m controllers.mcpilco.train --robot pendubot")
-    assert meta["chosen_trial"] == 1 and meta["rho_factor"] == 4.0
-    assert [(r["trial"], r["rho_factor"], r["n"]) for r in meta["validation"]] == [(0, 4.0, 2), (1, 4.0, 2)]
+    assert [(r["trial"], r["rho_factor"], r["n"]) for r in meta["validation"]] == [
+        (0, 0.0, 2), (0, 4.0, 2), (1, 0.0, 2), (1, 4.0, 2)]  # level 0: the policy alone
+    assert meta["chosen_trial"] == 1 and meta["use_lqr"] == (meta["rho_factor"] > 0)
     assert [h["trial"] for h in meta["history"]] == [0, 1]
     with np.load(out / "transitions.npz") as z:
         assert z["X"].shape == (48, 4) and z["U"].shape == (48,) and z["Xn"].shape == (48, 4)
-    assert (out / "train.log").read_text().count("validation, trial") == 2
+    assert (out / "train.log").read_text().count("validation, trial") == 4
 
 
 def test_shipped_transitions_beside_the_initial_policy_are_used(tmp_path):
@@ -172,3 +173,54 @@ def test_validation_runs_are_not_the_stages_experiments():
     for a in dv:
         assert a.measurement_noise == ds[0].measurement_noise and a.delay == ds[0].delay
         assert all(not np.allclose(a.pulses.profile, b.pulses.profile) for b in ds)
+
+
+# ------------------------------------------------------------------ the shipped retrained policies (trained_policies/<robot>/hw/)
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_shipped_hw_policy_record_and_budget(robot):
+    folder = ROOT / "trained_policies" / robot / "hw"
+    arrays, meta = load_policy(folder / "policy.npz")
+    assert meta["robot"] == robot and meta["variant"] == "hw" and meta["stage"] == "hw"
+    assert meta["training_command"].startswith(f"python -m controllers.mcpilco.train --robot {robot} --stage hw --init")
+    assert isinstance(meta["seed"], int) and meta["commit"] and meta["own_wall_time_s"] > 0
+    trials = [h for h in meta["history"] if h["trial"] > 0]
+    assert len(trials) <= 3 and meta["own_interaction_s"] <= 10.0  # the issue's budget, initial run included
+    assert meta["own_interaction_s"] == sum(h["seconds"] for h in meta["history"])
+    chosen, _ = load_policy(folder / "trials" / f"trial_{meta['chosen_trial']}.npz")
+    assert all(np.array_equal(arrays[k], chosen[k]) for k in arrays)
+    best = max((r for r in meta["validation"] if r["trial"] > 0), key=lambda r: r["mean"])
+    assert (best["trial"], best["rho_factor"]) == (meta["chosen_trial"], meta["rho_factor"])
+    assert meta["use_lqr"] == (meta["rho_factor"] > 0)
+    with np.load(folder / "transitions.npz") as z:
+        assert len(z["U"]) == sum(round(h["seconds"] / 0.02) - 1 for h in meta["history"])
+
+
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_retraining_raises_the_hw_score_over_the_v2_policy(robot):
+    from scoring.hw import evaluate_hw
+
+    v2 = evaluate_hw("mcpilco", robot, seed=0)
+    hw = evaluate_hw("mcpilco_hw", robot, seed=0)
+    assert hw["mean"] > v2["mean"], (hw["mean"], v2["mean"])
+
+
+def test_mcpilco_hw_deploys_the_validated_choice(tmp_path):
+    """deploy_hw: a null rho_factor / use_lqr take the policy json's validated level; level 0 = the policy alone."""
+    from controllers.mcpilco.deploy import PolicyController
+    from controllers.mcpilco.io import save_policy
+    from controllers.registry import make_controller
+
+    arrays, _ = load_policy(deployed("pendubot"))
+    for level, use_lqr in ((0.0, False), (2.0, True)):
+        path = tmp_path / f"p{level:g}.npz"
+        save_policy(path, arrays, {"u_max": 3.0, "rho_factor": level, "use_lqr": use_lqr})
+        ctrl = make_controller("mcpilco_hw", "pendubot", params=HW.controller_parameters("pendubot"),
+                               overrides={"policy": str(path)})
+        if use_lqr:
+            base = make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0})
+            assert ctrl.rho == pytest.approx(2.0 * base.rho)
+        else:
+            assert isinstance(ctrl, PolicyController)
+        assert make_controller("mcpilco_hw", "pendubot", overrides={"policy": str(path), "use_lqr": True,
+                                                                    "rho_factor": 1.0}).rho == pytest.approx(
+            make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0}).rho)

@@ -2,7 +2,8 @@
 :mod:`controllers.mcpilco.deploy` with the policies of ``trained_policies/<robot>/hw/`` (made by
 ``python -m controllers.mcpilco.train --robot R --stage hw --init trained_policies/R``, see
 :mod:`controllers.mcpilco.retrain_hw`) and the settings of ``deploy_hw.yml``. A null ``rho_factor`` takes the
-switch level recorded in the policy's json (chosen with the trial on the hw validation runs)."""
+switch level recorded in the policy's json (chosen with the trial on the hw validation runs), and a null
+``use_lqr`` whether the LQR is used at all (the validation's level 0: the policy alone)."""
 
 from __future__ import annotations
 
@@ -16,9 +17,13 @@ from simulator.parameters import ModelParameters
 
 def _config(robot: str, config: dict[str, Any]) -> dict[str, Any]:
     config = {"variant": "hw", **config}
-    if config.get("rho_factor") is None:
+    if config.get("rho_factor") is None:  # the validated choice recorded with the policy
         _, meta = load_policy(deploy.policy_path(robot, config))
-        config["rho_factor"] = float(meta.get("rho_factor") or 1.0)
+        config["rho_factor"] = float(meta.get("rho_factor", 1.0))
+        if config.get("use_lqr") is None:
+            config["use_lqr"] = bool(meta.get("use_lqr", True))
+    if config.get("use_lqr") is None:
+        config["use_lqr"] = True
     return config
 
 

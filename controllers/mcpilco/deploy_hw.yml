@@ -7,7 +7,7 @@ common:
   policy: null
   u_max: null                  # from the policy's json (the u_M it was retrained with)
   hold_steps: 10
-  use_lqr: true
+  use_lqr: null                # null: the policy json's validated choice (rho_factor 0 there: the policy alone)
   rho: null
   rho_factor: null             # null: the policy json's validated rho_factor
   switch_back_distance: null

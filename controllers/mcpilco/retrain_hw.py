@@ -20,7 +20,7 @@ stage's velocity noise and delay (no torque pulses: those belong to the stage's 
 ``SeedSequence([TRAIN_ENTROPY, seed], spawn_key=(trial,))``.
 
 Choice of the trial's policy and the switch level: ``n_validation`` hw-plant runs per candidate (policy + LQR as
-deployed, the stage's pulses, noise and delay) from ``SeedSequence([VALIDATION_ENTROPY, seed], spawn_key=(200, e,
+deployed, or the policy alone for ``rho_factor`` 0; the stage's pulses, noise and delay) from ``SeedSequence([VALIDATION_ENTROPY, seed], spawn_key=(200, e,
 j))`` (the project's validation family; the stage's experiments are ``SeedSequence(seed, spawn_key=(e, j))``),
 mean hw score. Validation runs are simulated evaluations and are not counted as interaction.
 """
@@ -259,15 +259,15 @@ def validation_disturbances(st: Stage, seed: int, n: int) -> tuple[list[Disturba
 
 def validate_policy(policy: str | Path, st: Stage, robot: str, rho_factor: float, n: int, seed: int = 0,
                     u_max: float | None = None) -> dict:
-    """Mean hw score and successes of ``policy`` deployed with the LQR at ``rho_factor`` (and ``u_max``; None: the
-    policy's json) over ``n`` validation runs."""
+    """Mean hw score and successes of ``policy`` deployed with the LQR at ``rho_factor`` (0: the policy alone, no
+    LQR) and ``u_max`` (None: the policy's json) over ``n`` validation runs."""
     from controllers.mcpilco.deploy import build
     from controllers.registry import controller_config
     from scoring.hw import HWRun, limit_passive, score_hw
 
     robot_params = st.robot_parameters(robot)
     config = {**controller_config("mcpilco", robot), "policy": str(policy), "rho_factor": float(rho_factor),
-              "u_max": u_max}
+              "u_max": u_max, "use_lqr": float(rho_factor) > 0.0}
     ctrl = limit_passive(build(robot, st.controller_parameters(robot), config), robot_params,
                          float(st.hw["controller_passive_limit"]))
     plant_params = robot_params
@@ -366,7 +366,8 @@ def retrain(cfg: HWConfig, init: InitPolicy, seed: int, out: Path, log: Callable
             log(f"validation, trial {k}, rho_factor {f:g}: mean hw score {v['mean']:.3f}, "
                 f"{v['successes']}/{v['n']} successes")
     best = max((r for r in table if r["trial"] > 0), key=lambda r: (r["mean"], -r["trial"], -r["rho_factor"]))
-    log(f"chosen on validation: trial {best['trial']}, rho_factor {best['rho_factor']:g} (mean {best['mean']:.3f})")
+    log(f"chosen on validation: trial {best['trial']}, rho_factor {best['rho_factor']:g}"
+        f"{' (policy alone, no LQR)' if best['rho_factor'] == 0 else ''} (mean {best['mean']:.3f})")
     return {"chosen_trial": best["trial"], "rho_factor": best["rho_factor"], "arrays":
             load_policy(trial_files[best["trial"] - 1])[0], "history": history, "validation": table,
             "interaction_seconds": interaction, "wall_seconds": time.perf_counter() - t_start,
@@ -469,6 +470,7 @@ def main(argv: Sequence[str]) -> None:
         "commit": git_commit(),
         "chosen_trial": result["chosen_trial"],
         "rho_factor": result["rho_factor"],
+        "use_lqr": result["rho_factor"] > 0.0,  # rho_factor 0: the policy alone was the validated choice
         "choice": "best mean hw score over the validation runs (own seed family), not the stage's experiments",
         "validation": result["validation"],
         "config": cfg.to_dict(),

@@ -14,7 +14,9 @@ common:
   steps: [200]               # optimisation steps per trial (the last entry repeats)
   randomise: retrain_hw_randomise.yml   # robust.yml's randomised particles without its score-cost terms (see there)
   n_validation: 20           # hw-plant validation runs per candidate (own seed family, not the stage's experiments)
-  rho_factors: [1, 2, 4, 8]   # switch levels (x the computed ROA) validated with every trial's policy (null: deploy.yml's)
+  # switch levels (x the computed ROA) validated with every trial's policy; 0 = the policy alone (no LQR: the
+  # project's LQR is designed on the frictionless design model); ties go to the earlier trial, then the lower level
+  rho_factors: [0, 1, 2, 4, 8]
   model: {n_inducing: 100, hyper_max_points: 500, hyper_steps: 200}
   opt: {n_particles: 200, horizon: 100, lr: 0.01, min_step: 150, num_min_diff_cost: 100, compile: true}
 pendubot: {}
