@@ -224,3 +224,27 @@ def test_mcpilco_hw_deploys_the_validated_choice(tmp_path):
         assert make_controller("mcpilco_hw", "pendubot", overrides={"policy": str(path), "use_lqr": True,
                                                                     "rho_factor": 1.0}).rho == pytest.approx(
             make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0}).rho)
+
+
+@pytest.mark.parametrize("robot, design_min", [("pendubot", 9), ("acrobot", 7)])  # measured 10/10, 8/10
+def test_the_design_lqr_does_not_hold_the_hw_robot_up(robot, design_min):
+    """Why the policy alone is a candidate: the project's LQR (built on the frictionless design model, as every
+    controller on this stage) holds the design model from 10 starts near the top, but not the hw robot, whose
+    passive-joint Coulomb friction it does not know (3 s, the stage's noise and delay)."""
+    from controllers.registry import make_controller
+
+    ctrl = make_controller("lqr", robot, params=HW.controller_parameters(robot))
+    g = np.random.default_rng(0)
+    starts = [np.array([np.pi, 0, 0, 0]) + g.normal(0, [0.05, 0.05, 0.2, 0.2]) for _ in range(10)]
+
+    def upright(params) -> int:
+        ok = 0
+        for x0 in starts:
+            res = simulate_batch(ctrl, params, [retrain_hw.sensing(HW)], [np.random.default_rng(1)],
+                                 config=SimConfig(t_final=3.0, x0=tuple(x0)))
+            xf = res.X[0][-1]
+            ok += abs(np.mod(xf[0], 2 * np.pi) - np.pi) < 0.1 and abs(xf[1]) < 0.1 and abs(xf[2]) < 1.0
+        return ok
+
+    assert upright(HW.controller_parameters(robot)) >= design_min
+    assert upright(HW.robot_parameters(robot)) == 0
