@@ -428,21 +428,9 @@ def main(argv: Sequence[str]) -> None:
     torch.set_num_threads(1)
     torch.set_default_dtype(torch.float64)
     command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in argv)
-    from tqdm import tqdm
+    from controllers.mcpilco.trainlog import training_log
 
-    bar = tqdm(total=None, desc=f"{args.robot} hw", unit="step", dynamic_ncols=True)
-
-    def log(msg: str) -> None:
-        log_file.write(f"{time.strftime('%H:%M:%S')} {msg}\n")
-        log_file.flush()
-        bar.write(msg)
-
-    def progress(trial: int, step: int, J: float) -> None:
-        bar.update(1)
-        bar.set_postfix(trial=trial, step=step, cost=f"{J:.2f}")
-        if step % 50 == 0:
-            log_file.write(f"{time.strftime('%H:%M:%S')} trial {trial} step {step} J {J:.3f}\n")
-            log_file.flush()
+    bar, log, progress = training_log(log_file, f"{args.robot} hw")
 
     try:
         log(f"command: {command}")
