@@ -104,11 +104,17 @@ def _bad(tmp_path: Path, kind: str) -> str:
         shutil.copy(ROOT / "trained_policies" / "acrobot" / "report" / "policy.npz", tmp_path / "p.npz")
         shutil.copy(ROOT / "trained_policies" / "acrobot" / "report" / "policy.json", tmp_path / "p.json")
         return str(tmp_path / "p.npz")
+    if kind == "other_robots_trial":  # its robot is in the json of the run it belongs to
+        return "trained_policies/acrobot/robust/trials/trial_4.npz"
+    if kind == "corrupt_transitions":
+        shutil.copy(deployed("pendubot"), tmp_path / "policy.npz")
+        (tmp_path / "transitions.npz").write_bytes(b"garbage")
+        return str(tmp_path)
     raise AssertionError(kind)
 
 
 @pytest.mark.parametrize("kind", ["missing", "empty_folder", "other_robot", "not_npz", "corrupt_npz",
-                                  "wrong_robot_json"])
+                                  "wrong_robot_json", "other_robots_trial", "corrupt_transitions"])
 def test_a_bad_init_is_a_one_line_error_with_exit_2(tmp_path, capsys, kind):
     out = tmp_path / "out"
     with pytest.raises(SystemExit) as exc:

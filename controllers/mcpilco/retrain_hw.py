@@ -176,27 +176,30 @@ def resolve_init(robot: str, spec: str) -> InitPolicy:
         arrays, meta = load_policy(path)
     except PolicyFileError as err:
         raise RetrainError(f"--init: {err}") from None
-    if meta.get("robot") not in (None, robot):
-        raise RetrainError(f"--init: '{spec}' is a {meta['robot']} policy, not a {robot} one")
+    run_folder = path.parent.parent if path.parent.name == "trials" else path.parent
     if "wall_time_s" not in meta and path.parent.name == "trials":  # a trial file: its training run's record
-        run_json = path.parent.parent / "policy.json"
+        run_json = run_folder / "policy.json"
         if run_json.is_file():
             try:
                 meta = {**json.loads(run_json.read_text(encoding="utf-8")), **meta}
             except (UnicodeDecodeError, json.JSONDecodeError) as err:
                 raise RetrainError(f"--init: '{run_json}' is not valid json: {str(err).splitlines()[0]}") from None
-    return InitPolicy(path, arrays, meta, load_transitions(path.parent / "transitions.npz"), rho_factor)
+    if meta.get("robot") not in (None, robot):
+        raise RetrainError(f"--init: '{spec}' is a {meta['robot']} policy, not a {robot} one")
+    return InitPolicy(path, arrays, meta, load_transitions(run_folder / "transitions.npz"), rho_factor)
 
 
 def load_transitions(path: Path) -> dict[str, np.ndarray] | None:
-    """Shipped training transitions (X [n, 4], U [n], Xn [n, 4]) or None when there is no such file."""
+    """Shipped training transitions (X [n, 4], U [n], Xn [n, 4]) or None when there is no such file (looked up
+    beside the policy, or in the run folder of a ``trials/trial_K.npz``)."""
     if not path.is_file():
         return None
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: np.array(z[k], dtype=float) for k in ("X", "U", "Xn")}
-    except (OSError, KeyError, ValueError) as err:
-        raise RetrainError(f"--init: transitions '{path}': {str(err).splitlines()[0]}") from None
+    except Exception as err:  # noqa: BLE001 - zipfile, EOF, format and key errors of a damaged file alike
+        text = f"{type(err).__name__}: {err}".splitlines()[0]
+        raise RetrainError(f"--init: transitions '{path}' is not readable ({text})") from None
     n = len(data["U"])
     if data["X"].shape != (n, 4) or data["Xn"].shape != (n, 4) or data["U"].shape != (n,):
         raise RetrainError(f"--init: transitions '{path}': expected X [n, 4], U [n], Xn [n, 4]")
