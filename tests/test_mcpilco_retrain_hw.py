@@ -50,10 +50,11 @@ def test_stage_hw_from_the_robot_folder_trains_and_records(tmp_path):
     arrays, meta = load_policy(out / "policy.npz")
     trial, _ = load_policy(out / "trials" / "trial_1.npz")
     assert all(np.array_equal(arrays[k], trial[k]) for k in arrays)
-    init = deployed("pendubot")  # the registry's mcpilco policy of the robot (deploy.yml: a robust trial file)
+    init = deployed("pendubot")  # the registry's mcpilco policy of the robot (deploy.yml)
     assert meta["init_policy"]["path"] == str(init.relative_to(ROOT))
     assert meta["init_policy"]["sha256"] == retrain_hw._sha256(init)
-    robust = json.loads((init.parent.parent / "policy.json").read_text())
+    run_folder = init.parent.parent if init.parent.name == "trials" else init.parent  # a trial file or a policy.npz
+    robust = json.loads((run_folder / "policy.json").read_text())
     assert meta["init_policy"]["commit"] == robust["commit"]  # the trial file's own training run
     assert meta["variant"] == "hw" and meta["stage"] == "hw" and meta["seed"] == 0
     assert meta["own_interaction_s"] == 1.0  # 0.5 s initial run + 1 trial of 0.5 s

@@ -159,14 +159,17 @@ def resolve_init(robot: str, spec: str) -> InitPolicy:
     if not path.exists():
         raise RetrainError(f"--init: '{spec}' does not exist (a robot folder, a variant folder or a policy .npz)")
     deployed, rho_factor = _deployed(robot)
+    from controllers.mcpilco.deploy import POLICY_DIR
+
+    robot_dir = (POLICY_DIR / robot).resolve()
     if path.is_dir():
         if (path / "policy.npz").is_file():
             path = path / "policy.npz"
-        elif path == deployed.resolve().parents[2]:  # trained_policies/<robot>/robust/trials/trial_K.npz
+        elif path == robot_dir:  # the policy deploy.yml deploys (e.g. trained_policies/<robot>/robust/trials/...)
             path = deployed.resolve()
         elif any((path / r).is_dir() for r in ROBOTS) or path.name in ROBOTS:
             raise RetrainError(f"--init: '{spec}' is not the robot folder of {robot} (expected "
-                               f"{deployed.parents[2]}) and holds no policy.npz")
+                               f"{robot_dir}) and holds no policy.npz")
         else:
             raise RetrainError(f"--init: folder '{spec}' holds no policy.npz (a robot folder, a variant folder "
                                "or a policy .npz)")
