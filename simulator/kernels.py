@@ -13,8 +13,9 @@ that the result never depends on which ``arctan`` is used:
 * a batch in which some run has a Coulomb coefficient is integrated stage by stage (:func:`rk4_stage`), with
   numpy's own ``arctan`` evaluated between the stages.
 
-Layout: run-major, x (n, 4), u (n, 2); records X (n, N+1, 4), U (n, N, 2), noise Zm (n, N, 4), Zu (n, N, 2),
-pulses P (n, 2, L). The plant is a (12, n) array of per-run constants (:data:`C_ROWS`).
+Layout: x (n, 4), u (n, 2); records and inputs time-major (one step's values of all runs contiguous): X (N+1, n, 4),
+U (N, n, 2), noise Zm (N, n, 4), Zu (N, n, 2), pulses P (L, n, 2); :func:`runs_first` turns a record
+into the run-major (n, steps, d) layout of :class:`~simulator.simulate.BatchResult`. The plant is a (12, n) array of per-run constants (:data:`C_ROWS`).
 """
 
 from __future__ import annotations
@@ -116,10 +117,10 @@ def rk4_frictionless(x, u, C, dt, X, k):
         x[i, 1] = n1
         x[i, 2] = n2
         x[i, 3] = n3
-        X[i, k, 0] = n0
-        X[i, k, 1] = n1
-        X[i, k, 2] = n2
-        X[i, k, 3] = n3
+        X[k, i, 0] = n0
+        X[k, i, 1] = n1
+        X[k, i, 2] = n2
+        X[k, i, 3] = n3
 
 
 @njit(cache=True)
@@ -146,7 +147,7 @@ def rk4_stage(s, x, xs, u, C, dt, atan, K, y, X, k):
             for j in range(4):
                 v = x[i, j] + dt * ((K[0, i, j] + 2.0 * (K[1, i, j] + K[2, i, j]) + K[3, i, j]) / 6.0)
                 x[i, j] = v
-                X[i, k, j] = v
+                X[k, i, j] = v
                 xs[i, j] = v
         y[i, 0] = 100.0 * xs[i, 2]
         y[i, 1] = 100.0 * xs[i, 3]
@@ -178,12 +179,12 @@ def measure(k, x, X, delay, vel_only, any_delay, any_meas, meas_sigma, Zm, Xm, o
         idx = max(k - delay[i], 0)
         for j in range(4):
             if any_delay and not (vel_only[i] and j < 2):
-                v = X[i, idx, j]
+                v = X[idx, i, j]
             else:
                 v = x[i, j]
             if any_meas:
-                v = v + meas_sigma[i, j] * Zm[i, k, j]
-            Xm[i, k, j] = v
+                v = v + meas_sigma[i, j] * Zm[k, i, j]
+            Xm[k, i, j] = v
             out[i, j] = v
 
 
@@ -203,17 +204,32 @@ def applied_torque(k, u, Uc, u_last, resp_k, any_unoise, u_sigma, Zu, tl, has_pu
     """Applied torque of step k (B.2.3): responsiveness ``last + k (u - last)``, ``+ u_sigma * Zu[:, k]``, clip
     to +-tl, ``+ P[:, :, pidx]`` (pidx < L). u (n, 2) the controller's torques (recorded in Uc[:, k]); the result
     replaces u_last and is recorded in U[:, k]."""
-    L = P.shape[2]
+    L = P.shape[0]
     for i in range(u.shape[0]):
         for j in range(2):
             uc = u[i, j]
-            Uc[i, k, j] = uc
+            Uc[k, i, j] = uc
             last = u_last[i, j]
             nu = last + resp_k[i] * (uc - last)
             if any_unoise:
-                nu = nu + u_sigma[i, j] * Zu[i, k, j]
+                nu = nu + u_sigma[i, j] * Zu[k, i, j]
             nu = _clip(nu, -tl[i, j], tl[i, j])
             if has_pulses and pidx < L:
-                nu = nu + P[i, j, pidx]
+                nu = nu + P[pidx, i, j]
             u_last[i, j] = nu
-            U[i, k, j] = nu
+            U[k, i, j] = nu
+
+
+@njit(cache=True)
+def runs_first(a):
+    """(steps, n, d) time-major records -> a new C-ordered (n, steps, d) array, copied in blocks of 32 runs (a
+    plain transposed copy reads one memory page per run and step)."""
+    steps, n, d = a.shape
+    out = np.empty((n, steps, d))
+    for ib in range(0, n, 32):
+        ie = min(ib + 32, n)
+        for k in range(steps):
+            for i in range(ib, ie):
+                for j in range(d):
+                    out[i, k, j] = a[k, i, j]
+    return out

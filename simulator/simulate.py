@@ -279,7 +279,9 @@ def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_o
                   any_unoise, T, config, progress) -> BatchResult:
     """The step loop of :func:`simulate_batch` with the compiled kernels (:mod:`simulator.kernels`): per step one
     measurement call, the controller, one applied-torque call and one RK4 call (four stage calls when a run has
-    Coulomb friction). Records are written run-major in place; results are bit-identical to the numpy engine."""
+    Coulomb friction). Records are written time-major in place (one step's records of all runs are contiguous:
+    run-major records touch one memory page per run and step, and batches of a few hundred runs thrash the TLB);
+    results are bit-identical to the numpy engine."""
     from simulator import kernels
 
     n = driver.n
@@ -287,20 +289,20 @@ def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_o
     N = len(T) - 1
     C = kernels.pack_constants(c, n)
     coulomb = kernels.has_coulomb(C)
-    Zm = np.zeros((n, N, 4) if any_meas else (n, 0, 4))
-    Zu = np.zeros((n, N, 2) if any_unoise else (n, 0, 2))
+    Zm = np.zeros((N, n, 4) if any_meas else (0, n, 4))
+    Zu = np.zeros((N, n, 2) if any_unoise else (0, n, 2))
     for i in range(n):
         zm, zu = draw_noise(glist[i], N, bool(meas_sigma[:, i].any()), bool(u_sigma[:, i].any()))
         if zm is not None:
-            Zm[i] = zm
+            Zm[:, i] = zm
         if zu is not None:
-            Zu[i] = zu
+            Zu[:, i] = zu
     has_pulses = any(p is not None for p in pulses)
     L = max((p.shape[1] for p in pulses if p is not None), default=0)
-    P = np.zeros((n, 2, L))
+    P = np.zeros((L, n, 2))
     for i, p in enumerate(pulses):
         if p is not None:
-            P[i, :, : p.shape[1]] = p
+            P[: p.shape[1], i, :] = p.T
     any_delay = bool(delay.any())
     delay = np.ascontiguousarray(delay, dtype=np.int64)
     vel_only = np.ascontiguousarray(delay_vel_only, dtype=np.bool_)
@@ -309,13 +311,13 @@ def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_o
     tl = np.ascontiguousarray(tl.T, dtype=float)
     resp_k = np.ascontiguousarray(resp_k, dtype=float)
 
-    X = np.empty((n, N + 1, 4))
-    U = np.empty((n, N, 2))
-    Xm = np.empty((n, N, 4))
-    Uc = np.empty((n, N, 2))
+    X = np.empty((N + 1, n, 4))
+    U = np.empty((N, n, 2))
+    Xm = np.empty((N, n, 4))
+    Uc = np.empty((N, n, 2))
     x = np.empty((n, 4))
     x[:] = np.asarray(config.x0, dtype=float)[None, :]
-    X[:, 0] = x
+    X[0] = x
     u_last = np.zeros((n, 2))
     rk4 = kernels.CoulombRK4(x) if coulomb else kernels.rk4_frictionless
     measure, applied = kernels.measure, kernels.applied_torque
@@ -328,7 +330,10 @@ def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_o
         rk4(x, u_last, C, dt, X, k + 1)
         if progress is not None and (k + 1) % 250 == 0:
             progress(k + 1)
-    return BatchResult(T=T, X=X, U=U, X_meas=Xm, U_con=Uc, failure=driver.failure)
+    # returned run-major (n, steps, dim) in C order: the same bytes as before into every later reduction
+    runs_first = kernels.runs_first
+    return BatchResult(T=T, X=runs_first(X), U=runs_first(U), X_meas=runs_first(Xm), U_con=runs_first(Uc),
+                       failure=driver.failure)
 
 
 def simulate(
