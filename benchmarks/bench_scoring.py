@@ -1,6 +1,6 @@
 """Benchmark: the scoring harness against a naive per-run loop, side by side in one run (issue 13).
 
-    python benchmarks/bench_scoring.py [--robot pendubot] [--sample 12] [--repeat 2] [--no-cli]
+    python benchmarks/bench_scoring.py [--robot pendubot] [--sample 12] [--repeat 3] [--no-cli]
 
 Measured, all on this machine in this one process (ratios side by side are what count on a shared machine):
 
@@ -14,8 +14,8 @@ Measured, all on this machine in this one process (ratios side by side are what 
    batch each, result rows included), in run-steps per second;
 3. **CLI** (``python -m scoring.run``, imports and worker start included): the full run (performance + 722 runs +
    plots + GIF) with ``--jobs 2`` against the naive loop's 722 runs (target >= 100x); the robustness part alone
-   (``--criteria robustness --no-plots``) with ``--jobs 1`` and ``--jobs 2`` (target >= 1.7x) and its throughput
-   (target >= 1 M run-steps/s on 2 cores);
+   (``--criteria robustness --no-plots``) with ``--jobs 1`` and ``--jobs 2``, measured alternately (target >= 1.7x)
+   and its throughput (target >= 1 M run-steps/s on 2 cores). Each: best of ``--repeat``;
 4. **plain-controller efficiency** (issue 13 item 3): the full run of the plain controller
    (``benchmarks/plain_controller.py:plain_mcpilco``, ``--jobs 2``) divided by (its own 3.6 M calls' time / 2
    cores + its nominal run with plots, ``--criteria performance``); target <= 1.3;
@@ -131,6 +131,16 @@ def best_cli(args: list[str], repeat: int) -> float:
     return min(cli(args) for _ in range(repeat))
 
 
+def best_cli_pair(a: list[str], b: list[str], repeat: int) -> tuple[float, float]:
+    """Best of ``repeat`` wall times of two commands measured alternately (a, b, a, b, ...): on a shared machine
+    both see the same load, so their ratio is fair."""
+    ta, tb = [], []
+    for _ in range(repeat):
+        ta.append(cli(a))
+        tb.append(cli(b))
+    return min(ta), min(tb)
+
+
 # ------------------------------------------------------------------------------------------------ overhead
 class Trivial:
     """The cheapest possible unbatched controller."""
@@ -174,7 +184,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--robot", default="pendubot")
     ap.add_argument("--sample", type=int, default=12, help="runs of the naive loop (spread over the 722)")
-    ap.add_argument("--repeat", type=int, default=2, help="CLI timings: best of this many")
+    ap.add_argument("--repeat", type=int, default=3, help="CLI timings: best of this many")
     ap.add_argument("--no-cli", action="store_true", help="skip the scoring.run timings")
     ap.add_argument("--jobs", type=int, default=2, help="workers of the Dask comparison (--dask)")
     ap.add_argument("--dask", action="store_true", help="only the Dask LocalCluster overhead (bench_dask.py)")
@@ -234,8 +244,8 @@ def main() -> None:
         full = best_cli(base + ["--jobs", "2"], args.repeat)
         print(f"full scoring.run mcpilco (performance + {n_runs} runs + plots + GIF), --jobs 2: {full:.1f} s wall -> "
               f"{naive_722 / full:.0f}x the naive loop (target >= 100x)")
-        rob1 = best_cli(base + ["--criteria", "robustness", "--no-plots", "--jobs", "1"], args.repeat)
-        rob2 = best_cli(base + ["--criteria", "robustness", "--no-plots", "--jobs", "2"], args.repeat)
+        rob = base + ["--criteria", "robustness", "--no-plots", "--jobs"]
+        rob1, rob2 = best_cli_pair(rob + ["1"], rob + ["2"], args.repeat)
         print(f"robustness part (CLI wall, imports and workers included): --jobs 1 {rob1:.1f} s, --jobs 2 {rob2:.1f} s "
               f"-> ratio {rob1 / rob2:.2f} (target >= 1.7); {run_steps / rob2 / 1e6:.2f} M run-steps/s with --jobs 2, "
               f"{run_steps / rob1 / 1e6:.2f} M with --jobs 1 (target >= 1 M)")

@@ -272,8 +272,9 @@ class Evaluation:
         """The text of ``scores.json``."""
         return json.dumps(json_safe(self.scores), indent=2) + "\n"
 
-    def save(self, out: str | Path, plots: bool = True) -> Path:
-        """Write the files ``python -m scoring.run`` writes into ``out``."""
+    def save(self, out: str | Path, plots: bool = True, nominal_plots: bool = True) -> Path:
+        """Write the files ``python -m scoring.run`` writes into ``out`` (``nominal_plots=False``: all but the
+        plots of the nominal run, :meth:`plot_nominal`)."""
         from scoring.runner import rows_to_csv
 
         out = Path(out)
@@ -283,14 +284,13 @@ class Evaluation:
             write_atomic(out / "robustness_runs.csv", rows_to_csv(self.rows))
         write_atomic(out / "scores.json", self.to_json())
         if plots:
-            self.plot(out)
+            self.plot(out, nominal_plots)
         return out
 
-    def plot(self, out: str | Path) -> None:
-        """The robustness plots (score_plot.png with min-max error bars over several seeds), timeseries.png and
-        swingup.gif."""
-        from scoring.animation import animate_swingup
-        from scoring.plots import plot_robustness, plot_timeseries
+    def plot(self, out: str | Path, nominal_plots: bool = True) -> None:
+        """The robustness plots (score_plot.png with min-max error bars over several seeds) and, with
+        ``nominal_plots``, timeseries.png and swingup.gif (:meth:`plot_nominal`)."""
+        from scoring.plots import plot_robustness
 
         out = Path(out)
         if self.rows is not None:
@@ -299,9 +299,21 @@ class Evaluation:
                 spread = {k: (self.min[k], self.max[k]) for k in ROB_KEYS}
             plot_robustness(self.runs, self.robustness, self.params, out, self.success_fraction, spread=spread,
                             n_seeds=len(self.seeds))
+        if nominal_plots:
+            self.plot_nominal(out)
+
+    def plot_nominal(self, out: str | Path) -> None:
+        """timeseries.png and swingup.gif of the nominal run (nothing without it)."""
         if self.trajectory is not None:
-            plot_timeseries(self.trajectory, self.params, out / "timeseries.png")
-            animate_swingup(self.trajectory, self.params, out / "swingup.gif")
+            _plot_nominal(self.trajectory, self.params, Path(out))
+
+
+def _plot_nominal(traj: Any, params: Any, out: Path) -> None:
+    from scoring.animation import animate_swingup
+    from scoring.plots import plot_timeseries
+
+    plot_timeseries(traj, params, out / "timeseries.png")
+    animate_swingup(traj, params, out / "swingup.gif")
 
 
 def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = "all",
@@ -338,11 +350,19 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
     tmp = None if out_path is not None else tempfile.TemporaryDirectory(prefix="dpbench-")
     extra: dict[str, Any] = {} if notice is None else {"notice": notice}
     try:
-        with Benchmark(spec, robot, plant, st, seed_values, jobs, overrides=overrides, controller=obj,
+        # the nominal run alone is no work for the pool (a user's file runs there all the same)
+        with Benchmark(spec, robot, plant, st, seed_values, 1 if criteria == "performance" else jobs,
+                       overrides=overrides, controller=obj,
                        progress_bar=progress, scheduler=scheduler, in_memory=obj is not None, **extra) as bench:
-            bench.prepare()
+            bench.prepare()  # pooled: the workers start loading the controller
+            draw = out_path is not None and plots
+            if draw and bench.pooled:  # the plotting libraries load here while the workers start
+                import scoring.animation
+                import scoring.plots  # noqa: F401
+            fp_hash = fingerprint_hash(bench.fingerprint())
+            bench.wait_ready()  # a controller that cannot be loaded: one line, before any output is touched
             if out_path is not None:
-                clear_stale_outputs(out_path, fingerprint_hash(bench.fingerprint()), criteria)
+                clear_stale_outputs(out_path, fp_hash, criteria)
             scores: dict[str, Any] = {"robot": robot, "controller": label, "stage": st.name,
                                       "stage_sha256": st.sha256}
             if len(seed_values) == 1:
@@ -354,8 +374,15 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                 scores["set"] = bench.overrides
             notes: list[str] = []
             traj = None
+            checkpoint = None
+            if criteria in ("all", "robustness"):
+                checkpoint = (out_path if out_path is not None else Path(tmp.name)) / ".checkpoint"
+            # pooled: the nominal run and the chunks go to the workers now, and the nominal run's score and plots
+            # are made here while they compute the chunks
+            started = bench.start(checkpoint, nominal=criteria in ("all", "performance"))
+            nominal_plotted = False
             if criteria in ("all", "performance"):
-                nominal, failure = bench.nominal()
+                nominal, failure = started.nominal()
                 if nominal is not None:
                     traj = nominal.trajectory(0)
                 if failure is not None:
@@ -366,10 +393,12 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                     with np.errstate(over="ignore", invalid="ignore"):  # a diverged run scores inf, shown as null
                         perf = perf_of(traj, plant, stage=st.source)
                 scores["performance"] = {k: perf[k] for k in PERF_KEYS}
+                if draw and traj is not None and checkpoint is not None and bench.pooled:
+                    _plot_nominal(traj, plant, out_path)
+                    nominal_plotted = True
             rows = None
-            if criteria in ("all", "robustness"):
-                checkpoint = (out_path if out_path is not None else Path(tmp.name)) / ".checkpoint"
-                rows = bench.robustness(checkpoint)
+            if checkpoint is not None:
+                rows = started.robustness()
                 per_seed = {s: sub_scores(seed_rows(rows, s, len(seed_values)), st) for s in seed_values}
                 if len(seed_values) == 1:
                     scores["robustness"] = per_seed[seed_values[0]]
@@ -391,7 +420,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
             evaluation = Evaluation(robot, label, st.name, seed_values, criteria, scores, rows, traj, plant, notes,
                                     bench.simulated, float(st.robustness.get("noise_success_fraction", 0.5)))
             if out_path is not None:
-                evaluation.save(out_path, plots=plots)
+                evaluation.save(out_path, plots=plots, nominal_plots=not nominal_plotted)
                 shutil.rmtree(out_path / ".checkpoint", ignore_errors=True)  # complete: checkpoints done their job
             return evaluation
     finally:

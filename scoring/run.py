@@ -178,12 +178,26 @@ def score_file(args: argparse.Namespace) -> int:
     return 0
 
 
+def _start_workers_early(args: argparse.Namespace) -> None:
+    """A benchmark on the embedded worker pool (a user's file, or ``--jobs`` > 1): its fork server starts loading
+    the simulation modules now, while this process goes on with its own start-up."""
+    from controllers.registry import is_file_spec
+
+    if args.list or args.trajectory or args.scheduler is not None or args.stage != "v2":
+        return
+    if is_file_spec(args.controller) or (args.criteria != "performance" and (args.jobs or os.cpu_count() or 1) > 1):
+        from scoring.runner import start_fork_server
+
+        start_fork_server()
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = parse_args(argv)
     except SystemExit as done:  # a bad flag (one line, status 2) or --help (status 0): returned, not raised
         return done.code if isinstance(done.code, int) else 2
     try:
+        _start_workers_early(args)
         if args.list:
             print(list_controllers())
             return 0

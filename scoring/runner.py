@@ -17,6 +17,7 @@ chunk is one :func:`~simulator.simulate.simulate_batch` call.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -25,8 +26,9 @@ import multiprocessing.connection
 import os
 import signal
 import sys
+import threading
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Self
 
@@ -360,6 +362,45 @@ def death_text(exitcode: int | None) -> str:
     return f"worker died, exit {exitcode}"
 
 
+@contextlib.contextmanager
+def _child_start(env: bool) -> Iterator[None]:
+    """Around starting the fork server or a worker: with ``env`` (the fork server: its workers inherit its
+    environment) single-threaded numeric libraries; SIGINT ignored while the child starts (from the main thread
+    only), so Ctrl-C during its start-up prints nothing there either; a user's script not re-run there (the worker
+    builds its controller from the spec and needs nothing of it: no ``__main__`` guard needed)."""
+    saved_env = {v: os.environ.get(v) for v in THREAD_VARS} if env else {}
+    os.environ.update({v: "1" for v in saved_env})
+    old_sigint = None
+    if threading.current_thread() is threading.main_thread():
+        old_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    main = sys.modules.get("__main__")
+    main_file = getattr(main, "__file__", None) if getattr(main, "__spec__", None) is None else None
+    try:
+        if main_file is not None:
+            del main.__file__
+        yield
+    finally:
+        if main_file is not None:
+            main.__file__ = main_file
+        if old_sigint is not None:
+            signal.signal(signal.SIGINT, old_sigint)
+        for v, old in saved_env.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
+
+
+def start_fork_server() -> None:
+    """Launch the workers' fork server now, without waiting for it: it loads the simulation modules while this
+    process goes on (a worker's start waits for that). Nothing happens when it runs already."""
+    from multiprocessing import forkserver
+
+    _context()
+    with _child_start(env=True):
+        forkserver.ensure_running()
+
+
 class _Worker:
     def __init__(self, ctx: Any, setup: dict[str, Any]):
         self.conn, child = ctx.Pipe()
@@ -367,36 +408,16 @@ class _Worker:
         self.ready = False
         self.task: int | None = None
         self.shown = 0  # runs of the current task shown on the progress bar
-        saved_env = {v: os.environ.get(v) for v in THREAD_VARS}
-        os.environ.update({v: "1" for v in saved_env})
-        old_sigint = None
-        try:  # the child starts with SIGINT ignored, so Ctrl-C during its start-up prints nothing there either
-            old_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        except ValueError:  # not the main thread
-            pass
-        main = sys.modules.get("__main__")
-        main_file = getattr(main, "__file__", None) if getattr(main, "__spec__", None) is None else None
-        try:
-            if main_file is not None:  # a user's script: the worker builds its controller from the spec and needs
-                del main.__file__      # nothing of it, so it is not re-run there (no __main__ guard needed)
-            self.proc.start()
-        finally:
-            if main_file is not None:
-                main.__file__ = main_file
-            if old_sigint is not None:
-                signal.signal(signal.SIGINT, old_sigint)
-            for v, old in saved_env.items():
-                if old is None:
-                    os.environ.pop(v, None)
-                else:
-                    os.environ[v] = old
+        with _child_start(env=False):
+            self.proc.start()  # waits until the fork server runs (it may still be loading the modules)
         child.close()
 
 
 class WorkerPool:
-    """The embedded pool: ``n`` spawned workers that build the controller from its spec. :meth:`start` waits for
-    the first worker to load it (a controller that cannot be loaded is a one-line error before any run);
-    :meth:`run` runs tasks, retrying once in a fresh worker a task whose worker died."""
+    """The embedded pool: ``n`` spawned workers that build the controller from its spec. :meth:`start` spawns them
+    and waits for the first one to load it (a controller that cannot be loaded is a one-line error before any
+    run); :meth:`run` runs tasks, retrying once in a fresh worker a task whose worker died; :meth:`run_async` does
+    that in a thread of this process while the caller goes on (:meth:`close` stops it)."""
 
     def __init__(self, n: int, setup: dict[str, Any], notice: Callable[[str], None]):
         self.n, self.setup, self.notice = max(1, n), setup, notice
@@ -404,12 +425,22 @@ class WorkerPool:
         self.workers: list[_Worker] = []
         self.info: dict[str, Any] | None = None
         self.starts = 0
+        self.stopping = False
+        self._wake_r, self._wake_w = multiprocessing.Pipe(duplex=False)  # close() wakes run() in another thread
+        self._thread: threading.Thread | None = None
 
     def _spawn(self) -> None:
         self.starts += 1
         self.workers.append(_Worker(self.ctx, self.setup))
 
-    def start(self) -> dict[str, Any]:
+    def start(self, wait: bool = True) -> dict[str, Any] | None:
+        """Spawn the workers and wait until the first has loaded the controller; return its info (data files).
+        ``wait=False``: only launch the fork server, without waiting for it; the workers are spawned by
+        :meth:`wait_ready` or :meth:`run` (where a controller that cannot be loaded raises)."""
+        start_fork_server()
+        return self.wait_ready() if wait else None
+
+    def wait_ready(self) -> dict[str, Any]:
         while len(self.workers) < self.n:
             self._spawn()
         while self.info is None:
@@ -423,10 +454,12 @@ class WorkerPool:
 
     def _step(self, handlers: Any) -> None:
         """Wait for one event from any worker and handle it."""
-        waitables: list[Any] = []
+        waitables: list[Any] = [self._wake_r]
         for w in self.workers:
             waitables += [w.conn, w.proc.sentinel]
         ready = set(multiprocessing.connection.wait(waitables))
+        if self.stopping:
+            return
         for w in list(self.workers):
             dead = False
             if w.conn in ready or w.proc.sentinel in ready:
@@ -468,8 +501,9 @@ class WorkerPool:
             on_failed: Callable[[int, str], None], on_progress: Callable[[int], None] | None = None,
             label: Callable[[int], str] = str) -> None:
         """Run ``tasks`` ({id: (kind, payload)}); ``on_done(id, result)``, or ``on_failed(id, reason)`` for a task
-        whose worker died twice or whose controller faulted outside a run. ``on_progress(delta_runs)``."""
-        queue = deque(sorted(tasks))
+        whose worker died twice or whose controller faulted outside a run. ``on_progress(delta_runs)``. Tasks
+        start in the order of ``tasks``."""
+        queue = deque(tasks)
         attempts = dict.fromkeys(tasks, 0)
         pending = set(tasks)
 
@@ -502,7 +536,9 @@ class WorkerPool:
                     pending.discard(tid)
                     on_failed(tid, msg[2])
 
-        while pending:
+        while len(self.workers) < min(self.n, len(queue)) and not self.stopping:
+            self._spawn()
+        while pending and not self.stopping:
             for w in self.workers:
                 if w.ready and w.task is None and queue:
                     w.task = queue.popleft()
@@ -512,7 +548,43 @@ class WorkerPool:
                 self._spawn()
             self._step(handle)
 
+    def run_async(self, tasks: dict[Any, tuple[str, Any]], on_done: Callable[[Any, Any], None],
+                  on_failed: Callable[[Any, str], None], on_progress: Callable[[int], None] | None = None,
+                  label: Callable[[Any], str] = str,
+                  on_exit: Callable[[], None] | None = None) -> Callable[[], None]:
+        """:meth:`run` in a thread (its callbacks run there, then ``on_exit()``); returns ``wait()``, which
+        waits for it and raises what it raised. Meanwhile this process may compute, but may call no other method
+        of the pool but :meth:`close`."""
+        error: list[BaseException] = []
+
+        def main() -> None:
+            try:
+                self.run(tasks, on_done, on_failed, on_progress, label)
+            except BaseException as err:  # noqa: BLE001 - handed to wait() in the caller's thread
+                error.append(err)
+            finally:
+                if on_exit is not None:
+                    on_exit()
+
+        self._thread = threading.Thread(target=main, name="dpbench-pool", daemon=True)
+        self._thread.start()
+
+        def wait() -> None:
+            if self._thread is not None:
+                self._thread.join()
+                self._thread = None
+            if error:
+                raise error[0]
+
+        return wait
+
     def close(self, kill: bool = False) -> None:
+        if self._thread is not None:  # a run() in another thread: stop it before touching the workers
+            self.stopping = True
+            self._wake_w.send_bytes(b"stop")
+            self._thread.join()
+            self._thread = None
+        self.stopping = True
         for w in self.workers:
             if not kill:
                 try:
@@ -528,6 +600,8 @@ class WorkerPool:
                 w.proc.join()
             w.conn.close()
         self.workers = []
+        self._wake_r.close()
+        self._wake_w.close()
 
 
 # ------------------------------------------------------------------------------------------------ driver
@@ -593,6 +667,14 @@ class Benchmark:
         self.runs = build_jobs(stage, params, self.seeds)
         self.simulated = 0
         self._nonce = os.urandom(8).hex() if in_memory else None
+        self._fingerprint: tuple[list[Path], dict[str, Any]] | None = None
+        self.started: Started | None = None  # the runs started by start() on the pool, until their results
+
+    @property
+    def pooled(self) -> bool:
+        """Whether the embedded pool runs the nominal run and the chunks: always for a user's file, for a
+        registered controller with ``jobs > 1`` (an in-memory object runs in this process)."""
+        return self.dask is None and (self.isolated or (self.jobs > 1 and not self.in_memory))
 
     def __enter__(self) -> Self:
         return self
@@ -604,6 +686,9 @@ class Benchmark:
         if self.pool is not None:
             self.pool.close(kill=kill)
             self.pool = None
+        if self.started is not None:
+            self.started.close()
+            self.started = None
         if self.dask is not None:
             self.dask.close()
 
@@ -621,8 +706,9 @@ class Benchmark:
             setup["stage_sha256"] = self.stage.sha256
         return setup
 
-    def _backend(self) -> Any:
-        """The remote executor: the Dask cluster, or the embedded pool (started on first use)."""
+    def _backend(self, wait: bool = True) -> Any:
+        """The remote executor: the Dask cluster, or the embedded pool (started on first use; ``wait``: until a
+        worker has loaded the controller, see :meth:`WorkerPool.start`)."""
         if self.dask is not None:
             if not self.dask.started:
                 info = self.dask.start(self._setup(), self.controller if self.in_memory else None)
@@ -632,32 +718,47 @@ class Benchmark:
         if self.pool is None:
             tasks = len(chunks(self.runs)) + 1  # the chunks and the nominal run: more workers would idle
             self.pool = WorkerPool(min(self.jobs, tasks), self._setup(), self.notice)
-            info = self.pool.start()
-            self.data = [Path(p) for p in info["data_files"]]
+            self.pool.start(wait=False)
+        if wait and self.pool.info is None:
+            info = self.pool.wait_ready()
+            if self.isolated:
+                self.data = [Path(p) for p in info["data_files"]]
         return self.pool
 
     def prepare(self, in_process: bool = True) -> None:
-        """Load the controller (one-line error if it cannot be used) and learn the data files it declares."""
+        """Load the controller (one-line error if it cannot be used) and learn the data files it declares. The
+        workers of a pooled registered controller start loading it now; its errors come from
+        :meth:`wait_ready` (or the first run); this process does not build it."""
         from controllers.registry import data_files, load_controller_spec
 
         if self.dask is not None or self.isolated:  # connect and load it on a worker now: errors before any run
             self._backend()
+        elif self.pooled:
+            self._backend(wait=False)
         if self.in_memory or self.isolated:
             return
-        if self.controller is None and in_process:
+        if self.controller is None and in_process and not self.pooled:
             self.controller = load_controller_spec(self.spec, self.robot, params=self.params, stage=self.stage.name,
                                                    overrides=self.overrides)
         self.data = data_files(self.spec, self.robot, self.overrides)
 
+    def wait_ready(self) -> None:
+        """Wait until a worker of a pooled controller has loaded it: a one-line error if it cannot be loaded."""
+        if self.pooled:
+            self._backend()
+
     def fingerprint(self) -> dict[str, Any]:
-        fp = run_fingerprint(self.spec, self.robot, self.params, self.stage, self.seeds, self.overrides, self.data)
-        if self._nonce is not None:  # an in-memory object's code is not known: its checkpoints never resume
-            fp["object"] = self._nonce
-        return fp
+        if self._fingerprint is None or self._fingerprint[0] != self.data:  # hashing the code takes a while
+            fp = run_fingerprint(self.spec, self.robot, self.params, self.stage, self.seeds, self.overrides,
+                                 self.data)
+            if self._nonce is not None:  # an in-memory object's code is not known: its checkpoints never resume
+                fp["object"] = self._nonce
+            self._fingerprint = (list(self.data), fp)
+        return dict(self._fingerprint[1])
 
     def nominal(self) -> tuple[BatchResult | None, str | None]:
         """The nominal run: (result, None), or (None, reason) when its worker died twice."""
-        if not self.isolated:
+        if not self.isolated and not self.pooled:
             if self.controller is None:
                 self.prepare()
             res = nominal_run(self.controller, self.params, self.stage)
@@ -672,56 +773,165 @@ class Benchmark:
 
     def robustness(self, checkpoint: Path) -> list[dict[str, Any]]:
         """All robustness rows, resuming from the verified chunks in ``checkpoint``."""
+        return self.start(checkpoint, nominal=False).robustness()
+
+    def start(self, checkpoint: Path | None, nominal: bool = True) -> Started:
+        """Start the nominal run (``nominal``) and the robustness runs (resuming from ``checkpoint``; None: no
+        robustness runs). On the embedded pool both go to the workers at once (the nominal run first), served by
+        a thread of this process, which goes on meanwhile (the plots of the nominal run while the workers
+        compute the chunks); otherwise they run when asked for. Results: :meth:`Started.nominal`,
+        :meth:`Started.robustness`."""
+        return Started(self, checkpoint, nominal)
+
+
+class _Robustness:
+    """The robustness part of one :class:`Benchmark` run: its chunks, verified checkpoints and progress bar."""
+
+    def __init__(self, bench: Benchmark, checkpoint: Path):
+        self.bench = bench
+        self.runs, self.parts = bench.runs, chunks(bench.runs)
+        self.store = Checkpoints(checkpoint, bench.fingerprint(), self.parts, self.runs, None, bench.notice)
+        self.done = self.store.load()
+        self.todo = [k for k in range(len(self.parts)) if k not in self.done]
+        self.bar: Any = None
+
+    def open_bar(self) -> None:
         from tqdm import tqdm
 
-        runs, parts = self.runs, chunks(self.runs)
-        store = Checkpoints(checkpoint, self.fingerprint(), parts, runs, None, self.notice)
-        done = store.load()
-        todo = [k for k in range(len(parts)) if k not in done]
-        seeds = f" ({len(self.seeds)} seeds)" if len(self.seeds) > 1 else ""
-        bar = tqdm(total=len(runs), desc=f"robustness {self.robot}{seeds}", unit="run",
-                   disable=not self.progress_bar, initial=sum(len(parts[k]) for k in done), dynamic_ncols=True,
-                   mininterval=0.5)
-        if done and todo:
-            bar.write(f"resuming: {len(done)} of {len(parts)} chunks already done")
+        b, parts = self.bench, self.parts
+        seeds = f" ({len(b.seeds)} seeds)" if len(b.seeds) > 1 else ""
+        self.bar = tqdm(total=len(self.runs), desc=f"robustness {b.robot}{seeds}", unit="run",
+                        disable=not b.progress_bar, initial=sum(len(parts[k]) for k in self.done),
+                        dynamic_ncols=True, mininterval=0.5)
+        if self.done and self.todo:
+            self.bar.write(f"resuming: {len(self.done)} of {len(parts)} chunks already done")
 
-        def finish(k: int, rows: list[dict[str, Any]], simulated: bool = True) -> None:
-            store.save(k, rows)
-            done[k] = rows
-            if simulated:
-                self.simulated += len(parts[k])
+    def close_bar(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
-        try:
-            in_process = self.dask is None and not self.isolated and (
-                self.jobs <= 1 or len(todo) <= 1 or self.in_memory)
-            if in_process:
-                if self.controller is None:
-                    self.prepare()
-                n_steps = len(self.stage.time_grid()) - 1
-                for k in todo:
-                    chunk_runs = [runs[i] for i in parts[k]]
-                    tick = _ProgressTicker(bar, len(chunk_runs), n_steps)
-                    rows = simulate_chunk(self.controller, chunk_runs, self.stage, progress=tick)
-                    tick.finish()
-                    finish(k, rows)
-            elif todo:
-                def on_done(k: int, rows: list[dict[str, Any]]) -> None:
-                    finish(k, rows)
-                    bar.update(len(parts[k]))
+    def finish(self, k: int, rows: list[dict[str, Any]], simulated: bool = True) -> None:
+        self.store.save(k, rows)
+        self.done[k] = rows
+        if simulated:
+            self.bench.simulated += len(self.parts[k])
 
-                def on_failed(k: int, why: str) -> None:
-                    finish(k, failed_rows([runs[i] for i in parts[k]], None, why), simulated=False)
-                    bar.update(len(parts[k]))
+    def tasks(self) -> dict[Any, tuple[str, Any]]:
+        return {k: ("chunk", self.parts[k]) for k in self.todo}
 
-                def label(k: int) -> str:
-                    return f"robustness chunk {k + 1} of {len(parts)} (runs {parts[k][0]}-{parts[k][-1]})"
+    def on_done(self, k: int, rows: list[dict[str, Any]]) -> None:
+        self.finish(k, rows)
+        self.bar.update(len(self.parts[k]))
 
-                self._backend().run({k: ("chunk", parts[k]) for k in todo}, on_done, on_failed, bar.update, label)
-        finally:
-            bar.close()
-        rows = [row for k in range(len(parts)) for row in done[k]]
-        check_complete(rows, runs)
+    def on_failed(self, k: int, why: str) -> None:
+        self.finish(k, failed_rows([self.runs[i] for i in self.parts[k]], None, why), simulated=False)
+        self.bar.update(len(self.parts[k]))
+
+    def label(self, k: int) -> str:
+        parts = self.parts
+        return f"robustness chunk {k + 1} of {len(parts)} (runs {parts[k][0]}-{parts[k][-1]})"
+
+    def run_here(self) -> None:
+        """The chunks still to do, now: in this process or, on Dask, on the cluster."""
+        b = self.bench
+        if b.dask is None and not b.isolated and not b.pooled:
+            if b.controller is None:
+                b.prepare()
+            n_steps = len(b.stage.time_grid()) - 1
+            for k in self.todo:
+                chunk_runs = [self.runs[i] for i in self.parts[k]]
+                tick = _ProgressTicker(self.bar, len(chunk_runs), n_steps)
+                rows = simulate_chunk(b.controller, chunk_runs, b.stage, progress=tick)
+                tick.finish()
+                self.finish(k, rows)
+        elif self.todo:
+            b._backend().run(self.tasks(), self.on_done, self.on_failed, self.bar.update, self.label)
+
+    def rows(self) -> list[dict[str, Any]]:
+        rows = [row for k in range(len(self.parts)) for row in self.done[k]]
+        check_complete(rows, self.runs)
         return rows
+
+
+class Started:
+    """The nominal and robustness runs of a :class:`Benchmark`, started by :meth:`Benchmark.start`."""
+
+    def __init__(self, bench: Benchmark, checkpoint: Path | None, nominal: bool):
+        self.bench = bench
+        self.want_nominal = nominal
+        self.rob = _Robustness(bench, checkpoint) if checkpoint is not None else None
+        self._out: dict[str, Any] = {}
+        self._nominal_known = threading.Event()
+        self._wait: Callable[[], None] | None = None
+        if not bench.pooled:
+            return
+        tasks: dict[Any, tuple[str, Any]] = {"nominal": ("nominal", None)} if nominal else {}
+        if self.rob is not None:
+            tasks |= self.rob.tasks()
+        if not tasks:
+            return
+        if self.rob is not None:
+            self.rob.open_bar()
+        bench.started = self
+        self._wait = bench._backend(wait=False).run_async(tasks, self._done, self._failed, self._progress,
+                                                          self._label, on_exit=self._nominal_known.set)
+
+    # ---- callbacks, in the pool's thread
+    def _done(self, tid: Any, result: Any) -> None:
+        if tid == "nominal":
+            self._out["nominal"] = result
+            self._nominal_known.set()
+        else:
+            self.rob.on_done(tid, result)
+
+    def _failed(self, tid: Any, why: str) -> None:
+        if tid == "nominal":
+            self._out["nominal_failed"] = why
+            self._nominal_known.set()
+        else:
+            self.rob.on_failed(tid, why)
+
+    def _progress(self, delta: int) -> None:
+        if self.rob is not None and self.rob.bar is not None:
+            self.rob.bar.update(delta)
+
+    def _label(self, tid: Any) -> str:
+        return "the nominal run" if tid == "nominal" else self.rob.label(tid)
+
+    # ---- results, in the caller's thread
+    def nominal(self) -> tuple[BatchResult | None, str | None]:
+        """The nominal run: (result, None), or (None, reason) when its worker died twice."""
+        if self._wait is None or not self.want_nominal:
+            return self.bench.nominal()
+        self._nominal_known.wait()
+        if "nominal" not in self._out and "nominal_failed" not in self._out:
+            self._wait()  # the pool's thread ended without it: raises what ended it
+            raise HarnessError("internal error: the nominal run was not run")
+        if "nominal_failed" in self._out:
+            return None, self._out["nominal_failed"]
+        res = BatchResult(**self._out["nominal"])
+        return res, res.failure[0]
+
+    def robustness(self) -> list[dict[str, Any]]:
+        """All robustness rows (waits for the workers)."""
+        rob = self.rob
+        if rob is None:
+            raise HarnessError("internal error: no robustness runs were started")
+        try:
+            if self._wait is not None:
+                self._wait()
+            else:
+                rob.open_bar()
+                rob.run_here()
+            self._wait = None
+        finally:
+            rob.close_bar()
+            self.bench.started = None
+        return rob.rows()
+
+    def close(self) -> None:
+        if self.rob is not None:
+            self.rob.close_bar()
 
 
 def run_robustness(

@@ -23,9 +23,15 @@ import numpy as np
 
 from controllers.base import BatchController
 from controllers.mcpilco.io import load_policy
-from controllers.mcpilco.kernels import hold_output, hold_tick
-from controllers.mcpilco.policy import NumpyPolicy
 from simulator.parameters import ModelParameters
+
+
+def _kernels() -> Any:
+    """The compiled kernels (numba), imported by the first controller, not with this module: the harness reads
+    :func:`data_files` in a process that leaves the simulation to its workers."""
+    from controllers.mcpilco import kernels
+
+    return kernels
 
 
 def _policy_dir() -> Path:
@@ -63,10 +69,11 @@ class PolicyController(BatchController):
             raise ValueError(f"batch of {n} runs but reset_batch was called for {len(self.count)}")
         use = np.ones(n, dtype=bool) if active is None else np.ascontiguousarray(active, dtype=bool)
         new = np.empty(n, dtype=bool)
-        if hold_tick(self.count, self.hold, use, new):  # new = use & (count % hold == 0); count[use] += 1
+        k = _kernels()
+        if k.hold_tick(self.count, self.hold, use, new):  # new = use & (count % hold == 0); count[use] += 1
             self.held[new] = self.fn(X[new])
         out = np.empty((n, 2))
-        hold_output(self.held, use, self.active_joint, out)  # held where used, else 0; the other joint 0
+        k.hold_output(self.held, use, self.active_joint, out)  # held where used, else 0; the other joint 0
         return out
 
 
@@ -92,6 +99,7 @@ def data_files(robot: str, config: dict[str, Any]) -> list[Path]:
 def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     """Policy + LQR switching controller for ``robot`` (config from ``deploy.yml``)."""
     from controllers.lqr import LQRController
+    from controllers.mcpilco.policy import NumpyPolicy
     from controllers.registry import controller_config
     from controllers.roa import region_of_attraction
     from controllers.switching import SwitchingController, in_region

@@ -1,0 +1,36 @@
+"""The overlapped schedule of ``--jobs`` > 1: the nominal run and the robustness chunks go to the workers at once and
+this process scores and plots the nominal run while they compute (scoring.runner.Benchmark.start). Every output
+is the bytes of the in-process ``--jobs 1`` run."""
+
+from __future__ import annotations
+
+import sys
+
+import scoring
+from scoring.api import FINAL_OUTPUTS
+from tests.small_stage import small_stage_file
+
+
+def test_jobs_1_and_2_write_the_same_files_plots_included(tmp_path, monkeypatch):
+    monkeypatch.setattr("scoring.runner.CHUNK_RUNS", 12)  # several chunks per worker (their payloads carry the runs)
+    stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+    one = scoring.evaluate("mcpilco", "pendubot", stage=stage, jobs=1, progress=False, out=tmp_path / "one")
+    two = scoring.evaluate("mcpilco", "pendubot", stage=stage, jobs=2, progress=False, out=tmp_path / "two")
+    assert one.simulated == two.simulated == len(one.rows) > 3 * 12
+    for name in FINAL_OUTPUTS:
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
+    assert not (tmp_path / "two" / ".checkpoint").exists()
+
+
+def test_pooled_run_leaves_the_simulation_to_the_workers(tmp_path):
+    """With --jobs 2 this process neither builds the registered controller nor loads the compiled kernels."""
+    import subprocess
+
+    stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+    code = ("import sys, scoring; scoring.evaluate('mcpilco', 'pendubot', stage=sys.argv[1], jobs=2, progress=False, "
+            "out=sys.argv[2]); print(sorted(m for m in ('numba', 'torch') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code, stage, str(tmp_path / "out")], capture_output=True, text=True,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip().splitlines()[-1] == "[]"
+    assert (tmp_path / "out" / "swingup.gif").is_file() and (tmp_path / "out" / "score_plot.png").is_file()
