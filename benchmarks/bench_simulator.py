@@ -4,8 +4,8 @@
 
 1. 722 stage-v2 runs of 10 s (5000 RK4 steps each) under a linear state feedback, as one batch (target, issue 2:
    <= 10 s wall on 2 cores; the reference simulator takes about 1.3 s per run, about 16 minutes for the 722);
-2. one 181-run chunk of the robustness benchmark (the last one: noise, responsiveness, delay and pulse runs) with
-   the registered ``mcpilco`` controller, as ``scoring.runner`` simulates it;
+2. one chunk of the robustness benchmark (the last one: 92 responsiveness, delay and pulse runs) with the registered
+   ``mcpilco`` controller, as ``scoring.runner`` simulates it;
 
 each with both engines in the same process (best of --repeat), and whether their records agree bit for bit.
 """

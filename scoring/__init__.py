@@ -3,8 +3,20 @@
     import scoring
     ev = scoring.evaluate("mcpilco", "pendubot", seeds="0-4")
     scoring.score_trajectory("trajectory.csv", "pendubot")
+
+The API is imported on first use (the CLI and the worker pool's fork server start without it).
 """
 
-from scoring.api import Evaluation, evaluate, score_trajectory
+from __future__ import annotations
+
+from typing import Any
 
 __all__ = ["Evaluation", "evaluate", "score_trajectory"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in __all__:
+        from scoring import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'scoring' has no attribute {name!r}")

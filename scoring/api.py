@@ -272,9 +272,9 @@ class Evaluation:
         """The text of ``scores.json``."""
         return json.dumps(json_safe(self.scores), indent=2) + "\n"
 
-    def save(self, out: str | Path, plots: bool = True, nominal_plots: bool = True) -> Path:
+    def save(self, out: str | Path, plots: bool = True, nominal_plots: bool = True, skip: Iterable[str] = ()) -> Path:
         """Write the files ``python -m scoring.run`` writes into ``out`` (``nominal_plots=False``: all but the
-        plots of the nominal run, :meth:`plot_nominal`)."""
+        plots of the nominal run, :meth:`plot_nominal`; ``skip``: criteria whose robustness figure is drawn)."""
         from scoring.runner import rows_to_csv
 
         out = Path(out)
@@ -284,12 +284,13 @@ class Evaluation:
             write_atomic(out / "robustness_runs.csv", rows_to_csv(self.rows))
         write_atomic(out / "scores.json", self.to_json())
         if plots:
-            self.plot(out, nominal_plots)
+            self.plot(out, nominal_plots, skip)
         return out
 
-    def plot(self, out: str | Path, nominal_plots: bool = True) -> None:
-        """The robustness plots (score_plot.png with min-max error bars over several seeds) and, with
-        ``nominal_plots``, timeseries.png and swingup.gif (:meth:`plot_nominal`)."""
+    def plot(self, out: str | Path, nominal_plots: bool = True, skip: Iterable[str] = ()) -> None:
+        """The robustness plots (score_plot.png with min-max error bars over several seeds; ``skip``: criteria
+        whose figure is drawn already) and, with ``nominal_plots``, timeseries.png and swingup.gif
+        (:meth:`plot_nominal`)."""
         from scoring.plots import plot_robustness
 
         out = Path(out)
@@ -298,7 +299,7 @@ class Evaluation:
             if len(self.seeds) > 1:
                 spread = {k: (self.min[k], self.max[k]) for k in ROB_KEYS}
             plot_robustness(self.runs, self.robustness, self.params, out, self.success_fraction, spread=spread,
-                            n_seeds=len(self.seeds))
+                            n_seeds=len(self.seeds), skip=tuple(skip))
         if nominal_plots:
             self.plot_nominal(out)
 
@@ -314,6 +315,40 @@ def _plot_nominal(traj: Any, params: Any, out: Path) -> None:
 
     plot_timeseries(traj, params, out / "timeseries.png")
     animate_swingup(traj, params, out / "swingup.gif")
+
+
+class _EarlyFigures:
+    """``on_chunk`` of :meth:`scoring.runner.Started.robustness` (one seed): draws the figure of each criterion
+    (:func:`scoring.plots.plot_criterion`) as soon as its runs and the measurement-noise runs are done, while the
+    workers compute the others; ``drawn``: the criteria done (skipped by :meth:`Evaluation.plot`)."""
+
+    def __init__(self, jobs: Any, params: Any, out: Path, success_fraction: float):
+        from collections import Counter
+
+        self.expected = Counter(j.run.criterion for j in jobs)
+        self.params, self.out, self.success_fraction = params, out, success_fraction
+        self.drawn: set[str] = set()
+
+    def __call__(self, done: Mapping[int, list[dict[str, Any]]]) -> None:
+        from collections import Counter
+
+        import pandas as pd
+
+        from scoring.plots import CRITERION_FIGURES, plot_criterion
+        from scoring.robustness import RUN_COLUMNS
+
+        rows = [row for k in sorted(done) for row in done[k]]
+        have = Counter(r["criterion"] for r in rows)
+        if have["measurement_noise"] != self.expected["measurement_noise"]:
+            return
+        ready = [c for c in CRITERION_FIGURES if c not in self.drawn and 0 < have[c] == self.expected[c]]
+        if not ready:
+            return
+        frame = pd.DataFrame(rows, columns=list(RUN_COLUMNS))
+        for c in ready:
+            if plot_criterion(frame, c, self.params, self.out, self.success_fraction) is None:
+                return  # the cost normaliser needs all runs: drawn at the end
+            self.drawn.add(c)
 
 
 def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = "all",
@@ -375,6 +410,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
             notes: list[str] = []
             traj = None
             checkpoint = None
+            success_fraction = float(st.robustness.get("noise_success_fraction", 0.5))
             if criteria in ("all", "robustness"):
                 checkpoint = (out_path if out_path is not None else Path(tmp.name)) / ".checkpoint"
             # pooled: the nominal run and the chunks go to the workers now, and the nominal run's score and plots
@@ -397,8 +433,11 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                     _plot_nominal(traj, plant, out_path)
                     nominal_plotted = True
             rows = None
+            early = None
             if checkpoint is not None:
-                rows = started.robustness()
+                if draw and bench.pooled and len(seed_values) == 1:
+                    early = _EarlyFigures(bench.runs, plant, out_path, success_fraction)
+                rows = started.robustness(on_chunk=early)
                 per_seed = {s: sub_scores(seed_rows(rows, s, len(seed_values)), st) for s in seed_values}
                 if len(seed_values) == 1:
                     scores["robustness"] = per_seed[seed_values[0]]
@@ -418,9 +457,10 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
             if scores["performance"] and scores["robustness"]:
                 scores["average"] = 0.5 * (scores["performance"]["realai_score"] + scores["robustness"]["overall"])
             evaluation = Evaluation(robot, label, st.name, seed_values, criteria, scores, rows, traj, plant, notes,
-                                    bench.simulated, float(st.robustness.get("noise_success_fraction", 0.5)))
+                                    bench.simulated, success_fraction)
             if out_path is not None:
-                evaluation.save(out_path, plots=plots, nominal_plots=not nominal_plotted)
+                evaluation.save(out_path, plots=plots, nominal_plots=not nominal_plotted,
+                                skip=early.drawn if early is not None else ())
                 shutil.rmtree(out_path / ".checkpoint", ignore_errors=True)  # complete: checkpoints done their job
             return evaluation
     finally:

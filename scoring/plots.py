@@ -67,18 +67,27 @@ def nominal_value(params: ModelParameters, name: str) -> float:
     return float(getattr(params, name))
 
 
-def cost_normaliser(runs: pd.DataFrame) -> float:
-    """Median free cost at the first measurement-noise level, with the fallbacks of the module docstring."""
+def noise_normaliser(runs: pd.DataFrame) -> float | None:
+    """Median free cost at the first measurement-noise level (it needs the measurement-noise runs only), or None
+    when that is missing, zero or not finite."""
     cost = pd.to_numeric(runs["cost"], errors="coerce").to_numpy(float)
-    finite = np.isfinite(cost)
-    mn = (runs["criterion"] == "measurement_noise").to_numpy() & finite
+    mn = (runs["criterion"] == "measurement_noise").to_numpy() & np.isfinite(cost)
     if mn.any():
         values = runs["value"].to_numpy(float)
         first = mn & (values == values[mn].min())
         norm = float(np.median(cost[first]))
         if np.isfinite(norm) and norm > 0.0:
             return norm
-    positive = cost[finite & (cost > 0.0)]
+    return None
+
+
+def cost_normaliser(runs: pd.DataFrame) -> float:
+    """Median free cost at the first measurement-noise level, with the fallbacks of the module docstring."""
+    norm = noise_normaliser(runs)
+    if norm is not None:
+        return norm
+    cost = pd.to_numeric(runs["cost"], errors="coerce").to_numpy(float)
+    positive = cost[np.isfinite(cost) & (cost > 0.0)]
     return float(np.median(positive)) if len(positive) else 1.0
 
 
@@ -179,6 +188,17 @@ def plot_scores(scores: dict[str, float], path: str | Path,
     return _save(fig, Path(path))
 
 
+#: the criteria with a figure of their own
+CRITERION_FIGURES = ("model", *SWEEP_PLOTS)
+
+
+def _criterion_figure(rel: pd.DataFrame, criterion: str, params: ModelParameters, out_dir: Path,
+                      success_fraction: float) -> Path:
+    if criterion == "model":
+        return _model_figure(rel, params, out_dir / "model_robustness.png")
+    return _sweep_figure(rel, criterion, out_dir, success_fraction)
+
+
 def plot_robustness(
     runs: pd.DataFrame,
     scores: dict[str, float],
@@ -187,16 +207,30 @@ def plot_robustness(
     success_fraction: float = 0.5,
     spread: dict[str, tuple[float, float]] | None = None,
     n_seeds: int = 1,
+    skip: Sequence[str] = (),
 ) -> list[Path]:
     """The six robustness PNGs of C.6 in ``out_dir``: model_robustness, meas_noise_robustness, u_noise_robustness,
     u_responsivenesses, delay_robustness and score_plot. ``params`` is the nominal plant (dashed lines);
-    a noise level is green when more than ``success_fraction`` of its repetitions succeed."""
+    a noise level is green when more than ``success_fraction`` of its repetitions succeed. ``skip``: criteria
+    whose figure :func:`plot_criterion` has drawn already."""
     out_dir = Path(out_dir)
     rel = _relative(runs, cost_normaliser(runs))
-    paths = [_model_figure(rel, params, out_dir / "model_robustness.png")]
-    paths += [_sweep_figure(rel, c, out_dir, success_fraction) for c in SWEEP_PLOTS]
+    paths = [_criterion_figure(rel, c, params, out_dir, success_fraction) for c in CRITERION_FIGURES
+             if c not in skip]
     paths.append(plot_scores(scores, out_dir / "score_plot.png", spread, n_seeds))
     return paths
+
+
+def plot_criterion(runs: pd.DataFrame, criterion: str, params: ModelParameters, out_dir: str | Path,
+                   success_fraction: float = 0.5) -> Path | None:
+    """The figure of one criterion (:data:`CRITERION_FIGURES`) from part of the runs, drawn while the others are
+    computed: ``runs`` must hold all runs of that criterion and of the measurement-noise sweep, in run order. The
+    same file as :func:`plot_robustness` draws from all runs; None (nothing drawn) when the cost normaliser
+    needs the other runs too (:func:`cost_normaliser`'s fallbacks)."""
+    norm = noise_normaliser(runs)
+    if norm is None:
+        return None
+    return _criterion_figure(_relative(runs, norm), criterion, params, Path(out_dir), success_fraction)
 
 
 def _state_panels(fig: Figure, T: np.ndarray, X: np.ndarray, U: np.ndarray, params: ModelParameters,

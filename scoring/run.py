@@ -21,20 +21,24 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from scoring.api import (  # noqa: F401 - re-exported for earlier users of scoring.run
-    FINAL_OUTPUTS,
-    PERF_KEYS,
-    ROB_KEYS,
-    RUN_MARKER,
-    clear_stale_outputs,
-    controller_label,
-    json_safe,
-    open_out,
-    parse_seeds,
-)
 from simulator.common import HarnessError, one_line
-from simulator.stage import Stage
+
+if TYPE_CHECKING:
+    from simulator.stage import Stage
+
+# re-exported for earlier users of scoring.run; imported on first use, so that the fork server starts first
+_FROM_API = ("FINAL_OUTPUTS", "PERF_KEYS", "ROB_KEYS", "RUN_MARKER", "clear_stale_outputs", "controller_label",
+             "json_safe", "open_out", "parse_seeds")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _FROM_API:
+        from scoring import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'scoring.run' has no attribute {name!r}")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -96,6 +100,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         ap.error("give --seed N or --seeds LIST, not both")
     if args.seed is not None and args.seed < 0:
         ap.error("--seed must be >= 0")
+    from scoring.api import parse_seeds
+
     try:
         args.seed_list = parse_seeds(args.seeds) if args.seeds is not None else [args.seed or 0]
     except HarnessError as err:
@@ -137,7 +143,7 @@ def score_stage(args: argparse.Namespace, stage: Stage, out: Path) -> int:
 
 def score_controller(args: argparse.Namespace) -> int:
     from leaderboard.compare import comparison_table
-    from scoring.api import evaluate
+    from scoring.api import ROB_KEYS, controller_label, evaluate
     from simulator.stage import load_stage
 
     label = controller_label(args.controller)
@@ -178,26 +184,37 @@ def score_file(args: argparse.Namespace) -> int:
     return 0
 
 
-def _start_workers_early(args: argparse.Namespace) -> None:
-    """A benchmark on the embedded worker pool (a user's file, or ``--jobs`` > 1): its fork server starts loading
-    the simulation modules now, while this process goes on with its own start-up."""
-    from controllers.registry import is_file_spec
-
-    if args.list or args.trajectory or args.scheduler is not None or args.stage != "v2":
+def _start_workers_early(argv: list[str]) -> None:
+    """A benchmark on the embedded worker pool (a user's ``file.py:NAME``, or ``--jobs`` > 1 with robustness runs):
+    its fork server starts loading the simulation modules now, before this process's own imports and the checks
+    of its flags (a command that then fails only started it for nothing). Reads just the flags that decide it."""
+    ap = argparse.ArgumentParser(add_help=False)
+    for flag in ("--controller", "--trajectory", "--scheduler", "--jobs", "--criteria", "--stage"):
+        ap.add_argument(flag)
+    ap.add_argument("--list", action="store_true")
+    if "-h" in argv or "--help" in argv:
         return
-    if is_file_spec(args.controller) or (args.criteria != "performance" and (args.jobs or os.cpu_count() or 1) > 1):
-        from scoring.runner import start_fork_server
+    try:
+        args, _ = ap.parse_known_args(argv)
+        jobs = int(args.jobs) if args.jobs is not None else 0
+    except (SystemExit, ValueError):
+        return
+    if not args.controller or args.list or args.trajectory or args.scheduler or (args.stage or "v2") != "v2":
+        return
+    file_spec = ":" in args.controller and args.controller.split(":", 1)[0].endswith(".py")  # registry.is_file_spec
+    if file_spec or (args.criteria != "performance" and (jobs or os.cpu_count() or 1) > 1):
+        from scoring.workers import start_fork_server
 
         start_fork_server()
 
 
 def main(argv: list[str] | None = None) -> int:
+    _start_workers_early(sys.argv[1:] if argv is None else argv)
     try:
         args = parse_args(argv)
     except SystemExit as done:  # a bad flag (one line, status 2) or --help (status 0): returned, not raised
         return done.code if isinstance(done.code, int) else 2
     try:
-        _start_workers_early(args)
         if args.list:
             print(list_controllers())
             return 0

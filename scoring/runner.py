@@ -17,18 +17,19 @@ chunk is one :func:`~simulator.simulate.simulate_batch` call.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
+import itertools
 import json
 import multiprocessing
 import multiprocessing.connection
 import os
+import queue
 import signal
 import sys
 import threading
 from collections import deque
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Self
 
@@ -43,6 +44,7 @@ from scoring.robustness import (
     run_definitions,
     summarise_batch,
 )
+from scoring.workers import child_start, context, start_fork_server
 from simulator.common import HarnessError, write_atomic
 from simulator.controller import CONTROLLER_FAULTS, fault_text
 from simulator.parameters import ModelParameters
@@ -50,26 +52,42 @@ from simulator.simulate import BatchResult, SimConfig, simulate_batch
 from simulator.stage import Stage, load_stage
 
 ROOT = Path(__file__).resolve().parents[1]
-CHUNK_RUNS = 181  # 722 runs -> 4 chunks: resume granularity, load balance for 2 workers, little per-batch overhead
+CHUNK_RUNS = 210  # stage v2: one chunk per 210-run sweep, one for the three small ones (chunks())
 CHECKPOINT_FORMAT = 2
 MAX_ATTEMPTS = 2  # a task whose worker dies is retried once in a fresh worker
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
-
-
-def _context() -> Any:
-    """Workers fork from a fork server (started once per harness process, single-threaded, with the harness's
-    simulation modules preloaded): a fresh worker costs a fork, not a Python start-up, and nothing of a user's
-    controller survives from one worker into the next."""
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["scoring.runner", "controllers.registry", "scoring.warm"])
-    return ctx
 
 
 def chunks(runs: Sequence[Any], size: int | None = None) -> list[list[int]]:
-    """Consecutive positions of ``runs`` (run definitions or jobs) in chunks of ``CHUNK_RUNS``."""
+    """The chunks (batches, checkpoint units) of ``runs`` (run definitions or jobs): consecutive positions, the
+    runs of one criterion together (split evenly into chunks of at most ``CHUNK_RUNS``), consecutive criteria
+    with fewer runs merged up to that size. A fixed function of the run list, the same for any ``jobs``. For stage
+    v2: the model sweep, the two noise sweeps, and responsiveness + delay + perturbation (722 runs, 4 chunks).
+    So the plot of a criterion can be drawn once its chunk is done, while others are computed, and the
+    stage-by-stage integration of the model sweep's Coulomb-friction runs is paid by that sweep alone."""
     size = size or CHUNK_RUNS
-    idx = list(range(len(runs)))
-    return [idx[i : i + size] for i in range(0, len(idx), size)]
+    groups: list[list[int]] = []  # consecutive runs of one criterion
+    last = None
+    for i, r in enumerate(runs):
+        criterion = r.run.criterion if isinstance(r, Job) else r.criterion
+        if criterion != last:
+            groups.append([])
+            last = criterion
+        groups[-1].append(i)
+    out: list[list[int]] = []
+    small: list[int] = []
+    for group in groups:
+        if len(group) > size:
+            out += [small] if small else []
+            small = []
+            k = -(-len(group) // size)
+            bounds = [len(group) * j // k for j in range(k + 1)]
+            out += [group[a:b] for a, b in itertools.pairwise(bounds)]
+        elif len(small) + len(group) <= size:
+            small += group
+        else:
+            out.append(small)
+            small = group
+    return out + ([small] if small else [])
 
 
 # ------------------------------------------------------------------------------------------------ seeds
@@ -362,45 +380,6 @@ def death_text(exitcode: int | None) -> str:
     return f"worker died, exit {exitcode}"
 
 
-@contextlib.contextmanager
-def _child_start(env: bool) -> Iterator[None]:
-    """Around starting the fork server or a worker: with ``env`` (the fork server: its workers inherit its
-    environment) single-threaded numeric libraries; SIGINT ignored while the child starts (from the main thread
-    only), so Ctrl-C during its start-up prints nothing there either; a user's script not re-run there (the worker
-    builds its controller from the spec and needs nothing of it: no ``__main__`` guard needed)."""
-    saved_env = {v: os.environ.get(v) for v in THREAD_VARS} if env else {}
-    os.environ.update({v: "1" for v in saved_env})
-    old_sigint = None
-    if threading.current_thread() is threading.main_thread():
-        old_sigint = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    main = sys.modules.get("__main__")
-    main_file = getattr(main, "__file__", None) if getattr(main, "__spec__", None) is None else None
-    try:
-        if main_file is not None:
-            del main.__file__
-        yield
-    finally:
-        if main_file is not None:
-            main.__file__ = main_file
-        if old_sigint is not None:
-            signal.signal(signal.SIGINT, old_sigint)
-        for v, old in saved_env.items():
-            if old is None:
-                os.environ.pop(v, None)
-            else:
-                os.environ[v] = old
-
-
-def start_fork_server() -> None:
-    """Launch the workers' fork server now, without waiting for it: it loads the simulation modules while this
-    process goes on (a worker's start waits for that). Nothing happens when it runs already."""
-    from multiprocessing import forkserver
-
-    _context()
-    with _child_start(env=True):
-        forkserver.ensure_running()
-
-
 class _Worker:
     def __init__(self, ctx: Any, setup: dict[str, Any]):
         self.conn, child = ctx.Pipe()
@@ -408,7 +387,7 @@ class _Worker:
         self.ready = False
         self.task: int | None = None
         self.shown = 0  # runs of the current task shown on the progress bar
-        with _child_start(env=False):
+        with child_start(env=False):
             self.proc.start()  # waits until the fork server runs (it may still be loading the modules)
         child.close()
 
@@ -421,7 +400,7 @@ class WorkerPool:
 
     def __init__(self, n: int, setup: dict[str, Any], notice: Callable[[str], None]):
         self.n, self.setup, self.notice = max(1, n), setup, notice
-        self.ctx = _context()
+        self.ctx = context()
         self.workers: list[_Worker] = []
         self.info: dict[str, Any] | None = None
         self.starts = 0
@@ -862,6 +841,7 @@ class Started:
         self.rob = _Robustness(bench, checkpoint) if checkpoint is not None else None
         self._out: dict[str, Any] = {}
         self._nominal_known = threading.Event()
+        self._finished: queue.Queue[Any] = queue.Queue()  # chunks done (None: the pool's thread ended)
         self._wait: Callable[[], None] | None = None
         if not bench.pooled:
             return
@@ -874,7 +854,7 @@ class Started:
             self.rob.open_bar()
         bench.started = self
         self._wait = bench._backend(wait=False).run_async(tasks, self._done, self._failed, self._progress,
-                                                          self._label, on_exit=self._nominal_known.set)
+                                                          self._label, on_exit=self._exited)
 
     # ---- callbacks, in the pool's thread
     def _done(self, tid: Any, result: Any) -> None:
@@ -883,6 +863,7 @@ class Started:
             self._nominal_known.set()
         else:
             self.rob.on_done(tid, result)
+            self._finished.put(tid)
 
     def _failed(self, tid: Any, why: str) -> None:
         if tid == "nominal":
@@ -890,6 +871,11 @@ class Started:
             self._nominal_known.set()
         else:
             self.rob.on_failed(tid, why)
+            self._finished.put(tid)
+
+    def _exited(self) -> None:
+        self._nominal_known.set()
+        self._finished.put(None)
 
     def _progress(self, delta: int) -> None:
         if self.rob is not None and self.rob.bar is not None:
@@ -912,13 +898,17 @@ class Started:
         res = BatchResult(**self._out["nominal"])
         return res, res.failure[0]
 
-    def robustness(self) -> list[dict[str, Any]]:
-        """All robustness rows (waits for the workers)."""
+    def robustness(self, on_chunk: Callable[[dict[int, list[dict[str, Any]]]], None] | None = None,
+                   ) -> list[dict[str, Any]]:
+        """All robustness rows (waits for the workers). ``on_chunk(done)``: called in this thread, while the
+        workers compute, each time chunks have finished on the pool, with {chunk: rows} of all finished ones."""
         rob = self.rob
         if rob is None:
             raise HarnessError("internal error: no robustness runs were started")
         try:
             if self._wait is not None:
+                while on_chunk is not None and self._finished.get() is not None:
+                    on_chunk(dict(rob.done))
                 self._wait()
             else:
                 rob.open_bar()

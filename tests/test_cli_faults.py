@@ -35,14 +35,14 @@ def test_sys_exit_in_get_control_fails_those_runs_and_the_benchmark_completes(tm
 
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_os_exit_in_get_control_kills_only_its_worker(tmp_path, jobs):
-    """Chunk 1 (runs 0-180, all undisturbed) finishes and is kept; the other three chunks end their worker,
+    """Chunk 1 (runs 0-209, the model sweep, undisturbed) finishes and is kept; the other three chunks end their worker,
     are retried once in a fresh worker and then recorded as failed runs."""
     proc = cli("--controller", spec("exit_in_control.py", "KILLER"), "--robot", "pendubot", "--jobs", jobs,
                "--out", str(tmp_path), *QUICK)
     assert_complete(proc, tmp_path)
     rows = read_rows(tmp_path)
-    assert all(not r["failure"] for r in rows[:181])
-    assert all(r["failure"] == "worker died, exit 3" for r in rows[181:])
+    assert all(not r["failure"] for r in rows[:210])
+    assert all(r["failure"] == "worker died, exit 3" for r in rows[210:])
     assert proc.stderr.count("retrying it once in a fresh worker") == 3
     assert "BrokenProcessPool" not in proc.stderr
 
@@ -123,7 +123,7 @@ def test_ctrl_c_concurrent_runs_and_tampered_checkpoints(tmp_path):
     again = cli(*args, "--out", str(out))
     assert again.returncode == 0, again.stderr
     assert "Traceback" not in again.stderr
-    for name, why in (("chunk_000", "0 rows, expected 181"), ("chunk_001", "checksum"), ("chunk_002", "empty"),
+    for name, why in (("chunk_000", "0 rows, expected 210"), ("chunk_001", "checksum"), ("chunk_002", "empty"),
                       ("chunk_003", "unreadable")):
         assert f"checkpoint {name}.json discarded ({why}" in again.stderr, again.stderr
     assert (out / "robustness_runs.csv").read_text() == expected_csv

@@ -67,7 +67,7 @@ def test_a_chunk_verifies_only_when_complete_and_unchanged():
     assert verify_chunk(good, fp, 0, part, runs, 1) == "row of run 0 does not match its definition"
     cut = copy.deepcopy(good)
     cut["rows"], cut["n_rows"] = cut["rows"][:10], 10
-    assert "10 rows, expected 181" in verify_chunk(cut, fp, 0, part, runs, 0)
+    assert "10 rows, expected 210" in verify_chunk(cut, fp, 0, part, runs, 0)
     edited = copy.deepcopy(good)
     edited["rows"][3]["success"] = True
     assert "checksum" in verify_chunk(edited, fp, 0, part, runs, 0)
@@ -99,5 +99,5 @@ def test_sub_scores_only_from_the_complete_run_set():
     from scoring.runner import check_complete
 
     runs, _, rows, _ = chunk0()
-    with pytest.raises(HarnessError, match="181 result rows for 722"):
+    with pytest.raises(HarnessError, match="210 result rows for 722"):
         check_complete(rows, runs, 0)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import sys
 
 import scoring
+from scoring import plots
 from scoring.api import FINAL_OUTPUTS
 from tests.small_stage import small_stage_file
 
@@ -15,8 +16,18 @@ def test_jobs_1_and_2_write_the_same_files_plots_included(tmp_path, monkeypatch)
     monkeypatch.setattr("scoring.runner.CHUNK_RUNS", 12)  # several chunks per worker (their payloads carry the runs)
     stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
     one = scoring.evaluate("mcpilco", "pendubot", stage=stage, jobs=1, progress=False, out=tmp_path / "one")
+    early: list[str] = []  # the figures drawn while the workers computed other chunks
+    real = plots.plot_criterion
+
+    def counted(runs, criterion, *args, **kwargs):
+        path = real(runs, criterion, *args, **kwargs)
+        early.extend([criterion] if path is not None else [])
+        return path
+
+    monkeypatch.setattr(plots, "plot_criterion", counted)
     two = scoring.evaluate("mcpilco", "pendubot", stage=stage, jobs=2, progress=False, out=tmp_path / "two")
     assert one.simulated == two.simulated == len(one.rows) > 3 * 12
+    assert early and len(set(early)) == len(early)
     for name in FINAL_OUTPUTS:
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
     assert not (tmp_path / "two" / ".checkpoint").exists()
