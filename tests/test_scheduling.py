@@ -45,3 +45,29 @@ def test_pooled_run_leaves_the_simulation_to_the_workers(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip().splitlines()[-1] == "[]"
     assert (tmp_path / "out" / "swingup.gif").is_file() and (tmp_path / "out" / "score_plot.png").is_file()
+
+
+PROBE = '''
+import sys
+
+from controllers.registry import make_controller
+
+
+def make(robot):
+    """mcpilco, built in the worker; fails to load if the worker holds a library a numpy deployment does not need."""
+    ctrl = make_controller("mcpilco", robot)
+    heavy = [m for m in ("torch", "matplotlib", "pandas") if m in sys.modules]
+    if heavy:
+        raise RuntimeError("the worker imported " + ", ".join(heavy))
+    return ctrl
+'''
+
+
+def test_workers_import_no_torch_matplotlib_or_pandas_for_a_numpy_deployment(tmp_path):
+    """The fork server preloads the simulation modules only; a worker that builds mcpilco (numpy policy) imports
+    none of the heavy libraries (the harness process does: plots)."""
+    probe = tmp_path / "probe.py"
+    probe.write_text(PROBE)
+    stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+    ev = scoring.evaluate(f"{probe}:make", "pendubot", stage=stage, jobs=2, criteria="robustness", progress=False)
+    assert ev.simulated == len(ev.rows) and not any(r["failure"] for r in ev.rows)
