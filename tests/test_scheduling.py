@@ -1,0 +1,73 @@
+"""The overlapped schedule of ``--jobs`` > 1: the nominal run and the robustness chunks go to the workers at once and
+this process scores and plots the nominal run while they compute (scoring.runner.Benchmark.start). Every output
+is the bytes of the in-process ``--jobs 1`` run."""
+
+from __future__ import annotations
+
+import sys
+
+import scoring
+from scoring import plots
+from scoring.api import FINAL_OUTPUTS
+from tests.small_stage import small_stage_file
+
+
+def test_jobs_1_and_2_write_the_same_files_plots_included(tmp_path, monkeypatch):
+    monkeypatch.setattr("scoring.runner.CHUNK_RUNS", 12)  # several chunks per worker (their payloads carry the runs)
+    stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+    one = scoring.evaluate("mcpilco", "pendubot", stage=stage, jobs=1, progress=False, out=tmp_path / "one")
+    early: list[str] = []  # the figures drawn while the workers computed other chunks
+    real = plots.plot_criterion
+
+    def counted(runs, criterion, *args, **kwargs):
+        path = real(runs, criterion, *args, **kwargs)
+        early.extend([criterion] if path is not None else [])
+        return path
+
+    monkeypatch.setattr(plots, "plot_criterion", counted)
+    two = scoring.evaluate("mcpilco", "pendubot", stage=stage, jobs=2, progress=False, out=tmp_path / "two")
+    assert one.simulated == two.simulated == len(one.rows) > 3 * 12
+    assert early and len(set(early)) == len(early)
+    for name in FINAL_OUTPUTS:
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
+    assert not (tmp_path / "two" / ".checkpoint").exists()
+
+
+def test_pooled_run_leaves_the_simulation_to_the_workers(tmp_path):
+    """With --jobs 2 this process neither builds the registered controller nor loads the compiled kernels."""
+    import subprocess
+
+    stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+    code = ("import sys, scoring; scoring.evaluate('mcpilco', 'pendubot', stage=sys.argv[1], jobs=2, progress=False, "
+            "out=sys.argv[2]); print(sorted(m for m in ('numba', 'torch') if m in sys.modules))")
+    proc = subprocess.run([sys.executable, "-c", code, stage, str(tmp_path / "out")], capture_output=True, text=True,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip().splitlines()[-1] == "[]"
+    assert (tmp_path / "out" / "swingup.gif").is_file() and (tmp_path / "out" / "score_plot.png").is_file()
+
+
+PROBE = '''
+import sys
+
+from controllers.registry import make_controller
+
+
+def make(robot):
+    """mcpilco, built in the worker; fails to load if the worker holds a library a numpy deployment does not need."""
+    ctrl = make_controller("mcpilco", robot)
+    heavy = [m for m in ("torch", "matplotlib", "pandas") if m in sys.modules]
+    if heavy:
+        raise RuntimeError("the worker imported " + ", ".join(heavy))
+    return ctrl
+'''
+
+
+def test_workers_import_no_torch_matplotlib_or_pandas_for_a_numpy_deployment(tmp_path):
+    """The fork server preloads the simulation modules only; a worker that builds mcpilco (numpy policy) imports
+    none of the heavy libraries (the harness process does: plots)."""
+    probe = tmp_path / "probe.py"
+    probe.write_text(PROBE)
+    stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+    ev = scoring.evaluate(f"{probe}:make", "pendubot", stage=stage, jobs=2, criteria="robustness", progress=False)
+    assert ev.simulated == len(ev.rows) and not any(r["failure"] for r in ev.rows)
