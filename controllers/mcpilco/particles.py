@@ -272,6 +272,7 @@ def optimise_policy(
     progress: Callable[[int, float, float], None] | None = None,
     rand: dict | None = None,
     along: np.ndarray | None = None,
+    rollout: Callable[[TorchPolicy, torch.Generator, float], torch.Tensor] | None = None,
 ) -> dict[str, list[float]]:
     """Adam on J(theta) with the lr/dropout schedule; updates ``policy`` in place.
 
@@ -280,7 +281,8 @@ def optimise_policy(
     NaN guard: a non-finite cost or gradient is redrawn up to ``max_nan_retries`` times, then the last finite
     parameters are restored and Adam is reset. Gradients are clipped at ``clip_factor`` x the median of the last
     50 norms. ``progress(step, J, lr)`` is called every step. Returns traces of J, lr, p and gradient norm.
-    ``rand``/``along``: the randomised rollout of the robust variant (see :func:`rollout_cost`).
+    ``rand``/``along``: the randomised rollout of the robust variant (see :func:`rollout_cost`); ``rollout``:
+    another rollout ``rollout(policy, gen, p_drop) -> J`` instead (the global v3 particles, ``global_v3.py``).
     """
     x0t = torch.as_tensor(np.asarray(x0, dtype=float))
     along_t = None if along is None else torch.as_tensor(np.asarray(along, dtype=float))
@@ -296,7 +298,10 @@ def optimise_policy(
     for step in range(cfg.max_steps):
         for _attempt in range(cfg.max_nan_retries):
             opt.zero_grad()
-            J, _ = rollout_cost(model, policy, x0t, cfg, gen, p, rand=rand, along=along_t)
+            if rollout is not None:
+                J = rollout(policy, gen, p)
+            else:
+                J, _ = rollout_cost(model, policy, x0t, cfg, gen, p, rand=rand, along=along_t)
             if not torch.isfinite(J):
                 continue
             J.backward()

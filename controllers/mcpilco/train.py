@@ -82,7 +82,21 @@ def main(argv: Sequence[str] | None = None) -> None:
                              "'none': a random policy)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: trained_policies/<robot>/<variant>)")
     parser.add_argument("--no-compile", action="store_true", help="eager torch (slower, no compile step)")
+    parser.add_argument("--stage", choices=("v2", "v3"), default="v2",
+                        help="v3: the global policy (controllers/mcpilco/global_v3.py, registry mcpilco_global, "
+                             "default out trained_policies/<robot>/global)")
     args = parser.parse_args(argv)
+    if args.stage == "v3":  # --- the global v3 policy (issue 12): its own loop and settings (global_v3.yml)
+        if args.variant != "robust" or args.init is not None or args.randomise is not None:
+            parser.error("--stage v3 trains the global policy: --variant, --init and --randomise do not apply")
+        from controllers.mcpilco.global_v3 import train_main
+
+        torch.set_num_threads(1)
+        torch.set_flush_denormal(True)
+        torch.set_default_dtype(torch.float64)
+        command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
+        train_main(args.robot, args.seed, args.out or ROOT_POLICIES / args.robot / "global", command, args.no_compile)
+        return  # --- end of the v3 branch
 
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)

@@ -1,0 +1,18 @@
+# Global MC-PILCO for stage v3 (python -m controllers.mcpilco.train --robot R --stage v3; controllers/mcpilco/
+# global_v3.py): keys of loop.py LoopConfig (stage v3), `model` (ModelConfig), `opt` (OptConfig), `starts`
+# (global_v3.Starts: the particles' start mixture) and check_particles; `common`, then the robot's entry.
+common:
+  # u_M = 6 Nm, the v3 torque limit: the reset hands over at q1' of 20-30 rad/s, which 1.5 Nm brakes only slowly
+  u_max: 6.0
+  explore_seconds: 3.0
+  trial_seconds: 3.0
+  n_trials: 5
+  steps: [300, 250]
+  model: {n_inducing: 100, hyper_max_points: 500, hyper_steps: 200}
+  # horizon 2.5 s (125 steps at 50 Hz): brake the hand-over spin and swing up within a reset interval (about 3.75 s)
+  opt: {n_particles: 300, horizon: 125, lr: 0.02, min_step: 150, num_min_diff_cost: 100, compile: true}
+  starts: {hanging: 0.15, pose: 0.35, reset: 0.5, pose_velocity_sigma: 1.0, reset_pool: 2000, reset_from_top: 0.75}
+  check_particles: 1000
+  prior_substeps: 2    # RK4 steps of the prior mean per 20 ms (global_v3.RK4PriorModel)
+pendubot: {}
+acrobot: {}
