@@ -40,6 +40,7 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "ilqr_mpc": ("controllers.ilqr.mpc", "iLQR MPC tracking the swing-up trajectory + LQR"),
     "mcpilco": ("controllers.mcpilco.deploy", "MC-PILCO, robust variant (randomised particles, score cost) + LQR"),
     "mcpilco_report": ("controllers.mcpilco.deploy_report", "MC-PILCO as in the report (GP model-based RL) + LQR"),
+    "mcpilco_global": ("controllers.mcpilco.deploy_global", "MC-PILCO global policy (stage v3: swing-up from anywhere) + LQR"),
 }
 #: name -> the files and folders (relative to the project root) a registered controller's results depend on
 #: besides the harness's shared code (its module, YAML, data; the leaderboard fingerprints them to reuse results)
@@ -50,6 +51,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "ilqr_mpc": ("controllers/ilqr",),
     "mcpilco": ("controllers/mcpilco", "trained_policies"),
     "mcpilco_report": ("controllers/mcpilco", "trained_policies"),
+    "mcpilco_global": ("controllers/mcpilco", "trained_policies"),
 }
 #: the published baselines the report compares against (shown next to a user's controller)
 BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco", "mcpilco_report")

@@ -1,6 +1,7 @@
 """Deployment of a trained MC-PILCO policy: the numpy policy with a zero-order hold, switched to the project's LQR
 inside a switch region (baselines.md D.8, our own ROA). Registry names: ``mcpilco`` (the robust variant,
-``deploy.yml``) and ``mcpilco_report`` (the report-faithful variant, ``deploy_report.py`` / ``deploy_report.yml``);
+``deploy.yml``), ``mcpilco_report`` (the report-faithful variant, ``deploy_report.py`` / ``deploy_report.yml``) and
+``mcpilco_global`` (the global v3 policy, ``deploy_global.py`` / ``deploy_global.yml``);
 each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
 
 * :class:`PolicyController`: batch controller; per run a call counter (reset by ``reset_batch``) and the held
@@ -10,7 +11,8 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
 * :func:`build`: policy file (``trained_policies/<robot>/<variant>/policy.npz`` or a path given as ``policy``), the LQR of
   ``controllers/lqr.yml``, rho from :func:`controllers.roa.region_of_attraction` (times ``rho_factor``: the switch
   level relative to the computed ROA), and the switch back to the
-  policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top (null: never).
+  policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top and/or when the state leaves
+  the region ``switch_back_rho_factor`` x the switch level (null: never; used by ``mcpilco_global``).
 """
 
 from __future__ import annotations
@@ -114,11 +116,18 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     rho = float(config.get("rho") or region_of_attraction(robot, params=params)) * float(config.get("rho_factor", 1.0))
     to_first = None
     back = config.get("switch_back_distance")
-    if back is not None:
-        back = float(back)
+    back_rho = config.get("switch_back_rho_factor")
+    if back is not None or back_rho is not None:
+        back = None if back is None else float(back)
+        inside = None if back_rho is None else in_region(lqr.S, float(back_rho) * float(rho), lqr.goal)
 
         def to_first(t: float, X: np.ndarray) -> np.ndarray:
-            return np.abs(np.mod(X[:, 0], 2.0 * np.pi) - np.pi) > back
+            out = np.zeros(len(X), dtype=bool)
+            if back is not None:
+                out |= np.abs(np.mod(X[:, 0], 2.0 * np.pi) - np.pi) > back
+            if inside is not None:
+                out |= ~inside(t, X)
+            return out
 
     ctrl = SwitchingController(first, lqr, in_region(lqr.S, float(rho), lqr.goal), to_first)
     ctrl.policy_meta = meta
