@@ -6,12 +6,13 @@ common:
   u_max: 6.0
   explore_seconds: 3.0
   trial_seconds: 3.0
-  n_trials: 4
-  steps: [250, 200]
+  n_trials: 3
+  steps: [300, 200]
   model: {n_inducing: 100, hyper_max_points: 500, hyper_steps: 200}
   # horizon 2.0 s (100 steps at 50 Hz), 200 particles: 300 particles and 2.5 s ran at 3.4 s per step on the
-  # loaded 2-core machine (about 75 min per robot); this is about 2x faster
-  opt: {n_particles: 200, horizon: 100, lr: 0.02, min_step: 150, num_min_diff_cost: 100, compile: true}
+  # loaded 2-core machine (about 75 min per robot); this is about 2x faster. lr 0.05: the weights scale with u_M
+  # (U(-u_M, u_M) at the start), and at lr 0.02 the first run's particle cost fell only from 88 to 82 in 350 steps
+  opt: {n_particles: 200, horizon: 100, lr: 0.05, min_step: 150, num_min_diff_cost: 100, compile: true}
   starts: {hanging: 0.15, pose: 0.35, reset: 0.5, pose_velocity_sigma: 1.0, reset_pool: 2000, reset_from_top: 0.75}
   check_particles: 1000
   prior_substeps: 2    # RK4 steps of the prior mean per 20 ms (global_v3.RK4PriorModel)

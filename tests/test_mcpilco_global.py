@@ -1,0 +1,146 @@
+"""The global MC-PILCO policy for stage v3 (controllers/mcpilco/global_v3.py, registry mcpilco_global): the start-state
+distribution, the RK4 prior, a tiny training run end to end (library and CLI), the registered controller on v3
+and the switch back to the policy."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from controllers.mcpilco import global_v3
+from controllers.mcpilco.global_v3 import RK4PriorModel, Starts, reset_states, start_states
+from simulator.stage import load_stage
+
+TINY = {"n_trials": 2, "steps": [4], "explore_seconds": 1.0, "trial_seconds": 1.0, "n_basis": 20,
+        "model": {"n_inducing": 10, "hyper_steps": 5}, "opt": {"n_particles": 24, "horizon": 15, "compile": False},
+        "starts": {"reset_pool": 30}, "check_particles": 40}
+
+
+@pytest.fixture(autouse=True)
+def _float64():
+    old = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    yield
+    torch.set_default_dtype(old)
+
+
+def test_reset_states_are_the_v3_hand_overs_and_seeded():
+    a = reset_states("pendubot", 200, np.random.default_rng(3))
+    b = reset_states("pendubot", 200, np.random.default_rng(3))
+    assert a.shape == (200, 4) and np.array_equal(a, b)
+    assert not np.array_equal(a, reset_states("pendubot", 200, np.random.default_rng(4)))
+    # the PID moved the plant from the top at rest: hand-over velocities of several rad/s, poses left the top
+    assert np.median(np.abs(a[:, 2])) > 2.0
+    assert np.median(np.abs(np.mod(a[:, 0], 2 * np.pi) - np.pi)) > 0.1
+    hang = reset_states("acrobot", 50, np.random.default_rng(3), x0=(0.0, 0.0, 0.0, 0.0))
+    assert np.median(np.abs(hang[:, :2])) > 0.1
+
+
+def test_start_states_cover_the_pose_space_and_are_reproducible():
+    starts = Starts(hanging=0.2, pose=0.5, reset=0.3)
+    pool = torch.as_tensor(reset_states("pendubot", 50, np.random.default_rng(0)))
+    x = start_states(starts, pool, 4000, 1e-4, torch.Generator().manual_seed(5))
+    y = start_states(starts, pool, 4000, 1e-4, torch.Generator().manual_seed(5))
+    assert torch.equal(x, y) and x.shape == (4000, 4)
+    assert not torch.equal(x, start_states(starts, pool, 4000, 1e-4, torch.Generator().manual_seed(6)))
+    assert float(x[:, :2].min()) >= -math.pi and float(x[:, :2].max()) < math.pi
+    hang, pose = x[:800], x[800:2800]
+    assert float(hang.abs().max()) < 0.1  # hanging at rest (+ N(0, 1e-4))
+    for j in (0, 1):  # the pose particles fill [-pi, pi) in both joints (as the v3 targets are drawn)
+        counts, _ = np.histogram(pose[:, j].numpy(), 8, (-math.pi, math.pi))
+        assert counts.min() > 150
+    assert 0.8 < float(pose[:, 2:].std()) < 1.2  # pose_velocity_sigma 1
+    reset = x[2800:]
+    diff = reset[:, None, :] - pool[None, :, :]
+    diff[..., :2] = torch.remainder(diff[..., :2] + math.pi, 2 * math.pi) - math.pi  # angles modulo 2 pi
+    assert float(diff.norm(dim=2).min(1).values.max()) < 1.5  # pool states + N(0, reset_sigma^2)
+    with pytest.raises(ValueError, match="summing to 1"):
+        Starts(hanging=0.5, pose=0.5, reset=0.5)
+
+
+def test_rk4_prior_is_the_plant_over_one_control_period():
+    from simulator.controller import ZeroController
+    from simulator.simulate import SimConfig, simulate
+
+    params = load_stage("v3").robot_parameters("acrobot")
+    model = RK4PriorModel(params, substeps=2)
+    x0 = np.array([1.0, -2.0, 8.0, -5.0])
+    tr = simulate(ZeroController(), params, config=SimConfig(t_final=0.02, x0=tuple(x0)))
+    d = model.prior_mean(torch.as_tensor(x0)[None], torch.zeros(1))[:, 0].numpy()
+    assert np.abs(d - (tr.X[-1, 2:] - x0[2:])).max() < 1e-3
+    euler = global_v3.SpeedIntegrationModel(params).prior_mean(torch.as_tensor(x0)[None], torch.zeros(1))[:, 0].numpy()
+    assert np.abs(euler - (tr.X[-1, 2:] - x0[2:])).max() > 10 * np.abs(d - (tr.X[-1, 2:] - x0[2:])).max()
+
+
+def test_settings_are_the_yaml_with_the_v3_stage():
+    cfg = global_v3.settings("pendubot")
+    assert cfg.loop.stage == "v3" and cfg.loop.u_max == 6.0 and cfg.starts.reset > 0 and cfg.starts.pose > 0
+    assert global_v3.settings("acrobot", {"opt": {"horizon": 7}}).loop.opt.horizon == 7
+
+
+def test_tiny_training_runs_end_to_end_and_the_controller_runs_on_v3(tmp_path):
+    from controllers.mcpilco.io import load_policy
+    from controllers.registry import make_controller
+    from scoring.v3 import score_v3, simulate_v3
+
+    meta = global_v3.train_main("pendubot", 3, tmp_path, "python -m controllers.mcpilco.train --robot pendubot "
+                                "--stage v3", no_compile=True, overrides=TINY)
+    arrays, saved = load_policy(tmp_path / "policy.npz")
+    assert arrays["centers"].shape == (20, 6) and saved["seed"] == 3 and saved["stage"] == "v3"
+    for key in ("training_command", "wall_time_s", "interaction_s", "commit", "chosen_trial", "history", "config"):
+        assert key in saved
+    assert saved["interaction_s"] == 1.0 + 2 * 1.0
+    assert saved["config"]["starts"]["reset_pool"] == 30 and len(saved["history"]) == 2
+    assert all("model_check_cost" in h for h in saved["history"])
+    assert (tmp_path / "trials" / "trial_2.npz").is_file() and "chosen policy" in (tmp_path / "train.log").read_text()
+    assert meta["chosen_trial"] in (1, 2)
+    again = global_v3.train_main("pendubot", 3, tmp_path / "b", "x", no_compile=True, overrides=TINY)
+    assert np.array_equal(load_policy(tmp_path / "b" / "policy.npz")[0]["linear_weights"], arrays["linear_weights"])
+    assert again["chosen_trial"] == meta["chosen_trial"]
+    # the registered controller with this policy, on two 60 s v3 episodes
+    ctrl = make_controller("mcpilco_global", "pendubot", stage="v3", overrides={"policy": str(tmp_path / "policy.npz")})
+    s = score_v3(simulate_v3(ctrl, "pendubot", "v3", seeds=(11,), repetitions=2))
+    assert s["repetitions"] == 2 and s["n_failed"] == 0 and 0.0 <= s["score_mean"] <= 1.0
+
+
+def test_cli_stage_v3_rejects_v2_only_flags():
+    r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", "--stage", "v3",
+                        "--init", "none"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "--stage v3" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_switch_back_rho_factor_hands_back_to_the_policy():
+    from controllers.mcpilco import deploy
+    from controllers.mcpilco.deploy import POLICY_DIR
+    from controllers.registry import controller_config
+
+    params = load_stage("v3").robot_parameters("pendubot")
+    policy = POLICY_DIR / "pendubot" / "report" / "policy.npz"
+    if not policy.is_file():
+        pytest.skip(f"no policy at {policy}")
+    cfg = {**controller_config("mcpilco_global", "pendubot"), "policy": str(policy), "rho_factor": 1.0,
+           "switch_back_rho_factor": 2.0}
+    ctrl = deploy.build("pendubot", params, cfg)
+    ctrl.reset_batch(2)
+    top = np.array([[math.pi, 0.0, 0.0, 0.0], [math.pi, 0.0, 0.0, 0.0]])
+    ctrl.get_control_batch(0.0, top)
+    assert ctrl.active_second.all()
+    far = np.array([[math.pi, 0.0, 0.0, 0.0], [0.3, 1.0, 0.0, 0.0]])
+    ctrl.get_control_batch(0.002, far)
+    assert ctrl.active_second.tolist() == [True, False]
+    never = deploy.build("pendubot", params, {**cfg, "switch_back_rho_factor": None})
+    never.reset_batch(1)
+    never.get_control_batch(0.0, top[:1])
+    never.get_control_batch(0.002, far[1:])
+    assert never.active_second.tolist() == [True]
+
+
+def test_validate_v3_cli_bad_input_is_one_line():
+    r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.validate_v3", "--robot", "pendubot",
+                        "--rho-factors", "a,b"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.startswith("error: --rho-factors") and "Traceback" not in r.stderr
