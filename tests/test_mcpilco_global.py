@@ -102,16 +102,23 @@ def test_tiny_training_runs_end_to_end_and_the_controller_runs_on_v3(tmp_path):
     again = global_v3.train_main("pendubot", 3, tmp_path / "b", "x", no_compile=True, overrides=TINY)
     assert np.array_equal(load_policy(tmp_path / "b" / "policy.npz")[0]["linear_weights"], arrays["linear_weights"])
     assert again["chosen_trial"] == meta["chosen_trial"]
+    # continuing from the policy: the record adds the first run's interaction
+    cont = global_v3.train_main("pendubot", 4, tmp_path / "c", "x", no_compile=True, overrides=TINY,
+                                init=tmp_path / "policy.npz")
+    assert cont["interaction_s"] == 2 * saved["interaction_s"] and cont["init_policy"]["training_command"]
     # the registered controller with this policy, on two 60 s v3 episodes
     ctrl = make_controller("mcpilco_global", "pendubot", stage="v3", overrides={"policy": str(tmp_path / "policy.npz")})
     s = score_v3(simulate_v3(ctrl, "pendubot", "v3", seeds=(11,), repetitions=2))
     assert s["repetitions"] == 2 and s["n_failed"] == 0 and 0.0 <= s["score_mean"] <= 1.0
 
 
-def test_cli_stage_v3_rejects_v2_only_flags():
+def test_cli_stage_v3_rejects_v2_only_flags_and_bad_init(tmp_path):
     r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", "--stage", "v3",
-                        "--init", "none"], capture_output=True, text=True, timeout=120)
+                        "--variant", "report"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--stage v3" in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", "--stage", "v3",
+                        "--init", str(tmp_path / "missing.npz")], check=False, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.startswith("error: --init") and "Traceback" not in r.stderr
 
 
 def test_switch_back_rho_factor_hands_back_to_the_policy():
@@ -142,5 +149,5 @@ def test_switch_back_rho_factor_hands_back_to_the_policy():
 
 def test_validate_v3_cli_bad_input_is_one_line():
     r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.validate_v3", "--robot", "pendubot",
-                        "--rho-factors", "a,b"], capture_output=True, text=True, timeout=120)
+                        "--rho-factors", "a,b"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.startswith("error: --rho-factors") and "Traceback" not in r.stderr

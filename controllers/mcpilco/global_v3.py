@@ -251,6 +251,13 @@ def learn_global(gcfg: GlobalConfig, seed: int, log: Callable[[str], None] = pri
     interaction = cfg.explore_seconds
     log(f"exploration: {cfg.explore_seconds:.1f} s, max height {trial_summary(explore, params)['max_height']:.3f} m")
     policy = TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
+    if cfg.init_policy:  # continue from an earlier global policy (its u_M must be this run's)
+        from controllers.mcpilco.io import load_policy
+
+        init_arrays, _ = load_policy(cfg.init_policy)
+        policy = TorchPolicy(*(torch.as_tensor(init_arrays[key]) for key in ("log_lengthscales", "centers",
+                                                                                "linear_weights")), cfg.u_max)
+        log(f"initial policy {cfg.init_policy}")
     model = RK4PriorModel(params, cfg.model, gcfg.prior_substeps)
     history: list[dict[str, Any]] = []
     trial_arrays: list[dict[str, np.ndarray]] = []
@@ -308,9 +315,10 @@ def learn_global(gcfg: GlobalConfig, seed: int, log: Callable[[str], None] = pri
 
 # ------------------------------------------------------------------------------------------------ CLI (train.py)
 def train_main(robot: str, seed: int, out, command: str, no_compile: bool = False,
-               overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+               overrides: dict[str, Any] | None = None, init=None) -> dict[str, Any]:
     """``train.py --stage v3``: learn, then write ``policy.npz`` + ``.json`` (training record), every trial's
-    policy under ``trials/`` and ``train.log`` into ``out`` (default ``trained_policies/<robot>/global``)."""
+    policy under ``trials/`` and ``train.log`` into ``out`` (default ``trained_policies/<robot>/global``).
+    ``init``: continue from that global policy file (wall time and interaction of its run are added to the record)."""
     from pathlib import Path
 
     from tqdm import tqdm
@@ -318,6 +326,12 @@ def train_main(robot: str, seed: int, out, command: str, no_compile: bool = Fals
     from controllers.mcpilco.io import git_commit, save_policy
 
     gcfg = settings(robot, overrides)
+    init_meta: dict[str, Any] = {}
+    if init is not None:
+        from controllers.mcpilco.io import load_policy
+
+        _, init_meta = load_policy(init)
+        gcfg.loop.init_policy = str(init)
     if no_compile:
         gcfg.loop.opt = dataclasses.replace(gcfg.loop.opt, compile=False)
     out = Path(out)
@@ -342,8 +356,14 @@ def train_main(robot: str, seed: int, out, command: str, no_compile: bool = Fals
         cfg = gcfg.loop
         meta = {"u_max": cfg.u_max, "robot": robot, "variant": "global", "stage": "v3",
                 "active_joint": 0 if robot == "pendubot" else 1, "control_period_s": cfg.model.Ts,
-                "training_command": command, "seed": seed, "wall_time_s": round(result["wall_seconds"], 1),
-                "interaction_s": result["interaction_seconds"], "commit": git_commit(),
+                "training_command": command, "seed": seed,
+                "wall_time_s": round(result["wall_seconds"] + float(init_meta.get("wall_time_s", 0.0)), 1),
+                "interaction_s": result["interaction_seconds"] + float(init_meta.get("interaction_s", 0.0)),
+                "own_wall_time_s": round(result["wall_seconds"], 1), "own_interaction_s": result["interaction_seconds"],
+                "init_policy": None if init is None else {"path": str(init), "training_command":
+                                                          init_meta.get("training_command"),
+                                                          "commit": init_meta.get("commit")},
+                "commit": git_commit(),
                 "chosen_trial": result["chosen_trial"], "config": gcfg.to_dict(), "history": result["history"]}
         save_policy(out / "policy.npz", result["arrays"], meta)
         for k, arrays in enumerate(result["trial_arrays"], 1):

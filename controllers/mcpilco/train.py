@@ -87,15 +87,23 @@ def main(argv: Sequence[str] | None = None) -> None:
                              "default out trained_policies/<robot>/global)")
     args = parser.parse_args(argv)
     if args.stage == "v3":  # --- the global v3 policy (issue 12): its own loop and settings (global_v3.yml)
-        if args.variant != "robust" or args.init is not None or args.randomise is not None:
-            parser.error("--stage v3 trains the global policy: --variant, --init and --randomise do not apply")
+        if args.variant != "robust" or args.randomise is not None:
+            parser.error("--stage v3 trains the global policy: --variant and --randomise do not apply")
+        init = None if args.init is None or args.init.lower() == "none" else Path(args.init)
+        if init is not None:
+            try:
+                load_policy(init)
+            except PolicyFileError as err:
+                print(f"error: --init: {err}", file=sys.stderr)
+                sys.exit(2)
         from controllers.mcpilco.global_v3 import train_main
 
         torch.set_num_threads(1)
         torch.set_flush_denormal(True)
         torch.set_default_dtype(torch.float64)
         command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
-        train_main(args.robot, args.seed, args.out or ROOT_POLICIES / args.robot / "global", command, args.no_compile)
+        train_main(args.robot, args.seed, args.out or ROOT_POLICIES / args.robot / "global", command, args.no_compile,
+                   init=init)
         return  # --- end of the v3 branch
 
     torch.set_num_threads(1)
