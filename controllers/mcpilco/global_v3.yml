@@ -17,4 +17,9 @@ common:
   check_particles: 1000
   prior_substeps: 2    # RK4 steps of the prior mean per 20 ms (global_v3.RK4PriorModel)
 pendubot: {}
-acrobot: {}
+# acrobot: with the common settings (u_M 6, lr 0.05) the particle cost did not fall in 700 steps (87.9 -> 89.5, no
+# real swing-up); second run: u_M 3 Nm, lr 0.03, more hanging particles
+acrobot:
+  u_max: 3.0
+  opt: {lr: 0.03}
+  starts: {hanging: 0.3, pose: 0.3, reset: 0.4}
