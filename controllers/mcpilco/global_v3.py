@@ -251,7 +251,7 @@ def learn_global(gcfg: GlobalConfig, seed: int, log: Callable[[str], None] = pri
     interaction = cfg.explore_seconds
     log(f"exploration: {cfg.explore_seconds:.1f} s, max height {trial_summary(explore, params)['max_height']:.3f} m")
     policy = TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
-    if cfg.init_policy:  # continue from an earlier global policy (its u_M must be this run's)
+    if cfg.init_policy:  # warm start (e.g. the report variant's policy; its u_M must be this run's)
         from controllers.mcpilco.io import load_policy
 
         init_arrays, _ = load_policy(cfg.init_policy)
@@ -318,7 +318,8 @@ def train_main(robot: str, seed: int, out, command: str, no_compile: bool = Fals
                overrides: dict[str, Any] | None = None, init=None) -> dict[str, Any]:
     """``train.py --stage v3``: learn, then write ``policy.npz`` + ``.json`` (training record), every trial's
     policy under ``trials/`` and ``train.log`` into ``out`` (default ``trained_policies/<robot>/global``).
-    ``init``: continue from that global policy file (wall time and interaction of its run are added to the record)."""
+    ``init``: start from that policy file (the report variant's; wall time and interaction of its training are added
+    to the record)."""
     from pathlib import Path
 
     from tqdm import tqdm
