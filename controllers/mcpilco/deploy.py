@@ -72,6 +72,30 @@ class PolicyController(BatchController):
         return out
 
 
+class EnergyBrake:
+    """The policy with an energy brake (``mcpilco_global``): where the total energy is more than ``margin`` J above
+    the upright rest state's, the active joint gets ``-torque sign(q_a')`` instead of the policy's torque (power
+    u q_a' < 0: energy only leaves), so a pendulum spinning after a v3 reset is slowed to the swing-up energy the
+    policy knows. Stateless (the hold controller calls it every 50 Hz sample)."""
+
+    def __init__(self, policy: Callable[[np.ndarray], np.ndarray], params: ModelParameters, active: int,
+                 margin: float, torque: float):
+        from simulator import plant
+
+        self.policy, self.params, self.active = policy, params, int(active)
+        self.margin, self.torque = float(margin), float(torque)
+        self.e_top = float(plant.total_energy(np.array([[np.pi, 0.0, 0.0, 0.0]]), params)[0])
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        from simulator import plant
+
+        u = np.array(self.policy(X), dtype=float)
+        over = plant.total_energy(X, self.params) - self.e_top > self.margin
+        if over.any():
+            u[over] = -self.torque * np.sign(X[over, 2 + self.active])
+        return u
+
+
 def policy_path(robot: str, config: dict[str, Any]) -> Path:
     """The configured policy file: ``config['policy']`` (absolute, relative to the current folder, or a
     shipped file relative to the package root) or the
@@ -101,7 +125,10 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     arrays, meta = load_policy(policy_path(robot, config))
     u_max = float(config.get("u_max") or meta.get("u_max") or 1.5)
     active = 0 if params.actuation[0] == 1.0 else 1
-    first = PolicyController(NumpyPolicy.from_arrays(arrays, u_max), active, int(config.get("hold_steps", 10)))
+    fn = NumpyPolicy.from_arrays(arrays, u_max)
+    if config.get("brake_energy") is not None:
+        fn = EnergyBrake(fn, params, active, float(config["brake_energy"]), float(config.get("brake_torque") or u_max))
+    first = PolicyController(fn, active, int(config.get("hold_steps", 10)))
     if not config.get("use_lqr", True):
         return first
     lcfg = controller_config("lqr", robot)

@@ -11,6 +11,8 @@ common:
   rho_factor: 1.0              # PLACEHOLDER: chosen on validation below
   switch_back_distance: null
   switch_back_rho_factor: 4.0  # PLACEHOLDER: back to the policy when (y-g)^T S (y-g) > this x the switch level
+  brake_energy: 1.0            # PLACEHOLDER: J above the upright's energy where the policy brakes (deploy.EnergyBrake)
+  brake_torque: 6.0            # Nm, the v3 / v2 / hw torque limit of the active joint
 pendubot: {}
 acrobot: {}
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
@@ -23,3 +25,5 @@ types:                       # the type of every option, null defaults included 
   rho_factor: float
   switch_back_distance: float
   switch_back_rho_factor: float
+  brake_energy: float
+  brake_torque: float

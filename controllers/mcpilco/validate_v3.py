@@ -1,9 +1,9 @@
 """Validation of the global MC-PILCO deployment (registry ``mcpilco_global``) on v3 episodes the scored benchmark
-does not contain: which trial's policy, the switch level (``rho_factor``) and the switch back
-(``switch_back_rho_factor``).
+does not contain: which trial's policy, the switch level (``rho_factor``), the switch back
+(``switch_back_rho_factor``) and the energy brake's margin (``brake_energy``).
 
     python -m controllers.mcpilco.validate_v3 --robot pendubot [--trials 1,2,3,4] [--rho-factors 1,2,4]
-        [--back-factors 2,4,8] [--repetitions 10] [--seed 0]
+        [--back-factors 2,4,8] [--brake-energies 0.5,1] [--repetitions 10] [--seed 0]
 
 Every option is run on the same ``repetitions`` 60 s v3 episodes (the stage file ``v3``, its passive-joint limit)
 of the root seed ``VALIDATION_ENTROPY + seed`` (:func:`scoring.v3_resets.v3_rng`: ``SeedSequence(root,
@@ -46,6 +46,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--trials", default="", help="trial numbers of trials/trial_K.npz (default: every trial)")
     parser.add_argument("--rho-factors", default="1,2,4", help="switch levels x the computed ROA")
     parser.add_argument("--back-factors", default="2,4,8", help="switch back outside this x the switch level")
+    parser.add_argument("--brake-energies", default="1", help="energy brake margins [J] (deploy.EnergyBrake)")
     parser.add_argument("--repetitions", type=int, default=10, help="60 s episodes per option (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="validation seed (root VALIDATION_ENTROPY + seed)")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation_v3.json beside the policy)")
@@ -55,6 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise HarnessError("--repetitions must be >= 1")
         rhos = _floats(args.rho_factors, "--rho-factors")
         backs = _floats(args.back_factors, "--back-factors")
+        brakes = _floats(args.brake_energies, "--brake-energies")
         folder = deploy.POLICY_DIR / args.robot / "global"
         if args.trials.strip():
             try:
@@ -73,13 +75,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         base = controller_config("mcpilco_global", args.robot)
         root = VALIDATION_ENTROPY + args.seed
         table = []
-        for k, rho, back in itertools.product(trials, rhos, backs):
-            cfg = {**base, "policy": str(paths[k]), "rho_factor": rho, "switch_back_rho_factor": back}
+        for k, rho, back, brake in itertools.product(trials, rhos, backs, brakes):
+            cfg = {**base, "policy": str(paths[k]), "rho_factor": rho, "switch_back_rho_factor": back,
+                   "brake_energy": brake}
             t0 = time.perf_counter()
             run = simulate_v3(deploy.build(args.robot, params, cfg), args.robot, stage, seeds=(root,),
                               repetitions=args.repetitions)
             s = score_v3(run)
-            row = {"trial": k, "rho_factor": rho, "switch_back_rho_factor": back, "score_mean": s["score_mean"],
+            row = {"trial": k, "rho_factor": rho, "switch_back_rho_factor": back, "brake_energy": brake,
+                   "score_mean": s["score_mean"],
                    "score_std": s["score_std"], "swingups_mean": s["swingups_mean"],
                    "seconds": round(time.perf_counter() - t0, 1)}
             table.append(row)
