@@ -79,7 +79,7 @@ def test_rk4_prior_is_the_plant_over_one_control_period():
 
 def test_settings_are_the_yaml_with_the_v3_stage():
     cfg = global_v3.settings("pendubot")
-    assert cfg.loop.stage == "v3" and cfg.loop.u_max == 6.0 and cfg.starts.reset > 0 and cfg.starts.pose > 0
+    assert cfg.loop.stage == "v3" and cfg.loop.u_max == 1.5 and cfg.starts.reset > 0 and cfg.starts.pose > 0
     assert global_v3.settings("acrobot", {"opt": {"horizon": 7}}).loop.opt.horizon == 7
 
 
@@ -151,3 +151,24 @@ def test_validate_v3_cli_bad_input_is_one_line():
     r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.validate_v3", "--robot", "pendubot",
                         "--rho-factors", "a,b"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.startswith("error: --rho-factors") and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_shipped_global_policy_record_and_v3_validation_episodes(robot):
+    from controllers.mcpilco.deploy import POLICY_DIR
+    from controllers.mcpilco.io import load_policy
+    from controllers.mcpilco.validate import VALIDATION_ENTROPY
+    from controllers.registry import make_controller
+    from scoring.v3 import score_v3, simulate_v3
+
+    path = POLICY_DIR / robot / "global" / "policy.npz"
+    if not path.is_file():
+        pytest.skip(f"no global policy at {path} (python -m controllers.mcpilco.train --robot {robot} --stage v3)")
+    _, meta = load_policy(path)
+    assert meta["stage"] == "v3" and "--stage v3" in meta["training_command"] and meta["commit"]
+    assert meta["interaction_s"] > 0 and meta["wall_time_s"] > 0 and isinstance(meta["seed"], int)
+    assert meta["config"]["starts"]["reset"] > 0
+    # two v3 validation episodes (not scored ones): clearly above the v2 controllers' 0.04-0.15
+    s = score_v3(simulate_v3(make_controller("mcpilco_global", robot, stage="v3"), robot, "v3",
+                             seeds=(VALIDATION_ENTROPY,), repetitions=2))
+    assert s["n_failed"] == 0 and s["score_mean"] > 0.17

@@ -320,6 +320,7 @@ def train_main(robot: str, seed: int, out, command: str, no_compile: bool = Fals
     policy under ``trials/`` and ``train.log`` into ``out`` (default ``trained_policies/<robot>/global``).
     ``init``: start from that policy file (the report variant's; wall time and interaction of its training are added
     to the record)."""
+    import hashlib
     from pathlib import Path
 
     from tqdm import tqdm
@@ -363,7 +364,8 @@ def train_main(robot: str, seed: int, out, command: str, no_compile: bool = Fals
                 "own_wall_time_s": round(result["wall_seconds"], 1), "own_interaction_s": result["interaction_seconds"],
                 "init_policy": None if init is None else {"path": str(init), "training_command":
                                                           init_meta.get("training_command"),
-                                                          "commit": init_meta.get("commit")},
+                                                          "commit": init_meta.get("commit"),
+                                                          "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest()},
                 "commit": git_commit(),
                 "chosen_trial": result["chosen_trial"], "config": gcfg.to_dict(), "history": result["history"]}
         save_policy(out / "policy.npz", result["arrays"], meta)

@@ -49,6 +49,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--brake-energies", default="1", help="energy brake margins [J] (deploy.EnergyBrake)")
     parser.add_argument("--repetitions", type=int, default=10, help="60 s episodes per option (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="validation seed (root VALIDATION_ENTROPY + seed)")
+    parser.add_argument("--policy-dir", type=Path, default=None,
+                        help="training output folder with trials/ (default trained_policies/<robot>/global)")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation_v3.json beside the policy)")
     args = parser.parse_args(argv)
     try:
@@ -57,7 +59,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rhos = _floats(args.rho_factors, "--rho-factors")
         backs = _floats(args.back_factors, "--back-factors")
         brakes = _floats(args.brake_energies, "--brake-energies")
-        folder = deploy.POLICY_DIR / args.robot / "global"
+        folder = args.policy_dir or deploy.POLICY_DIR / args.robot / "global"
         if args.trials.strip():
             try:
                 trials = [int(v) for v in args.trials.split(",") if v.strip()]
