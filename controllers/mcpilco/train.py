@@ -1,10 +1,13 @@
 """Train an MC-PILCO policy on the project's simulator and save it as npz + json.
 
     python -m controllers.mcpilco.train --robot pendubot|acrobot [--variant robust|report] [--seed N] [--out DIR]
+    python -m controllers.mcpilco.train --robot R --stage v3 [--init POLICY] [--seed N]   # global v3 policy
 
 Variants: ``report`` = the report-faithful MC-PILCO (nominal particles, saturated cost, u_M = 1.5 Nm; registry name
 ``mcpilco_report``); ``robust`` (default) = randomised particles, score-following cost and start-state spread from
 ``controllers/mcpilco/robust.yml`` (registry name ``mcpilco``). Default out: ``trained_policies/<robot>/<variant>``.
+``--stage v3``: the global policy of :mod:`controllers.mcpilco.global_v3` (registry ``mcpilco_global``, default out
+``trained_policies/<robot>/global``).
 
 Single-threaded float64 torch (the same seed gives the same policy bytes on the same machine). Shows a tqdm bar
 (trial, step, cost) and writes ``train.log`` next to the policy (default out: ``trained_policies/
