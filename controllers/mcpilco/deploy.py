@@ -1,6 +1,7 @@
 """Deployment of a trained MC-PILCO policy: the numpy policy with a zero-order hold, switched to the project's LQR
 inside a switch region (baselines.md D.8, our own ROA). Registry names: ``mcpilco`` (the robust variant,
-``deploy.yml``) and ``mcpilco_report`` (the report-faithful variant, ``deploy_report.py`` / ``deploy_report.yml``);
+``deploy.yml``), ``mcpilco_report`` (the report-faithful variant, ``deploy_report.py`` / ``deploy_report.yml``) and
+``mcpilco_global`` (the global v3 policy, ``deploy_global.py`` / ``deploy_global.yml``);
 each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
 
 * :class:`PolicyController`: batch controller; per run a call counter (reset by ``reset_batch``) and the held
@@ -10,7 +11,8 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
 * :func:`build`: policy file (``trained_policies/<robot>/<variant>/policy.npz`` or a path given as ``policy``), the LQR of
   ``controllers/lqr.yml``, rho from :func:`controllers.roa.region_of_attraction` (times ``rho_factor``: the switch
   level relative to the computed ROA), and the switch back to the
-  policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top (null: never); the whole
+  policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top and/or when the state leaves
+  the region ``switch_back_rho_factor`` x the switch level (null: never; used by ``mcpilco_global``); the whole
   controller behind the torque rate limit ``rate_limit`` (:mod:`controllers.rate_limit`; null: none).
 """
 
@@ -78,6 +80,30 @@ class PolicyController(BatchController):
         return out
 
 
+class EnergyBrake:
+    """The policy with an energy brake (``mcpilco_global``): where the total energy is more than ``margin`` J above
+    the upright rest state's, the active joint gets ``-torque sign(q_a')`` instead of the policy's torque (power
+    u q_a' < 0: energy only leaves), so a pendulum spinning after a v3 reset is slowed to the swing-up energy the
+    policy knows. Stateless (the hold controller calls it every 50 Hz sample)."""
+
+    def __init__(self, policy: Callable[[np.ndarray], np.ndarray], params: ModelParameters, active: int,
+                 margin: float, torque: float):
+        from simulator import plant
+
+        self.policy, self.params, self.active = policy, params, int(active)
+        self.margin, self.torque = float(margin), float(torque)
+        self.e_top = float(plant.total_energy(np.array([[np.pi, 0.0, 0.0, 0.0]]), params)[0])
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        from simulator import plant
+
+        u = np.array(self.policy(X), dtype=float)
+        over = plant.total_energy(X, self.params) - self.e_top > self.margin
+        if over.any():
+            u[over] = -self.torque * np.sign(X[over, 2 + self.active])
+        return u
+
+
 def policy_path(robot: str, config: dict[str, Any]) -> Path:
     """The configured policy file: ``config['policy']`` (absolute, relative to the current folder, or a
     shipped file relative to the package root) or the
@@ -108,7 +134,10 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     arrays, meta = load_policy(policy_path(robot, config))
     u_max = float(config.get("u_max") or meta.get("u_max") or 1.5)
     active = 0 if params.actuation[0] == 1.0 else 1
-    first = PolicyController(NumpyPolicy.from_arrays(arrays, u_max), active, int(config.get("hold_steps", 10)))
+    fn = NumpyPolicy.from_arrays(arrays, u_max)
+    if config.get("brake_energy") is not None:
+        fn = EnergyBrake(fn, params, active, float(config["brake_energy"]), float(config.get("brake_torque") or u_max))
+    first = PolicyController(fn, active, int(config.get("hold_steps", 10)))
     if not config.get("use_lqr", True):
         return _rate_limited(first, config)
     lcfg = controller_config("lqr", robot)
@@ -123,11 +152,18 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     rho = float(config.get("rho") or region_of_attraction(robot, params=params)) * float(config.get("rho_factor", 1.0))
     to_first = None
     back = config.get("switch_back_distance")
-    if back is not None:
-        back = float(back)
+    back_rho = config.get("switch_back_rho_factor")
+    if back is not None or back_rho is not None:
+        back = None if back is None else float(back)
+        inside = None if back_rho is None else in_region(lqr.S, float(back_rho) * float(rho), lqr.goal)
 
         def to_first(t: float, X: np.ndarray) -> np.ndarray:
-            return np.abs(np.mod(X[:, 0], 2.0 * np.pi) - np.pi) > back
+            out = np.zeros(len(X), dtype=bool)
+            if back is not None:
+                out |= np.abs(np.mod(X[:, 0], 2.0 * np.pi) - np.pi) > back
+            if inside is not None:
+                out |= ~inside(t, X)
+            return out
 
     ctrl = SwitchingController(first, lqr, in_region(lqr.S, float(rho), lqr.goal), to_first)
     ctrl.policy_meta = meta

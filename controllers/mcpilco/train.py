@@ -1,10 +1,14 @@
 """Train an MC-PILCO policy on the project's simulator and save it as npz + json.
 
     python -m controllers.mcpilco.train --robot pendubot|acrobot [--variant robust|report] [--seed N] [--out DIR]
+    python -m controllers.mcpilco.train --robot R --stage v3 [--init POLICY] [--seed N]   # global v3 policy
+    python -m controllers.mcpilco.train --robot R --stage hw --init trained_policies/R [--seed N]   # hw retraining
 
 Variants: ``report`` = the report-faithful MC-PILCO (nominal particles, saturated cost, u_M = 1.5 Nm; registry name
 ``mcpilco_report``); ``robust`` (default) = randomised particles, score-following cost and start-state spread from
 ``controllers/mcpilco/robust.yml`` (registry name ``mcpilco``). Default out: ``trained_policies/<robot>/<variant>``.
+``--stage v3``: the global policy of :mod:`controllers.mcpilco.global_v3` (registry ``mcpilco_global``, default out
+``trained_policies/<robot>/global``).
 
 Single-threaded float64 torch (the same seed gives the same policy bytes on the same machine). Shows a tqdm bar
 (trial, step, cost) and writes ``train.log`` next to the policy (default out: ``trained_policies/
@@ -19,7 +23,6 @@ import dataclasses
 import os
 import shlex
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -88,7 +91,31 @@ def main(argv: Sequence[str] | None = None) -> None:
                              "'none': a random policy)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: trained_policies/<robot>/<variant>)")
     parser.add_argument("--no-compile", action="store_true", help="eager torch (slower, no compile step)")
+    parser.add_argument("--stage", choices=("v2", "v3", "hw"), default="v2",
+                        help="hw: retrain a shipped policy on the hardware-like plant (needs --init; "
+                        "controllers/mcpilco/retrain_hw.py, registry mcpilco_hw); v3: the global policy "
+                        "(controllers/mcpilco/global_v3.py, registry mcpilco_global, default out "
+                        "trained_policies/<robot>/global)")
     args = parser.parse_args(argv)
+    if args.stage == "v3":  # --- the global v3 policy (issue 12): its own loop and settings (global_v3.yml)
+        if args.variant != "robust" or args.randomise is not None:
+            parser.error("--stage v3 trains the global policy: --variant and --randomise do not apply")
+        init = None if args.init is None or args.init.lower() == "none" else Path(args.init)
+        if init is not None:
+            try:
+                load_policy(init)
+            except PolicyFileError as err:
+                print(f"error: --init: {err}", file=sys.stderr)
+                sys.exit(2)
+        from controllers.mcpilco.global_v3 import train_main
+
+        torch.set_num_threads(1)
+        torch.set_flush_denormal(True)
+        torch.set_default_dtype(torch.float64)
+        command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
+        train_main(args.robot, args.seed, args.out or ROOT_POLICIES / args.robot / "global", command, args.no_compile,
+                   init=init)
+        return  # --- end of the v3 branch
 
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
@@ -125,22 +152,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     log_path = out / "train.log"
     log_file = log_path.open("w")
 
-    from tqdm import tqdm
+    from controllers.mcpilco.trainlog import training_log
 
-    bar = tqdm(total=None, desc=f"{args.robot}", unit="step", dynamic_ncols=True)
-
-    def log(msg: str) -> None:
-        stamp = time.strftime("%H:%M:%S")
-        log_file.write(f"{stamp} {msg}\n")
-        log_file.flush()
-        bar.write(msg)
-
-    def progress(trial: int, step: int, J: float) -> None:
-        bar.update(1)
-        bar.set_postfix(trial=trial, step=step, cost=f"{J:.2f}")
-        if step % 50 == 0:
-            log_file.write(f"{time.strftime('%H:%M:%S')} trial {trial} step {step} J {J:.3f}\n")
-            log_file.flush()
+    bar, log, progress = training_log(log_file, f"{args.robot}")
 
     log(f"command: {command}")
     result = learn(cfg, args.seed, log=log, progress=progress)

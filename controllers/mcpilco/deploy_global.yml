@@ -1,0 +1,38 @@
+# MC-PILCO global policy for stage v3 (registry mcpilco_global): trained_policies/<robot>/global/ + LQR, with a
+# switch back to the policy when the state leaves a larger region (after a v3 reset the LQR must hand back) and an
+# energy brake (deploy.EnergyBrake). Keys as in deploy.yml, plus switch_back_rho_factor, brake_energy, brake_torque.
+# Chosen on v3 validation episodes (python -m controllers.mcpilco.validate_v3, root seed 90009009, not a scored
+# seed), never on scoring results; the run (which continuation of the training) too (trained_policies/README.md):
+#   pendubot: runs 1-4 at their best validated setting 0.291 / 0.342 / 0.386 / 0.378 -> run 3 (global/), at
+#     rho_factor 8, back 5, brake 0.1 (grids: global/validation_v3_grid{2,3}.json)
+#   acrobot: runs 1-2: 0.209 / 0.202 (and a seed-1 continuation 0.185) -> run 1 (global/), at rho_factor 4,
+#     back 2, brake 0.5 (grids: global/validation_v3_grid{1,2}.json)
+common:
+  variant: global              # trained_policies/<robot>/global/policy.npz (the training's pick, trial 2 of each run)
+  policy: null
+  u_max: null                  # from the policy's json (1.5 Nm)
+  hold_steps: 10
+  use_lqr: true
+  rho: null
+  rho_factor: 8.0
+  switch_back_distance: null
+  switch_back_rho_factor: 5.0  # back to the policy when (y-g)^T S (y-g) > this x the switch level
+  brake_energy: 0.1            # J above the upright's energy from which the policy brakes (deploy.EnergyBrake)
+  brake_torque: 6.0            # Nm, the v3 / v2 / hw torque limit of the active joint
+pendubot: {}
+acrobot:
+  rho_factor: 4.0
+  switch_back_rho_factor: 2.0
+  brake_energy: 0.5
+types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
+  variant: str
+  policy: path
+  u_max: float
+  hold_steps: int
+  use_lqr: bool
+  rho: float
+  rho_factor: float
+  switch_back_distance: float
+  switch_back_rho_factor: float
+  brake_energy: float
+  brake_torque: float
