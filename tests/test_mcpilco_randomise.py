@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -190,3 +191,18 @@ def test_bad_config_is_one_line_error():
     bad["cost"]["torque"] = -1
     with pytest.raises(randomise.RandomiseConfigError, match="cost.torque"):
         randomise.validate_config(bad)
+
+
+@pytest.mark.parametrize("term", ["velocity", "torque", "torque_change", "energy"])
+def test_each_cost_term_ablation_differs_from_cost_only_in_that_weight_alone(term):
+    """controllers/mcpilco/ablation/cost_only_no_<term>.yml: the cost-only row with exactly one weight set to 0."""
+    import yaml
+
+    from controllers.mcpilco.randomise import validate_config
+
+    folder = Path(__file__).resolve().parents[1] / "controllers" / "mcpilco" / "ablation"
+    base = validate_config(yaml.safe_load((folder / "cost_only.yml").read_text()))
+    cfg = validate_config(yaml.safe_load((folder / f"cost_only_no_{term}.yml").read_text()))
+    assert cfg["cost"][term] == 0.0 and base["cost"][term] > 0.0
+    assert {k: v for k, v in cfg.items() if k != "cost"} == {k: v for k, v in base.items() if k != "cost"}
+    assert {k: v for k, v in cfg["cost"].items() if k != term} == {k: v for k, v in base["cost"].items() if k != term}
