@@ -89,15 +89,6 @@ def option_types(name: str) -> dict[str, str]:
     return {str(k): str(v) for k, v in (_defaults_yaml(name).get("types") or {}).items()}
 
 
-def option_defaults(name: str) -> dict[str, Any]:
-    """Every option with its default, across ``common`` and the robot sections (a robot's value wins)."""
-    raw = _defaults_yaml(name)
-    merged = dict(raw.get("common") or {})
-    for robot in ("pendubot", "acrobot"):
-        merged.update(raw.get(robot) or {})
-    return merged
-
-
 def _coerce(value: Any, type_spec: str) -> Any:
     """``value`` as ``type_spec`` (a ``|`` union), or raise ValueError naming what was expected."""
     for kind in (k.strip() for k in type_spec.split("|")):

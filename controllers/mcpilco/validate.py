@@ -133,6 +133,14 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
     return out
 
 
+OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance")
+
+
+def _values(text: str, cast: type) -> list[Any]:
+    """A comma-separated grid of ``cast`` values, where 'none' / 'null' stands for None (the option off)."""
+    return [None if v.strip().lower() in ("none", "null") else cast(v) for v in text.split(",")]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from controllers.mcpilco import deploy
     from controllers.registry import controller_config
@@ -162,11 +170,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             rhos = [float(v) for v in args.rho_factors.split(",")]
             holds = [int(v) for v in args.holds.split(",")]
-            rates = [None if v.strip().lower() in ("none", "null") else float(v) for v in args.rate_limits.split(",")]
-            lqr_steps = [None if v.strip().lower() in ("none", "null") else int(v) for v in args.lqr_steps.split(",")]
-            backs = [None if v.strip().lower() in ("none", "null") else float(v) for v in args.switch_backs.split(",")]
+            rates = _values(args.rate_limits, float)
+            lqr_steps = _values(args.lqr_steps, int)
+            backs = _values(args.switch_backs, float)
         except ValueError:
-            raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs must be comma-separated numbers") from None
+            raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs must be "
+                               "comma-separated numbers") from None
         if any(r is not None and not r > 0 for r in rates):
             raise HarnessError("--rate-limits must be positive (or 'none')")
         if any(s is not None and s < 0 for s in lqr_steps):
@@ -197,8 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     best = max(table, key=lambda r: r["avg"])
-    print("best on validation:", json.dumps({k: best[k] for k in ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps",
-                                                             "switch_back_distance", "avg") if k in best}))
+    print("best on validation:", json.dumps({k: best[k] for k in (*OPTION_KEYS, "avg") if k in best}))
     out = args.out or policy.with_name("validation.json")
     record = {"robot": args.robot, "variant": args.variant, "policy": str(policy), "seed": args.seed, "n": args.n,
               "n_perf": args.n_perf, "entropy": VALIDATION_ENTROPY, "command": "python -m controllers.mcpilco.validate "
