@@ -129,3 +129,37 @@ def test_deployed_controller_agrees_with_policy_and_resets_between_runs(tmp_path
     # a batch of two equals the single run to the last bit
     np.testing.assert_array_equal(both.X[0], one.X)
     np.testing.assert_array_equal(both.X[1], one.X)
+
+
+def test_recovery_policy_takes_over_new_actions_from_recovery_after():
+    first = lambda X: np.full(len(X), 0.5)
+    later = lambda X: np.full(len(X), -1.0)
+    ctrl = PolicyController(first, active=0, hold=10, later=later, later_from=0.1)
+    ctrl.reset_batch(2)
+    X = np.zeros((2, 4))
+    u = [ctrl.get_control_batch(0.002 * k, X)[0, 0] for k in range(100)]
+    # steps 0..49 (t < 0.1 s) hold the first policy; the first new action at or after 0.1 s is at step 50
+    assert u[:50] == [0.5] * 50 and u[50:] == [-1.0] * 50
+    plain = PolicyController(first, active=0, hold=10)
+    plain.reset_batch(1)
+    assert all(plain.get_control_batch(0.002 * k, X[:1])[0, 0] == 0.5 for k in range(100))
+
+
+def test_recovery_policy_option_builds_and_fingerprints_its_file(tmp_path):
+    from controllers.mcpilco import deploy
+
+    main = _save(tmp_path, _random_policy(1).arrays(), "main.npz")
+    rec = _save(tmp_path, _random_policy(2).arrays(), "rec.npz")
+    params = load_stage("v2").robot_parameters("pendubot")
+    cfg = {**controller_config("mcpilco", "pendubot"), "policy": str(main), "recovery_policy": str(rec),
+           "recovery_after": 0.5, "recovery_brake_energy": 0.1}
+    assert set(deploy.data_files("pendubot", cfg)) == {main, main.with_suffix(".json"), rec, rec.with_suffix(".json")}
+    with_rec = build("pendubot", params, cfg)
+    without = build("pendubot", params, {**cfg, "recovery_policy": None})
+    a = simulate(with_rec, params, config=SimConfig(t_final=1.0))
+    b = simulate(without, params, config=SimConfig(t_final=1.0))
+    n = int(round(0.5 / 0.002))
+    np.testing.assert_array_equal(a.U[:n], b.U[:n])  # the same until recovery_after
+    assert not np.array_equal(a.U[n:], b.U[n:])
+    with pytest.raises(PolicyFileError):
+        build("pendubot", params, {**cfg, "recovery_policy": str(tmp_path / "missing.npz")})

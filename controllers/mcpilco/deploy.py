@@ -12,7 +12,10 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
   ``controllers/lqr.yml``, rho from :func:`controllers.roa.region_of_attraction` (times ``rho_factor``: the switch
   level relative to the computed ROA), and the switch back to the
   policy when the wrapped q1 is more than ``switch_back_distance`` rad from the top and/or when the state leaves
-  the region ``switch_back_rho_factor`` x the switch level (null: never; used by ``mcpilco_global``); the whole
+  the region ``switch_back_rho_factor`` x the switch level (null: never; used by ``mcpilco_global``); from
+  ``recovery_after`` s on, new policy actions come from ``recovery_policy`` (null: none; e.g. the global v3 policy,
+  which swings up from anywhere, behind its own energy brake ``recovery_brake_energy``), so a run whose first swing-up
+  missed the switch region, or which the LQR lost, gets another try within the 10 s; the whole
   controller behind the torque rate limit ``rate_limit`` (:mod:`controllers.rate_limit`; null: none).
 """
 
@@ -55,10 +58,14 @@ class PolicyController(BatchController):
 
     supports_active = True
 
-    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], active: int, hold: int = 10):
+    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], active: int, hold: int = 10,
+                 later: Callable[[np.ndarray], np.ndarray] | None = None, later_from: float = np.inf):
         self.fn = fn
         self.active_joint = int(active)
         self.hold = int(hold)
+        # the recovery policy: from time ``later_from`` [s] on, new actions come from ``later`` (same batch for all
+        # runs: t is shared), so a run the first policy did not bring into the switch region gets another try
+        self.later, self.later_from = later, float(later_from)
         self.reset_batch(1)
 
     def reset_batch(self, n: int) -> None:
@@ -74,7 +81,8 @@ class PolicyController(BatchController):
         new = np.empty(n, dtype=bool)
         k = _kernels()
         if k.hold_tick(self.count, self.hold, use, new):  # new = use & (count % hold == 0); count[use] += 1
-            self.held[new] = self.fn(X[new])
+            fn = self.later if self.later is not None and t >= self.later_from else self.fn
+            self.held[new] = fn(X[new])
         out = np.empty((n, 2))
         k.hold_output(self.held, use, self.active_joint, out)  # held where used, else 0; the other joint 0
         return out
@@ -117,10 +125,19 @@ def policy_path(robot: str, config: dict[str, Any]) -> Path:
     return Path(__file__).resolve().parents[2] / path  # a shipped file (deploy.yml), relative to the package root
 
 
+def recovery_path(config: dict[str, Any]) -> Path | None:
+    """The configured recovery policy file (``config['recovery_policy']``, resolved like ``policy``) or None."""
+    given = config.get("recovery_policy")
+    return None if not given else policy_path("", {"policy": given})
+
+
 def data_files(robot: str, config: dict[str, Any]) -> list[Path]:
-    """The files this controller reads besides the code: the policy npz and its json (checkpoint fingerprint)."""
-    path = policy_path(robot, config)
-    return [path, path.with_suffix(".json")]
+    """The files this controller reads besides the code: the policy npz and its json (checkpoint fingerprint), and
+    the recovery policy's."""
+    paths = [policy_path(robot, config)]
+    if recovery_path(config) is not None:
+        paths.append(recovery_path(config))
+    return [q for p in paths for q in (p, p.with_suffix(".json"))]
 
 
 def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
@@ -137,7 +154,16 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     fn = NumpyPolicy.from_arrays(arrays, u_max)
     if config.get("brake_energy") is not None:
         fn = EnergyBrake(fn, params, active, float(config["brake_energy"]), float(config.get("brake_torque") or u_max))
-    first = PolicyController(fn, active, int(config.get("hold_steps", 10)))
+    later, later_from = None, np.inf
+    if recovery_path(config) is not None:
+        r_arrays, r_meta = load_policy(recovery_path(config))
+        r_max = float(r_meta.get("u_max") or 1.5)
+        later = NumpyPolicy.from_arrays(r_arrays, r_max)
+        if config.get("recovery_brake_energy") is not None:
+            later = EnergyBrake(later, params, active, float(config["recovery_brake_energy"]),
+                                float(config.get("brake_torque") or r_max))
+        later_from = float(config.get("recovery_after") if config.get("recovery_after") is not None else 0.0)
+    first = PolicyController(fn, active, int(config.get("hold_steps", 10)), later, later_from)
     if not config.get("use_lqr", True):
         return _rate_limited(first, config)
     lcfg = controller_config("lqr", robot)

@@ -16,6 +16,11 @@ common:
   switch_back_distance: null   # rad: back to the policy when the wrapped q1 is farther than this from the top; null: never
   rate_limit: null             # Nm per 2 ms step: torque rate limit (controllers/rate_limit.py); null: none
   rate_limit_lqr_steps: null   # the limit acts on the policy and the first N steps on the LQR (null: on every step)
+  switch_back_rho_factor: null # back to the policy when (y-g)^T S (y-g) > this x the switch level; null: never
+  recovery_policy: null        # a second policy npz (e.g. trained_policies/<robot>/global/policy.npz); null: none
+  recovery_after: null         # s: from then on new policy actions come from recovery_policy (null with a policy: 0)
+  recovery_brake_energy: null  # J: energy brake (deploy.EnergyBrake) on the recovery policy; null: none
+  brake_torque: null           # Nm of the brakes; null: the policy's u_max
 # Per robot, chosen on the validation runs (python -m controllers.mcpilco.validate, n 100, n-perf 100; the json
 # files named below; README: trained_policies/README.md), never on scoring results:
 pendubot:
@@ -44,3 +49,8 @@ types:                       # the type of every option, null defaults included 
   switch_back_distance: float
   rate_limit: float
   rate_limit_lqr_steps: int
+  switch_back_rho_factor: float
+  recovery_policy: path
+  recovery_after: float
+  recovery_brake_energy: float
+  brake_torque: float

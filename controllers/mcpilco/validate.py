@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from controllers.mcpilco.io import load_policy
 from scoring.performance import performance_criteria, realai_score
 from scoring.robustness import changed_plant, final_state_success, model_sweep_values
 from simulator.disturbances import (
@@ -133,7 +134,8 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
     return out
 
 
-OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance")
+OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance",
+               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy")
 
 
 def _values(text: str, cast: type) -> list[Any]:
@@ -161,6 +163,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "every step), comma-separated")
     parser.add_argument("--switch-backs", default="none",
                         help="switch_back_distance values to try, rad ('none': never back to the policy)")
+    parser.add_argument("--back-rho-factors", default="none",
+                        help="switch_back_rho_factor values to try ('none': never back on leaving a region)")
+    parser.add_argument("--recovery-policy", type=Path, default=None,
+                        help="a second policy npz for recovery_policy (with --recovery-afters)")
+    parser.add_argument("--recovery-afters", default="none",
+                        help="recovery_after values to try, s ('none': no recovery policy)")
+    parser.add_argument("--recovery-brakes", default="none",
+                        help="recovery_brake_energy values to try, J ('none': no brake on the recovery policy)")
     parser.add_argument("--no-lqr-too", action="store_true", help="also try use_lqr: false")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
     args = parser.parse_args(argv)
@@ -173,9 +183,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             rates = _values(args.rate_limits, float)
             lqr_steps = _values(args.lqr_steps, int)
             backs = _values(args.switch_backs, float)
+            back_rhos = _values(args.back_rho_factors, float)
+            afters = _values(args.recovery_afters, float)
+            brakes = _values(args.recovery_brakes, float)
         except ValueError:
-            raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs must be "
-                               "comma-separated numbers") from None
+            raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs / "
+                               "--back-rho-factors / --recovery-afters / --recovery-brakes must be comma-separated "
+                               "numbers") from None
+        if any(a is not None for a in afters) and args.recovery_policy is None:
+            raise HarnessError("--recovery-afters needs --recovery-policy")
+        if any(a is not None and a < 0 for a in afters):
+            raise HarnessError("--recovery-afters must be >= 0 (or 'none')")
         if any(r is not None and not r > 0 for r in rates):
             raise HarnessError("--rate-limits must be positive (or 'none')")
         if any(s is not None and s < 0 for s in lqr_steps):
@@ -184,14 +202,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         base = controller_config(name, args.robot)
         if args.policy is not None:
             base["policy"] = str(args.policy.resolve())
+        recovery = None if args.recovery_policy is None else str(args.recovery_policy.resolve())
+        if recovery is not None:
+            load_policy(recovery)  # a bad file: one-line error before any run
         policy = deploy.policy_path(args.robot, base)
         stage = load_stage("v2")
         params = stage.robot_parameters(args.robot)
         runs = validation_runs(stage, params, args.n, args.n_perf, args.seed)
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
-                    "switch_back_distance": b}
-                   for r, h, q, s, b in itertools.product(rhos, holds, rates, lqr_steps, backs)
-                   if q is not None or s is None]
+                    "switch_back_distance": b, "switch_back_rho_factor": br, "recovery_after": a,
+                    "recovery_brake_energy": e, "recovery_policy": None if a is None else recovery}
+                   for r, h, q, s, b, br, a, e in itertools.product(rhos, holds, rates, lqr_steps, backs, back_rhos,
+                                                                    afters, brakes)
+                   if (q is not None or s is None) and (a is not None or e is None)]
         if args.no_lqr_too:
             options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q} for h, q in itertools.product(holds, rates)]
         table = []
