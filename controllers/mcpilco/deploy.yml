@@ -29,6 +29,16 @@ pendubot:
   # switch back did not help it (best 0.504) -> no limit (ablation_cost/validation_deploy.json,
   # robust/validation_trial_1_deploy.json)
   policy: trained_policies/pendubot/ablation_cost/policy.npz
+  # third round: a recovery policy (the global v3 policy with its energy brake) from 1.5 s on, the switch back when
+  # the state leaves 8 x the switch level, and the rate limit 0.5 Nm/step on the policy and the first 25 LQR steps:
+  # 0.636 against 0.505 (ablation_cost/validation_recovery_{1,2,3,4}.json: recovery after / brake / back, then rho
+  # and earlier times, then the rate limit on the handover)
+  recovery_policy: trained_policies/pendubot/global/policy.npz
+  recovery_after: 1.5
+  recovery_brake_energy: 0.1
+  switch_back_rho_factor: 8.0
+  rate_limit: 0.5
+  rate_limit_lqr_steps: 25
 acrobot:
   # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
@@ -38,6 +48,12 @@ acrobot:
   rate_limit: 0.2
   rate_limit_lqr_steps: 0
   switch_back_distance: 1.5
+  # third round: the recovery policy (acrobot/global/policy.npz, energy brake 0.5 J) from 2.5 s on: 0.480 against
+  # 0.428 (robust/validation_trial_4_recovery_{1,2,3}.json; a switch back on leaving a region and a limit on the
+  # handover did not help)
+  recovery_policy: trained_policies/acrobot/global/policy.npz
+  recovery_after: 2.5
+  recovery_brake_energy: 0.5
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
