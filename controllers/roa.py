@@ -47,8 +47,10 @@ DATA_DIR = Path(__file__).resolve().parent / "data"
 METHOD = "simulation-bisection"
 
 
-def cache_path(robot: str) -> Path:
-    return DATA_DIR / f"roa_{robot}.json"
+def cache_path(robot: str, design: str | None = None) -> Path:
+    """The cache of ``robot``'s ROA: ``roa_<robot>.json`` for the LQR of ``lqr.yml``; another design (other Q / R,
+    e.g. a deployment's own stabiliser) has its own file ``roa_<robot>_<design>.json``, design = the S hash."""
+    return DATA_DIR / (f"roa_{robot}.json" if design is None else f"roa_{robot}_{design}.json")
 
 
 def shell_states(
@@ -188,13 +190,15 @@ def region_of_attraction(
 
         params = load_stage("v2").robot_parameters(robot)
     cfg = controller_config("lqr", robot)
+    default = (Q is None or np.array_equal(np.asarray(Q, float), np.asarray(cfg["Q"], float))) and (
+        R is None or np.array_equal(np.asarray(R, float), np.asarray(cfg["R"], float)))
     Q = cfg["Q"] if Q is None else Q
     R = cfg["R"] if R is None else R
     lqr = LQRController(params, Q, R, goal=goal, cost_to_go_cut=cfg.get("cost_to_go_cut", 1000.0))
     settings = _settings(
         params, lqr, Q, R, n_directions, shells, t_sim, dt, converge_tol, seed, rho_start, iterations
     )
-    path = cache_path(robot)
+    path = cache_path(robot, None if default else settings["S_hash"])
     if use_cache and path.is_file():
         cached = json.loads(path.read_text())
         if {k: cached.get(k) for k in settings} == settings:
@@ -209,7 +213,8 @@ def region_of_attraction(
             "rho": rho,
             **settings,
             "compute_seconds": round(time.perf_counter() - start, 1),
-            "command": f"python -m controllers.roa --robot {robot}",
+            "command": f"python -m controllers.roa --robot {robot}" + ("" if default else (
+                " --Q " + ",".join(f"{v:g}" for v in np.ravel(Q)) + " --R " + ",".join(f"{v:g}" for v in np.ravel(R)))),
         }
         write_atomic(path, json.dumps(record, indent=2) + "\n")
     return rho
@@ -219,10 +224,19 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Recompute the cached LQR region of attraction of a robot.")
     parser.add_argument("--robot", required=True, choices=["pendubot", "acrobot"])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--Q", default=None, help="diagonal of Q, comma-separated (default: lqr.yml's)")
+    parser.add_argument("--R", default=None, help="diagonal of R, comma-separated (default: lqr.yml's)")
     args = parser.parse_args(argv)
+    try:
+        Q = None if args.Q is None else [float(v) for v in args.Q.split(",")]
+        R = None if args.R is None else [float(v) for v in args.R.split(",")]
+    except ValueError:
+        parser.exit(2, "error: --Q / --R must be comma-separated numbers\n")
+    if (Q is not None and (len(Q) != 4 or min(Q) < 0)) or (R is not None and (len(R) != 2 or min(R) <= 0)):
+        parser.exit(2, "error: --Q needs 4 values >= 0 and --R 2 values > 0\n")
     start = time.perf_counter()
-    rho = region_of_attraction(args.robot, seed=args.seed, use_cache=False, write_cache=True)
-    print(f"{args.robot}: rho = {rho:.6g} ({time.perf_counter() - start:.1f} s) -> {cache_path(args.robot)}")
+    rho = region_of_attraction(args.robot, Q=Q, R=R, seed=args.seed, use_cache=False, write_cache=True)
+    print(f"{args.robot}: rho = {rho:.6g} ({time.perf_counter() - start:.1f} s)")
 
 
 if __name__ == "__main__":

@@ -163,3 +163,31 @@ def test_recovery_policy_option_builds_and_fingerprints_its_file(tmp_path):
     assert not np.array_equal(a.U[n:], b.U[n:])
     with pytest.raises(PolicyFileError):
         build("pendubot", params, {**cfg, "recovery_policy": str(tmp_path / "missing.npz")})
+
+
+def test_own_stabiliser_option_uses_its_q_r_and_its_own_roa_cache(tmp_path):
+    from controllers import roa
+    from controllers.lqr import LQRController
+
+    params = load_stage("v2").robot_parameters("pendubot")
+    cfg = {**controller_config("mcpilco", "pendubot"), "recovery_policy": None, "rate_limit": None,
+           "lqr_R": [1.1, 1.1], "rho": 0.5, "rho_factor": 2.0}
+    ctrl = build("pendubot", params, cfg)
+    ref = LQRController(params, controller_config("lqr", "pendubot")["Q"], [1.1, 1.1])
+    np.testing.assert_array_equal(ctrl.second.K, ref.K)
+    assert ctrl.rho == 1.0
+    default = build("pendubot", params, {**cfg, "lqr_R": None})
+    assert not np.array_equal(default.second.K, ref.K)
+    # another design has its own cache file; the default design keeps roa_<robot>.json
+    assert roa.cache_path("pendubot") == roa.DATA_DIR / "roa_pendubot.json"
+    assert roa.cache_path("pendubot", "abc") == roa.DATA_DIR / "roa_pendubot_abc.json"
+
+
+def test_roa_cli_bad_weights_exit_2():
+    import subprocess
+    import sys
+
+    for args in (["--R", "x"], ["--R", "1,2,3"], ["--Q", "1,1,1"]):
+        r = subprocess.run([sys.executable, "-m", "controllers.roa", "--robot", "pendubot", *args], check=False,
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and r.stderr.startswith("error: --Q") and "Traceback" not in r.stderr, r.stderr

@@ -50,6 +50,7 @@ def test_validate_cli_bad_input_exits_2(capsys):
     assert validate.main(["--robot", "pendubot", "--rho-factors", "a,b"]) == 2
     assert validate.main(["--robot", "pendubot", "--rate-limits", "-1"]) == 2
     assert validate.main(["--robot", "pendubot", "--lqr-steps", "x"]) == 2
+    assert validate.main(["--robot", "pendubot", "--lqr-Rs", "0"]) == 2
     assert validate.main(["--robot", "pendubot", "--recovery-afters", "2"]) == 2  # no --recovery-policy
     assert "--recovery-policy" in capsys.readouterr().err
     assert validate.main(["--robot", "pendubot", "--recovery-policy", "/nonexistent.npz",

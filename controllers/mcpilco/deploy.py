@@ -16,7 +16,9 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
   ``recovery_after`` s on, new policy actions come from ``recovery_policy`` (null: none; e.g. the global v3 policy,
   which swings up from anywhere, behind its own energy brake ``recovery_brake_energy``), so a run whose first swing-up
   missed the switch region, or which the LQR lost, gets another try within the 10 s; the whole
-  controller behind the torque rate limit ``rate_limit`` (:mod:`controllers.rate_limit`; null: none).
+  controller behind the torque rate limit ``rate_limit`` (:mod:`controllers.rate_limit`; null: none). ``lqr_Q`` /
+  ``lqr_R`` (null: ``lqr.yml``'s) give the deployment its own stabiliser, with its own computed ROA (cached in
+  ``controllers/data/roa_<robot>_<S hash>.json`` by ``python -m controllers.roa --robot R --R ...``).
 """
 
 from __future__ import annotations
@@ -167,15 +169,18 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     if not config.get("use_lqr", True):
         return _rate_limited(first, config)
     lcfg = controller_config("lqr", robot)
+    Q = lcfg["Q"] if config.get("lqr_Q") is None else config["lqr_Q"]  # the deployment's own stabiliser, if given
+    R = lcfg["R"] if config.get("lqr_R") is None else config["lqr_R"]
     lqr = LQRController(
         params,
-        Q=lcfg["Q"],
-        R=lcfg["R"],
+        Q=Q,
+        R=R,
         goal=lcfg.get("goal", (np.pi, 0.0, 0.0, 0.0)),
         cost_to_go_cut=lcfg.get("cost_to_go_cut", 1000.0),
         failure_value=lcfg.get("failure_value", 0.0),
     )
-    rho = float(config.get("rho") or region_of_attraction(robot, params=params)) * float(config.get("rho_factor", 1.0))
+    rho = float(config.get("rho") or region_of_attraction(robot, params=params, Q=Q, R=R)) * float(
+        config.get("rho_factor", 1.0))
     to_first = None
     back = config.get("switch_back_distance")
     back_rho = config.get("switch_back_rho_factor")

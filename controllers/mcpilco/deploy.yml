@@ -21,6 +21,8 @@ common:
   recovery_after: null         # s: from then on new policy actions come from recovery_policy (null with a policy: 0)
   recovery_brake_energy: null  # J: energy brake (deploy.EnergyBrake) on the recovery policy; null: none
   brake_torque: null           # Nm of the brakes; null: the policy's u_max
+  lqr_Q: null                  # the stabiliser's Q / R diagonals; null: controllers/lqr.yml's (its ROA: controllers/roa.py)
+  lqr_R: null
 # Per robot, chosen on the validation runs (python -m controllers.mcpilco.validate, n 100, n-perf 100; the json
 # files named below; README: trained_policies/README.md), never on scoring results:
 pendubot:
@@ -70,3 +72,5 @@ types:                       # the type of every option, null defaults included 
   recovery_after: float
   recovery_brake_energy: float
   brake_torque: float
+  lqr_Q: floats
+  lqr_R: floats

@@ -135,7 +135,7 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
 
 
 OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance",
-               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy")
+               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_R")
 
 
 def _values(text: str, cast: type) -> list[Any]:
@@ -171,6 +171,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="recovery_after values to try, s ('none': no recovery policy)")
     parser.add_argument("--recovery-brakes", default="none",
                         help="recovery_brake_energy values to try, J ('none': no brake on the recovery policy)")
+    parser.add_argument("--lqr-Rs", default="none",
+                        help="the stabiliser's R (one value for both joints) to try ('none': lqr.yml's); its ROA must be "
+                        "cached (python -m controllers.roa --robot R --R v,v) or it is computed, minutes")
     parser.add_argument("--no-lqr-too", action="store_true", help="also try use_lqr: false")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
     args = parser.parse_args(argv)
@@ -186,12 +189,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             back_rhos = _values(args.back_rho_factors, float)
             afters = _values(args.recovery_afters, float)
             brakes = _values(args.recovery_brakes, float)
+            lqr_rs = _values(args.lqr_Rs, float)
         except ValueError:
             raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs / "
-                               "--back-rho-factors / --recovery-afters / --recovery-brakes must be comma-separated "
-                               "numbers") from None
+                               "--back-rho-factors / --recovery-afters / --recovery-brakes / --lqr-Rs must be "
+                               "comma-separated numbers") from None
         if any(a is not None for a in afters) and args.recovery_policy is None:
             raise HarnessError("--recovery-afters needs --recovery-policy")
+        if any(v is not None and not v > 0 for v in lqr_rs):
+            raise HarnessError("--lqr-Rs must be positive (or 'none')")
         if any(a is not None and a < 0 for a in afters):
             raise HarnessError("--recovery-afters must be >= 0 (or 'none')")
         if any(r is not None and not r > 0 for r in rates):
@@ -211,9 +217,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         runs = validation_runs(stage, params, args.n, args.n_perf, args.seed)
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
                     "switch_back_distance": b, "switch_back_rho_factor": br, "recovery_after": a,
-                    "recovery_brake_energy": e, "recovery_policy": None if a is None else recovery}
-                   for r, h, q, s, b, br, a, e in itertools.product(rhos, holds, rates, lqr_steps, backs, back_rhos,
-                                                                    afters, brakes)
+                    "recovery_brake_energy": e, "recovery_policy": None if a is None else recovery,
+                    "lqr_R": None if lr is None else [lr, lr]}
+                   for r, h, q, s, b, br, a, e, lr in itertools.product(rhos, holds, rates, lqr_steps, backs, back_rhos,
+                                                                        afters, brakes, lqr_rs)
                    if (q is not None or s is None) and (a is not None or e is None)]
         if args.no_lqr_too:
             options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q} for h, q in itertools.product(holds, rates)]
