@@ -41,6 +41,10 @@ pendubot:
   switch_back_rho_factor: 8.0
   rate_limit: 0.5
   rate_limit_lqr_steps: 25
+  # and a softer stabiliser of its own, R = 1.1 (10 x lqr.yml's; its ROA computed and cached in
+  # controllers/data/roa_pendubot_b275e200130295e1.json): 0.660 against 0.636 (validation_recovery_5.json: R none,
+  # 0.33, 1.1, 3.3 x rho 2, 4, 8; the delay family 0.56 -> 0.85)
+  lqr_R: [1.1, 1.1]
 acrobot:
   # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
@@ -56,6 +60,9 @@ acrobot:
   recovery_policy: trained_policies/acrobot/global/policy.npz
   recovery_after: 2.5
   recovery_brake_energy: 0.5
+  # and the softer stabiliser R = 1.1 (ROA cached in controllers/data/roa_acrobot_a9de7dac1d145b2e.json): 0.510
+  # against 0.480 (validation_trial_4_recovery_4.json: R none, 0.33, 1.1, 3.3 x rho 4, 8, 16)
+  lqr_R: [1.1, 1.1]
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
