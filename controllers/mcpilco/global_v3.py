@@ -19,7 +19,13 @@ Differences from the v2 loop (:mod:`controllers.mcpilco.loop`), all settings in 
   good far from the data, at the hand-over speeds too;
 * every real trial starts from a state drawn from the same mixture (seeded), so the data spread over the space;
 * the kept policy: every trial's policy is rolled out in the model learnt from all data from ``check_particles``
-  start states of a fixed generator (no interaction); the lowest mean cost is kept (``trials/`` has every trial).
+  start states of a fixed generator (no interaction); the lowest mean cost is kept (``trials/`` has every trial);
+* optional (``region_rho_factor``, default null = off): the deployment's LQR switch region is **absorbing** in the
+  particle cost (:class:`AbsorbingRegion`): from the first state of a particle inside (y-g)^T S (y-g) <
+  region_rho_factor x rho (the project's LQR S and computed ROA level rho of the stage's controller plant, the wrap
+  of :func:`controllers.switching.in_region`), its per-step costs are the goal's (0), i.e. the LQR is assumed to
+  hold it; the particles need not balance with the policy alone. The mask is hard (no gradient) or, with
+  ``region_softness`` s > 0, the product of 1 - sigmoid((level - V) / (s level)) over the states so far.
 """
 
 from __future__ import annotations
@@ -80,10 +86,21 @@ class GlobalConfig:
     starts: Starts
     check_particles: int = 1000
     prior_substeps: int = 2
+    region_rho_factor: float | None = None  # the absorbing LQR region in the particle cost (None: off)
+    region_softness: float = 0.0  # 0: hard mask; s > 0: sigmoid mask of width s x the level
+
+    def __post_init__(self) -> None:
+        if self.region_rho_factor is not None and not (float(self.region_rho_factor) > 0.0):
+            raise ValueError(f"region_rho_factor must be positive or null, got {self.region_rho_factor}")
+        if not (float(self.region_softness) >= 0.0):
+            raise ValueError(f"region_softness must be >= 0, got {self.region_softness}")
 
     def to_dict(self) -> dict[str, Any]:
-        return {**self.loop.to_dict(), "starts": dataclasses.asdict(self.starts), "check_particles": self.check_particles,
-                "prior_substeps": self.prior_substeps}
+        out = {**self.loop.to_dict(), "starts": dataclasses.asdict(self.starts), "check_particles": self.check_particles,
+               "prior_substeps": self.prior_substeps}
+        if self.region_rho_factor is not None:  # records of runs without the option stay as they were
+            out.update(region_rho_factor=self.region_rho_factor, region_softness=self.region_softness)
+        return out
 
 
 def settings(robot: str, overrides: dict[str, Any] | None = None) -> GlobalConfig:
@@ -98,10 +115,13 @@ def settings(robot: str, overrides: dict[str, Any] | None = None) -> GlobalConfi
     starts = Starts(**values.pop("starts", {}))
     check = int(values.pop("check_particles", 1000))
     substeps = int(values.pop("prior_substeps", 2))
+    region = values.pop("region_rho_factor", None)
+    softness = float(values.pop("region_softness", 0.0))
     if "steps" in values:
         values["steps"] = tuple(int(v) for v in values["steps"])
     loop = LoopConfig(robot=robot, stage="v3", model=model, opt=opt, **values)
-    return GlobalConfig(loop=loop, starts=starts, check_particles=check, prior_substeps=substeps)
+    return GlobalConfig(loop=loop, starts=starts, check_particles=check, prior_substeps=substeps,
+                        region_rho_factor=None if region is None else float(region), region_softness=softness)
 
 
 class RK4PriorModel(SpeedIntegrationModel):
@@ -187,25 +207,76 @@ def start_states(starts: Starts, pool: torch.Tensor, N: int, x0_var: float, gen:
     return x
 
 
+@dataclasses.dataclass
+class AbsorbingRegion:
+    """The deployment's LQR switch region {(y-g)^T S (y-g) < level} (y: q1 mod 2 pi, q2 into [-pi, pi), as
+    :func:`controllers.switching.in_region`) as an absorbing set of the particle cost (module docstring)."""
+
+    S: torch.Tensor  # [4, 4]
+    goal: torch.Tensor  # [4]
+    level: float  # region_rho_factor x rho
+    softness: float = 0.0
+
+    @classmethod
+    def for_robot(cls, robot: str, rho_factor: float, softness: float = 0.0, stage: str = "v3") -> AbsorbingRegion:
+        """The region of ``deploy.build`` for the stage's controller plant: LQR of ``lqr.yml``, ROA level of
+        :func:`controllers.roa.region_of_attraction`, times ``rho_factor``."""
+        from controllers.lqr import LQRController
+        from controllers.registry import controller_config
+        from controllers.roa import region_of_attraction
+
+        params = load_stage(stage).controller_parameters(robot)
+        lcfg = controller_config("lqr", robot)
+        lqr = LQRController(params, Q=lcfg["Q"], R=lcfg["R"], goal=lcfg.get("goal", (math.pi, 0.0, 0.0, 0.0)))
+        rho = float(region_of_attraction(robot, params=params))
+        return cls(torch.as_tensor(lqr.S, dtype=torch.float64), torch.as_tensor(lqr.goal, dtype=torch.float64),
+                   float(rho_factor) * rho, float(softness))
+
+    def value(self, x: torch.Tensor) -> torch.Tensor:
+        """(y-g)^T S (y-g) [N] of x [N, 4]."""
+        two_pi = 2.0 * math.pi
+        e = torch.stack([torch.remainder(x[:, 0], two_pi) - self.goal[0],
+                         torch.remainder(x[:, 1] + math.pi, two_pi) - math.pi - self.goal[1],
+                         x[:, 2] - self.goal[2], x[:, 3] - self.goal[3]], 1)
+        return torch.einsum("ni,ij,nj->n", e, self.S.to(x.dtype), e)
+
+    def inside(self, x: torch.Tensor) -> torch.Tensor:
+        """[N] in [0, 1]: 1 inside (hard: V < level, no gradient; soft: sigmoid((level - V) / (s level)))."""
+        V = self.value(x)
+        if self.softness > 0.0:
+            return torch.sigmoid((self.level - V) / (self.softness * self.level))
+        return (V.detach() < self.level).to(x.dtype)
+
+
 def rollout_cost_global(model: SpeedIntegrationModel, policy: TorchPolicy, x: torch.Tensor, cfg: OptConfig,
-                        gen: torch.Generator, p_drop: float) -> torch.Tensor:
-    """J = sum over the H states of the particle mean of the saturated cost, from the start states ``x`` [N, 4]."""
+                        gen: torch.Generator, p_drop: float, region: AbsorbingRegion | None = None) -> torch.Tensor:
+    """J = sum over the H states of the particle mean of the saturated cost, from the start states ``x`` [N, 4].
+    ``region``: absorbing (module docstring): a state's cost is weighted by the particle's probability of not yet
+    having entered it, i.e. the cost from the first state inside on is the goal's (0)."""
     N, H = x.shape[0], cfg.horizon
     eps, masks = _model_noise_and_masks(N, H, policy.linear_weights.shape[0], p_drop, gen, x.dtype)
     step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile)
     gpt = model.gp.tensors() if model.gp is not None else ()
     ll, c, w = policy.parameters()
-    cost = saturated_cost(x, cfg.cost_lc).mean()
+    if region is None:
+        cost = saturated_cost(x, cfg.cost_lc).mean()
+        for t in range(H - 1):
+            x, ct = step(x, masks[t], eps[t], ll, c, w, *gpt)
+            cost = cost + ct
+        return cost
+    outside = 1.0 - region.inside(x)  # [N]: not yet absorbed
+    cost = (outside * saturated_cost(x, cfg.cost_lc)).mean()
     for t in range(H - 1):
-        x, ct = step(x, masks[t], eps[t], ll, c, w, *gpt)
-        cost = cost + ct
+        x, _ = step(x, masks[t], eps[t], ll, c, w, *gpt)
+        outside = outside * (1.0 - region.inside(x))
+        cost = cost + (outside * saturated_cost(x, cfg.cost_lc)).mean()
     return cost
 
 
-def _rollout(gcfg: GlobalConfig, model, pool, opt: OptConfig):
+def _rollout(gcfg: GlobalConfig, model, pool, opt: OptConfig, region: AbsorbingRegion | None = None):
     def rollout(policy, gen, p_drop):
         x = start_states(gcfg.starts, pool, opt.n_particles, opt.x0_var, gen)
-        return rollout_cost_global(model, policy, x, opt, gen, p_drop)
+        return rollout_cost_global(model, policy, x, opt, gen, p_drop, region)
 
     return rollout
 
@@ -236,6 +307,11 @@ def learn_global(gcfg: GlobalConfig, seed: int, log: Callable[[str], None] = pri
     pool = torch.as_tensor(reset_pool(cfg.robot, gcfg.starts, rng_pool, cfg.stage))
     log(f"reset hand-over pool: {len(pool)} states, median |q1'| {float(pool[:, 2].abs().median()):.1f} rad/s, "
         f"|q2'| {float(pool[:, 3].abs().median()):.1f} rad/s")
+    region = None
+    if gcfg.region_rho_factor is not None:
+        region = AbsorbingRegion.for_robot(cfg.robot, gcfg.region_rho_factor, gcfg.region_softness, cfg.stage)
+        log(f"absorbing LQR region in the particle cost: level {region.level:.4g} ({gcfg.region_rho_factor:g} x ROA), "
+            f"softness {gcfg.region_softness:g}")
     data: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     def add(trial: dict[str, np.ndarray]) -> None:
@@ -274,7 +350,7 @@ def learn_global(gcfg: GlobalConfig, seed: int, log: Callable[[str], None] = pri
                 progress(k + 1, step, J)
 
         t0 = time.perf_counter()
-        trace = optimise_policy(model, policy, np.zeros(4), opt, gen, prog, rollout=_rollout(gcfg, model, pool, opt))
+        trace = optimise_policy(model, policy, np.zeros(4), opt, gen, prog, rollout=_rollout(gcfg, model, pool, opt, region))
         t_opt = time.perf_counter() - t0
         arrays = policy.arrays()
         x0 = start_states(gcfg.starts, pool, 1, opt.x0_var,
@@ -301,7 +377,7 @@ def learn_global(gcfg: GlobalConfig, seed: int, log: Callable[[str], None] = pri
         g = torch.Generator().manual_seed(CHECK_SEED)
         with torch.no_grad():
             J = float(rollout_cost_global(model, pol, start_states(gcfg.starts, pool, check.n_particles, check.x0_var, g),
-                                          check, g, 0.0))
+                                          check, g, 0.0, region))
         history[k]["model_check_cost"] = J
         log(f"in-model check, trial {k + 1}: global particle cost {J:.2f}")
         if best is None or J < best[0]:

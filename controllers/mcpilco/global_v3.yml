@@ -19,5 +19,9 @@ common:
   starts: {hanging: 0.15, pose: 0.35, reset: 0.5, pose_velocity_sigma: 1.0, reset_pool: 2000, reset_from_top: 0.75}
   check_particles: 1000
   prior_substeps: 2    # RK4 steps of the prior mean per 20 ms (global_v3.RK4PriorModel)
+  # the deployment's LQR switch region (this x the computed ROA level) absorbing in the particle cost
+  # (global_v3.AbsorbingRegion; train.py --region-factor F); null: off, the rollouts as before
+  region_rho_factor: null
+  region_softness: 0.0 # 0: hard mask; s > 0: sigmoid mask of width s x the level
 pendubot: {}
 acrobot: {}

@@ -96,7 +96,14 @@ def main(argv: Sequence[str] | None = None) -> None:
                         "controllers/mcpilco/retrain_hw.py, registry mcpilco_hw); v3: the global policy "
                         "(controllers/mcpilco/global_v3.py, registry mcpilco_global, default out "
                         "trained_policies/<robot>/global)")
+    parser.add_argument("--region-factor", type=float, default=None,
+                        help="--stage v3: the LQR switch region (this x the ROA level) absorbing in the particle cost "
+                        "(global_v3.yml region_rho_factor; default: off)")
+    parser.add_argument("--region-softness", type=float, default=None,
+                        help="--stage v3 with --region-factor: sigmoid mask width x the level (default 0: hard)")
     args = parser.parse_args(argv)
+    if args.stage != "v3" and (args.region_factor is not None or args.region_softness is not None):
+        parser.error("--region-factor and --region-softness are for --stage v3")
     if args.stage == "v3":  # --- the global v3 policy (issue 12): its own loop and settings (global_v3.yml)
         if args.variant != "robust" or args.randomise is not None:
             parser.error("--stage v3 trains the global policy: --variant and --randomise do not apply")
@@ -109,12 +116,22 @@ def main(argv: Sequence[str] | None = None) -> None:
                 sys.exit(2)
         from controllers.mcpilco.global_v3 import train_main
 
+        overrides = {}
+        if args.region_factor is not None:
+            if not args.region_factor > 0:
+                parser.error(f"--region-factor must be positive, got {args.region_factor}")
+            overrides["region_rho_factor"] = args.region_factor
+        if args.region_softness is not None:
+            if args.region_factor is None or not args.region_softness >= 0:
+                parser.error("--region-softness must be >= 0 and needs --region-factor")
+            overrides["region_softness"] = args.region_softness
+
         torch.set_num_threads(1)
         torch.set_flush_denormal(True)
         torch.set_default_dtype(torch.float64)
         command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
         train_main(args.robot, args.seed, args.out or ROOT_POLICIES / args.robot / "global", command, args.no_compile,
-                   init=init)
+                   init=init, overrides=overrides or None)
         return  # --- end of the v3 branch
 
     torch.set_num_threads(1)
