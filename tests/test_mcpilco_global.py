@@ -172,3 +172,136 @@ def test_shipped_global_policy_record_and_v3_validation_episodes(robot):
     s = score_v3(simulate_v3(make_controller("mcpilco_global", robot, stage="v3"), robot, "v3",
                              seeds=(VALIDATION_ENTROPY,), repetitions=2))
     assert s["n_failed"] == 0 and s["score_mean"] > 0.17
+
+
+# ------------------------------------------------------------------ the absorbing LQR region (region_rho_factor)
+def _region_setup(robot="pendubot", n_basis=20, horizon=40):
+    from controllers.mcpilco.particles import OptConfig
+    from controllers.mcpilco.policy import TorchPolicy
+
+    params = load_stage("v3").robot_parameters(robot)
+    model = RK4PriorModel(params, substeps=2)  # no GP: the prior mean alone
+    policy = TorchPolicy.random(n_basis, 1.5, torch.Generator().manual_seed(1))
+    cfg = OptConfig(n_particles=0, horizon=horizon, compile=False)
+    return model, policy, cfg
+
+
+def _hand_made_particles(n_near=300):
+    """[goal at rest (inside), hanging at rest (outside)] + near-top states with random velocities (some enter the
+    region later, some leave it)."""
+    rng = np.random.default_rng(7)
+    near = np.c_[np.pi + rng.normal(0, 0.25, n_near), rng.normal(0, 0.25, n_near), rng.normal(0, 1.5, (n_near, 2))]
+    near[::3, 0] -= 2 * np.pi  # the other top: q1 = -pi
+    return torch.as_tensor(np.r_[[[np.pi, 0, 0, 0], [0, 0, 0, 0]], near])
+
+
+def test_absorbing_region_is_the_deployments_switch_region():
+    from controllers.mcpilco import deploy
+    from controllers.registry import controller_config
+    from controllers.switching import in_region
+
+    for robot, factor in (("pendubot", 8.0), ("acrobot", 4.0)):
+        region = global_v3.AbsorbingRegion.for_robot(robot, factor)
+        params = load_stage("v3").controller_parameters(robot)
+        ctrl = deploy.build(robot, params, {**controller_config("mcpilco_global", robot), "rho_factor": factor})
+        assert region.level == pytest.approx(ctrl.rho, rel=1e-12)
+        X = _hand_made_particles(2000).numpy()
+        X[1002:, :2] += 2 * np.pi * np.random.default_rng(0).integers(-2, 3, (1000, 2))  # any turn
+        want = in_region(ctrl.second.S, ctrl.rho, (np.pi, 0.0, 0.0, 0.0))(0.0, X)
+        got = region.inside(torch.as_tensor(X)).numpy()
+        assert 0.05 < want.mean() < 0.95 and np.array_equal(got == 1.0, want) and set(np.unique(got)) <= {0.0, 1.0}
+
+
+def test_absorbing_region_gives_the_goal_cost_from_the_first_state_inside_on():
+    from controllers.switching import in_region
+
+    model, policy, cfg = _region_setup()
+    region = global_v3.AbsorbingRegion.for_robot("pendubot", 8.0)
+    x = _hand_made_particles()
+    off, states = global_v3.particle_costs(model, policy, x, cfg, torch.Generator().manual_seed(2), 0.25)
+    on, states_on = global_v3.particle_costs(model, policy, x, cfg, torch.Generator().manual_seed(2), 0.25, region)
+    assert torch.equal(states, states_on)  # the cost changes, not the rollout
+    off, on, states = off.detach(), on.detach(), states.detach()
+    # inside flags of every state by the deployment's own condition, made absorbing
+    cond = in_region(region.S.numpy(), region.level, region.goal.numpy())
+    flags = np.stack([cond(0.0, s) for s in states.detach().numpy()])  # [H, N]
+    absorbed = np.maximum.accumulate(flags, axis=0)
+    assert np.array_equal(on.detach().numpy(), np.where(absorbed, 0.0, off.detach().numpy()))
+    # the hand-made particles: at the goal -> 0 throughout; hanging -> never inside, its cost unchanged (> 0)
+    assert float(on[:, 0].abs().max()) == 0.0 and float(off[0, 0]) == 0.0
+    assert not absorbed[:, 1].any() and torch.equal(on[:, 1], off[:, 1]) and float(on[:, 1].min()) > 0.5
+    # among the near-top ones: some enter after t = 0, some start inside and leave (still 0 after leaving)
+    enter = (~flags[0]) & absorbed[-1]
+    leave = flags[0] & ~flags[-1]
+    assert enter.sum() >= 5 and leave.sum() >= 5
+    j = int(np.flatnonzero(enter)[0])
+    t_in = int(np.argmax(flags[:, j]))
+    assert float(on[:t_in, j].min()) > 0.0 and float(on[t_in:, j].abs().max()) == 0.0
+    k = int(np.flatnonzero(leave)[0])
+    assert float(on[:, k].abs().max()) == 0.0 and float(off[-1, k]) > 0.0
+    # the mean cost: the per-particle costs summed over time, averaged over the particles
+    J = global_v3.rollout_cost_global(model, policy, x, cfg, torch.Generator().manual_seed(2), 0.25, region)
+    assert float(J) == pytest.approx(float(on.sum(0).mean()), rel=1e-12) and float(J) < float(off.sum(0).mean())
+
+
+def test_absorbing_region_gradients_hard_and_soft():
+    model, policy, cfg = _region_setup(horizon=25)
+    x = _hand_made_particles(100)
+    grads = {}
+    for soft in (0.0, 0.2):
+        region = global_v3.AbsorbingRegion.for_robot("pendubot", 8.0, softness=soft)
+        for q in policy.parameters():
+            q.grad = None
+        J = global_v3.rollout_cost_global(model, policy, x, cfg, torch.Generator().manual_seed(3), 0.0, region)
+        J.backward()
+        grads[soft] = torch.cat([q.grad.flatten() for q in policy.parameters()])
+        assert torch.isfinite(grads[soft]).all() and float(grads[soft].abs().max()) > 0.0
+        w = region.inside(x)
+        assert float(w.min()) >= 0.0 and float(w.max()) <= 1.0
+    # the soft mask adds the gradient of entering the region (its weights depend on the states)
+    assert not torch.allclose(grads[0.0], grads[0.2])
+    with pytest.raises(ValueError, match="region_rho_factor"):
+        global_v3.settings("pendubot", {"region_rho_factor": -1.0})
+
+
+def test_region_off_by_default_and_the_rollout_unchanged():
+    """Default (global_v3.yml region_rho_factor null): no region, the record has no region keys, and the rollout is
+    the one before the option (written out here as it was), bit for bit, value and gradients."""
+    from controllers.mcpilco.particles import _model_noise_and_masks, make_step, saturated_cost
+
+    for robot in ("pendubot", "acrobot"):
+        g = global_v3.settings(robot)
+        assert g.region_rho_factor is None and "region_rho_factor" not in g.to_dict()
+    on = global_v3.settings("pendubot", {"region_rho_factor": 8.0})
+    assert on.to_dict()["region_rho_factor"] == 8.0 and on.to_dict()["region_softness"] == 0.0
+    model, policy, cfg = _region_setup(horizon=20)
+    x = _hand_made_particles(50)
+
+    def before(x, gen, p_drop):
+        N, H = x.shape[0], cfg.horizon
+        eps, masks = _model_noise_and_masks(N, H, policy.linear_weights.shape[0], p_drop, gen, x.dtype)
+        step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile)
+        ll, c, w = policy.parameters()
+        cost = saturated_cost(x, cfg.cost_lc).mean()
+        for t in range(H - 1):
+            x, ct = step(x, masks[t], eps[t], ll, c, w)
+            cost = cost + ct
+        return cost
+
+    out = []
+    for fn in (lambda: before(x, torch.Generator().manual_seed(4), 0.25),
+               lambda: global_v3.rollout_cost_global(model, policy, x, cfg, torch.Generator().manual_seed(4), 0.25)):
+        for q in policy.parameters():
+            q.grad = None
+        J = fn()
+        J.backward()
+        out.append((J.detach().clone(), [q.grad.clone() for q in policy.parameters()]))
+    assert torch.equal(out[0][0], out[1][0]) and all(torch.equal(a, b) for a, b in zip(out[0][1], out[1][1]))
+
+
+def test_cli_region_flags_are_checked():
+    for extra in (["--stage", "v2", "--region-factor", "8"], ["--stage", "v3", "--region-factor", "0"],
+                  ["--stage", "v3", "--region-softness", "0.1"]):
+        r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", *extra],
+                           check=False, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and "region" in r.stderr and "Traceback" not in r.stderr

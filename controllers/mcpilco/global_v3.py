@@ -264,13 +264,35 @@ def rollout_cost_global(model: SpeedIntegrationModel, policy: TorchPolicy, x: to
             x, ct = step(x, masks[t], eps[t], ll, c, w, *gpt)
             cost = cost + ct
         return cost
-    outside = 1.0 - region.inside(x)  # [N]: not yet absorbed
-    cost = (outside * saturated_cost(x, cfg.cost_lc)).mean()
+    costs = particle_costs(model, policy, x, cfg, gen, p_drop, region, (eps, masks))[0]
+    cost = costs[0].mean()
+    for t in range(1, H):  # summed in the order of the loop above
+        cost = cost + costs[t].mean()
+    return cost
+
+
+def particle_costs(model: SpeedIntegrationModel, policy: TorchPolicy, x: torch.Tensor, cfg: OptConfig,
+                   gen: torch.Generator, p_drop: float, region: AbsorbingRegion | None = None,
+                   draws: tuple[torch.Tensor, torch.Tensor] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The rollout of :func:`rollout_cost_global` per particle: (costs [H, N], states [H, N, 4]); with ``region``
+    each state's saturated cost times the particle's weight of not yet having entered the region (that state
+    included). ``draws``: (model noise, dropout masks) already drawn from ``gen``."""
+    N, H = x.shape[0], cfg.horizon
+    eps, masks = draws if draws is not None else _model_noise_and_masks(N, H, policy.linear_weights.shape[0],
+                                                                         p_drop, gen, x.dtype)
+    step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile)
+    gpt = model.gp.tensors() if model.gp is not None else ()
+    ll, c, w = policy.parameters()
+    outside = None if region is None else 1.0 - region.inside(x)  # [N]: not yet absorbed
+    costs = [saturated_cost(x, cfg.cost_lc) * (1.0 if outside is None else outside)]
+    states = [x]
     for t in range(H - 1):
         x, _ = step(x, masks[t], eps[t], ll, c, w, *gpt)
-        outside = outside * (1.0 - region.inside(x))
-        cost = cost + (outside * saturated_cost(x, cfg.cost_lc)).mean()
-    return cost
+        if outside is not None:
+            outside = outside * (1.0 - region.inside(x))
+        costs.append(saturated_cost(x, cfg.cost_lc) * (1.0 if outside is None else outside))
+        states.append(x)
+    return torch.stack(costs, 0), torch.stack(states, 0)
 
 
 def _rollout(gcfg: GlobalConfig, model, pool, opt: OptConfig, region: AbsorbingRegion | None = None):
