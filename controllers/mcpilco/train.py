@@ -1,7 +1,7 @@
 """Train an MC-PILCO policy on the project's simulator and save it as npz + json.
 
     python -m controllers.mcpilco.train --robot pendubot|acrobot [--variant robust|report] [--seed N] [--out DIR]
-    python -m controllers.mcpilco.train --robot R --stage v3 [--init POLICY] [--seed N]   # global v3 policy
+    python -m controllers.mcpilco.train --robot R --stage v3 [--init POLICY] [--seed N] [--region-factor F]  # global
     python -m controllers.mcpilco.train --robot R --stage hw --init trained_policies/R [--seed N]   # hw retraining
 
 Variants: ``report`` = the report-faithful MC-PILCO (nominal particles, saturated cost, u_M = 1.5 Nm; registry name
