@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from simulator.common import HarnessError
+from simulator.common import HarnessError, load_packaged_yaml
 from simulator.controller import CONTROLLER_FAULTS, fault_text
 from simulator.parameters import ModelParameters
 
@@ -70,7 +70,7 @@ def _defaults_yaml(name: str) -> dict[str, Any]:
         text = resources.files(package).joinpath(f"{leaf}.yml").read_text()
     except FileNotFoundError:
         return {}
-    return yaml.safe_load(text) or {}
+    return load_packaged_yaml(text) or {}
 
 
 def controller_config(name: str, robot: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 
 class HarnessError(Exception):
@@ -47,3 +48,20 @@ def write_atomic(path: str | Path, text: str | bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def load_packaged_yaml(text: str) -> Any:
+    """A YAML file shipped with the package (a stage, a model, a controller's defaults) as ``yaml.safe_load``
+    reads it, parsed by libyaml where PyYAML has it (several times faster, which every process of a benchmark
+    pays at start-up; the same safe constructors, so the same objects: ``tests/test_yaml_loader.py``). A text
+    the C parser rejects goes to ``yaml.safe_load``, so an error reads as before. Users' files keep
+    ``yaml.safe_load``."""
+    import yaml  # here: this module is imported before the worker pool's fork server starts, yaml is not needed then
+
+    loader = getattr(yaml, "CSafeLoader", None)
+    if loader is not None:
+        try:
+            return yaml.load(text, Loader=loader)  # noqa: S506 - CSafeLoader is the safe loader
+        except yaml.YAMLError:
+            pass
+    return yaml.safe_load(text)

@@ -18,6 +18,7 @@ from typing import Any
 
 import yaml
 
+from simulator.common import load_packaged_yaml
 from simulator.errors import ParameterError
 
 KEYS = ("m1", "m2", "l1", "l2", "r1", "r2", "b1", "b2", "cf1", "cf2", "g", "I1", "I2", "Ir", "gr", "tl1", "tl2")
@@ -147,7 +148,7 @@ class ModelParameters:
 def identified_parameters() -> ModelParameters:
     """Design C.1, model 1.0 identified parameters (with friction, damping and motor inertia; tl = [10, 10])."""
     text = resources.files("simulator").joinpath("data/design_C.1_model_1.0.yml").read_text()
-    return ModelParameters.from_dict(yaml.safe_load(text), source="design_C.1_model_1.0.yml")
+    return ModelParameters.from_dict(load_packaged_yaml(text), source="design_C.1_model_1.0.yml")
 
 
 def stage_v2_robot(robot: str) -> ModelParameters:

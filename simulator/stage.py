@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from simulator.common import load_packaged_yaml
 from simulator.errors import ParameterError, StageError, one_line
 from simulator.parameters import KEYS, ModelParameters
 
@@ -124,7 +125,7 @@ def available_models() -> list[str]:
 @functools.cache
 def _model_file(name: str) -> ModelParameters:
     text = resources.files("simulator").joinpath(f"data/{name}.yml").read_text()
-    return ModelParameters.from_dict(yaml.safe_load(text), source=f"{name}.yml")
+    return ModelParameters.from_dict(load_packaged_yaml(text), source=f"{name}.yml")
 
 
 # ------------------------------------------------------------------------------------------------ validation
@@ -385,13 +386,13 @@ def _build(raw: dict[str, Any], source: str, sha: str, where: str) -> Stage:
     )
 
 
-def _parse(data: bytes, where: str) -> Any:
+def _parse(data: bytes, where: str, packaged: bool = False) -> Any:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
         raise StageError(one_line(f"stage file {where}: not a UTF-8 text file (byte {err.start})")) from None
     try:
-        return yaml.safe_load(text)
+        return load_packaged_yaml(text) if packaged else yaml.safe_load(text)
     except yaml.YAMLError as err:
         first = str(err).splitlines()[0] if str(err) else "invalid yaml"
         raise StageError(one_line(f"stage file {where}: not valid yaml ({first})")) from None
@@ -441,7 +442,7 @@ def stage_from_dict(raw: Any, source: str, label: str | None = None, sha256: str
 def _builtin(name: str) -> tuple[dict[str, Any], str]:
     """A packaged stage file, validated once per process: (contents, sha256)."""
     data = resources.files("simulator").joinpath(f"stages/{name}.yml").read_bytes()
-    return validate(_parse(data, f"{name}.yml"), f"{name}.yml"), hashlib.sha256(data).hexdigest()
+    return validate(_parse(data, f"{name}.yml", packaged=True), f"{name}.yml"), hashlib.sha256(data).hexdigest()
 
 
 def _load_bytes(data: bytes, source: str, where: str) -> Stage:
