@@ -387,14 +387,16 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
     try:
         # the nominal run alone is no work for the pool (a user's file runs there all the same)
         with Benchmark(spec, robot, plant, st, seed_values, 1 if criteria == "performance" else jobs,
-                       overrides=overrides, controller=obj,
-                       progress_bar=progress, scheduler=scheduler, in_memory=obj is not None, **extra) as bench:
+                       overrides=overrides, controller=obj, progress_bar=progress, scheduler=scheduler,
+                       in_memory=obj is not None, robustness=criteria != "performance", **extra) as bench:
             bench.prepare()  # pooled: the workers start loading the controller
             draw = out_path is not None and plots
             if draw and bench.pooled:  # the plotting libraries load here while the workers start
                 import scoring.animation
                 import scoring.plots  # noqa: F401
             fp_hash = fingerprint_hash(bench.fingerprint())
+            if bench.pooled and criteria != "performance":
+                import tqdm  # noqa: F401 - the robustness progress bar's module, loaded while the workers start
             bench.wait_ready()  # a controller that cannot be loaded: one line, before any output is touched
             if out_path is not None:
                 clear_stale_outputs(out_path, fp_hash, criteria)

@@ -322,7 +322,8 @@ def nominal_run(controller: Any, params: ModelParameters, stage: Stage) -> Batch
 
 # ------------------------------------------------------------------------------------------------ worker side
 def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
-    """A worker: build the controller from its spec, report ``ready`` (or the one-line error), then run tasks."""
+    """A worker: build the controller from its spec, report ``ready`` (or the one-line error), build the run list
+    (while the harness, told it is ready, sets up its chunks: ``setup["runs"]``), then run tasks."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's business: it ends the workers
     parent = os.getppid()
     from controllers.registry import data_files, load_controller_spec
@@ -340,6 +341,8 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
         sys.modules["torch"].set_num_threads(1)
     conn.send(("ready", info))
     runs: list[Job] | None = None
+    if setup.get("runs", True):  # the run list now, while the harness sets up its chunks (not after the first one)
+        runs = build_jobs(stage, params, seed_list(setup["seed"]))
     n_steps = len(stage.time_grid()) - 1
     while True:
         try:
@@ -620,7 +623,7 @@ class Benchmark:
     def __init__(self, spec: str, robot: str, params: ModelParameters, stage: Stage, seed: int | Sequence[int],
                  jobs: int, overrides: Mapping[str, Any] | None = None, controller: Any = None,
                  progress_bar: bool = True, notice: Callable[[str], None] = _stderr_notice,
-                 scheduler: Any = None, in_memory: bool = False):
+                 scheduler: Any = None, in_memory: bool = False, robustness: bool = True):
         from controllers.registry import check_overrides, is_file_spec
 
         self.spec, self.robot, self.params, self.stage = spec, robot, params, stage
@@ -645,6 +648,7 @@ class Benchmark:
         self.data: list[Path] = []
         self.runs = build_jobs(stage, params, self.seeds)
         self.simulated = 0
+        self.robustness_runs = robustness  # False: the workers will get no chunk (they need no run list)
         self._nonce = os.urandom(8).hex() if in_memory else None
         self._fingerprint: tuple[list[Path], dict[str, Any]] | None = None
         self.started: Started | None = None  # the runs started by start() on the pool, until their results
@@ -679,7 +683,8 @@ class Benchmark:
             path, attr = spec.rsplit(":", 1)
             spec = f"{Path(path).resolve()}:{attr}"
         setup = {"spec": spec, "robot": self.robot, "params": self.params.to_dict(), "stage": self.stage.source,
-                 "seed": self.seeds[0] if len(self.seeds) == 1 else self.seeds, "overrides": self.overrides}
+                 "seed": self.seeds[0] if len(self.seeds) == 1 else self.seeds, "overrides": self.overrides,
+                 "runs": self.robustness_runs}
         if self.dask is not None and not self.dask.local and Path(self.stage.source).suffix in (".yml", ".yaml"):
             setup["stage_raw"] = self.stage.raw  # a remote worker need not see the harness's stage file
             setup["stage_sha256"] = self.stage.sha256

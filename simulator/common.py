@@ -61,7 +61,7 @@ def load_packaged_yaml(text: str) -> Any:
     loader = getattr(yaml, "CSafeLoader", None)
     if loader is not None:
         try:
-            return yaml.load(text, Loader=loader)  # noqa: S506 - CSafeLoader is the safe loader
+            return yaml.load(text, Loader=loader)
         except yaml.YAMLError:
             pass
     return yaml.safe_load(text)

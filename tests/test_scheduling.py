@@ -71,3 +71,86 @@ def test_workers_import_no_torch_matplotlib_or_pandas_for_a_numpy_deployment(tmp
     stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
     ev = scoring.evaluate(f"{probe}:make", "pendubot", stage=stage, jobs=2, criteria="robustness", progress=False)
     assert ev.simulated == len(ev.rows) and not any(r["failure"] for r in ev.rows)
+
+
+def _serve(monkeypatch, tmp_path, runs_flag, tasks):
+    """Run a pool worker's main loop (scoring.runner._worker_main) in this process over a pipe with ``tasks``
+    queued, and record when it builds its run list: (after how many of its messages, how many tasks it had read)."""
+    import multiprocessing
+    import signal
+
+    from scoring import runner
+    from simulator.stage import load_stage
+
+    stage = str(small_stage_file(tmp_path, reps=1, profiles=1, t_final=0.05))
+    params = load_stage(stage).robot_parameters("pendubot")
+    here, there = multiprocessing.Pipe()
+    sent: list[tuple] = []
+    builds: list[tuple[int, int]] = []
+    real = runner.build_jobs
+
+    def recording(*args, **kwargs):
+        while here.poll():
+            sent.append(here.recv())
+        builds.append((len(sent), read[0]))
+        return real(*args, **kwargs)
+
+    read = [0]
+    real_recv = there.recv
+
+    def counting_recv():
+        read[0] += 1
+        return real_recv()
+
+    monkeypatch.setattr(runner, "build_jobs", recording)
+    monkeypatch.setattr(there, "recv", counting_recv, raising=False)
+    for task in tasks:
+        here.send(task)
+    here.send(("stop",))
+    setup = {"spec": "mcpilco", "robot": "pendubot", "params": params.to_dict(), "stage": stage, "seed": 0,
+             "overrides": {}, "runs": runs_flag}
+    old = signal.getsignal(signal.SIGINT)
+    try:
+        runner._worker_main(there, setup)
+    finally:
+        signal.signal(signal.SIGINT, old)
+    while here.poll():
+        sent.append(here.recv())
+    return sent, builds
+
+
+def test_a_worker_builds_its_run_list_once_ready_before_its_first_chunk(monkeypatch, tmp_path):
+    """setup["runs"]: the worker reports ready, then builds the run list before it reads a task (the harness sets
+    up its chunks meanwhile); the chunk's rows are those of the in-process simulation."""
+    from controllers.registry import load_controller_spec
+    from scoring.runner import build_jobs, simulate_chunk
+    from simulator.stage import load_stage
+
+    sent, builds = _serve(monkeypatch, tmp_path, True, [("task", 7, "chunk", [0, 4])])
+    assert [m[0] for m in sent] == ["ready", "done"]  # 25 steps: no progress message
+    assert builds == [(1, 0)]  # after "ready", before reading the task: once
+    stage = load_stage(str(tmp_path / "small_stage.yml"))
+    params = stage.robot_parameters("pendubot")
+    jobs = build_jobs(stage, params, [0])
+    ctrl = load_controller_spec("mcpilco", "pendubot", params=params, stage=stage.name)
+    assert sent[-1][:2] == ("done", 7)
+    assert sent[-1][2] == simulate_chunk(ctrl, [jobs[0], jobs[4]], stage)
+
+
+def test_a_worker_for_the_nominal_run_only_builds_no_run_list(monkeypatch, tmp_path):
+    sent, builds = _serve(monkeypatch, tmp_path, False, [("task", "nominal", "nominal", None)])
+    assert [m[0] for m in sent] == ["ready", "done"] and builds == []
+    sent, builds = _serve(monkeypatch, tmp_path, False, [("task", 1, "chunk", [0])])
+    assert builds == [(1, 1)]  # without the flag: on its first chunk, as before
+
+
+def test_the_setup_says_whether_chunks_will_come():
+    from scoring.runner import Benchmark
+    from simulator.stage import load_stage
+
+    stage = load_stage("v2")
+    params = stage.robot_parameters("pendubot")
+    with Benchmark("mcpilco", "pendubot", params, stage, 0, 2) as bench:
+        assert bench._setup()["runs"] is True
+    with Benchmark("mcpilco", "pendubot", params, stage, 0, 2, robustness=False) as bench:
+        assert bench._setup()["runs"] is False

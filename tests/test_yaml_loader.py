@@ -58,7 +58,7 @@ def test_the_c_parser_is_used_where_pyyaml_has_it(monkeypatch):
     calls = []
     real = yaml.load
 
-    def spy(text, Loader):  # noqa: N803 - PyYAML's keyword
+    def spy(text, Loader):
         calls.append(Loader)
         return real(text, Loader=Loader)
 
