@@ -303,6 +303,7 @@ def simulate_chunk(controller: Any, runs: Sequence[Any], stage: Stage, seed: int
             noise_rngs(defs, [j.seed for j in jobs]),
             config=SimConfig.from_stage(stage),
             progress=progress,
+            measured=False,  # the rows need the true states and applied torques only
         )
     return summarise_batch(result, defs, stage, 0, labels=[j.label for j in jobs])
 

@@ -158,6 +158,7 @@ def simulate_batch(
     n: int | None = None,
     progress: Callable[[int], None] | None = None,
     engine: str = "numba",
+    measured: bool = True,
 ) -> BatchResult:
     """Simulate n independent runs stepped together.
 
@@ -165,6 +166,9 @@ def simulate_batch(
     randomness needed). ``n`` defaults to the longest of these sequences. ``progress(k)`` is called every 250 steps.
     ``engine``: ``"numba"`` (compiled per-step kernels, :mod:`simulator.kernels`; other integrators than RK4 fall
     back to numpy) or ``"numpy"`` (the plant's array formulas); both give bit-identical results.
+    ``measured=False``: ``X_meas`` and ``U_con`` come back empty, (n, 0, 4) and (n, 0, 2) (a robustness chunk's
+    summary needs only the true states and applied torques; their run-major copies are most of the work after the
+    step loop); ``X`` and ``U`` are the same.
     """
     config = config or SimConfig()
     seqs = [s for s in (params if not isinstance(params, ModelParameters) else None, disturbances, rngs) if s is not None]
@@ -207,7 +211,7 @@ def simulate_batch(
     driver = _ControllerDriver(controller, n)
     if engine == "numba" and config.integrator in ("rk4", "runge_kutta"):
         return _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_only, pulses, glist,
-                             any_meas, any_unoise, T, config, progress)
+                             any_meas, any_unoise, T, config, progress, measured)
     if engine not in ("numba", "numpy"):
         raise ValueError(f"unknown engine '{engine}' (valid: numba, numpy)")
     Zm = np.zeros((N, 4, n)) if any_meas else None
@@ -272,11 +276,13 @@ def simulate_batch(
     def cols(a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(a.transpose(2, 0, 1))
 
+    if not measured:
+        Xm, Uc = np.empty((0, 4, n)), np.empty((0, 2, n))
     return BatchResult(T=T, X=cols(Xr), U=cols(Ur), X_meas=cols(Xm), U_con=cols(Uc), failure=driver.failure)
 
 
 def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_only, pulses, glist, any_meas,
-                  any_unoise, T, config, progress) -> BatchResult:
+                  any_unoise, T, config, progress, measured=True) -> BatchResult:
     """The step loop of :func:`simulate_batch` with the compiled kernels (:mod:`simulator.kernels`): per step one
     measurement call, the controller, one applied-torque call and one RK4 call (four stage calls when a run has
     Coulomb friction). Records are written time-major in place (one step's records of all runs are contiguous:
@@ -332,6 +338,8 @@ def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_o
             progress(k + 1)
     # returned run-major (n, steps, dim) in C order: the same bytes as before into every later reduction
     runs_first = kernels.runs_first
+    if not measured:
+        Xm, Uc = np.empty((0, n, 4)), np.empty((0, n, 2))
     return BatchResult(T=T, X=runs_first(X), U=runs_first(U), X_meas=runs_first(Xm), U_con=runs_first(Uc),
                        failure=driver.failure)
 

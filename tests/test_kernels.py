@@ -67,6 +67,27 @@ def test_numba_engine_with_registered_controller_and_pulses():
     assert_bits(a, b)
 
 
+@pytest.mark.parametrize("engine", ["numba", "numpy"])
+def test_without_measured_records_the_true_states_and_torques_are_the_same(engine):
+    """simulate_batch(measured=False) (robustness chunks): X, U and the failures bit for bit those of the full
+    records, X_meas and U_con empty, under both engines, with friction, noise, delay and pulses in one batch."""
+    p = STAGE.robot_parameters("pendubot")
+    params, ds = disturbed_runs(p)
+    params = params[:2] + [p.replace(cf1=0.16, b1=-0.05)] + params[3:]
+    prof = np.zeros((2, 300))
+    prof[0, 100:140] = 3.0
+    ds = ds[:-1] + [Disturbances(pulses=TorquePulses(prof))]
+    ctrl = make_controller("mcpilco", "pendubot")
+    seeds = np.random.SeedSequence(11).spawn(len(ds))
+    full, lean = (simulate_batch(ctrl, params, ds, [np.random.default_rng(s) for s in seeds], config=SHORT,
+                                 engine=engine, measured=m) for m in (True, False))
+    assert full.X_meas.shape == (len(ds), 500, 4) and np.isfinite(full.X_meas).all()
+    assert lean.X_meas.shape == (len(ds), 0, 4) and lean.U_con.shape == (len(ds), 0, 2)
+    for f in ("T", "X", "U"):
+        assert getattr(lean, f).tobytes() == getattr(full, f).tobytes(), f
+    assert lean.failure == full.failure
+
+
 def test_euler_falls_back_to_numpy():
     p = STAGE.robot_parameters("acrobot")
     ctrl = LinearFeedback(np.zeros((2, 4)), np.zeros(4))
