@@ -154,3 +154,32 @@ def test_the_setup_says_whether_chunks_will_come():
         assert bench._setup()["runs"] is True
     with Benchmark("mcpilco", "pendubot", params, stage, 0, 2, robustness=False) as bench:
         assert bench._setup()["runs"] is False
+
+
+def test_the_fork_servers_warm_up_runs_have_every_kind_of_the_benchmarks_runs():
+    """scoring.warm simulates a sample of runs so that the workers find every compiled kernel loaded: the sample
+    (a few dozen runs) has every criterion and every disturbance and friction case the 722 runs have."""
+    from scoring.robustness import run_definitions
+    from scoring.warm import sample_runs
+    from simulator.stage import load_stage
+
+    stage = load_stage("v2")
+
+    def kinds(runs):
+        out = set()
+        for r in runs:
+            d = r.disturbances
+            out |= {("criterion", r.criterion), ("friction", bool(r.params.cf1 or r.params.cf2))}
+            out |= {(name, getattr(d, name) is not None) for name in
+                    ("measurement_noise", "torque_noise", "responsiveness", "delay", "pulses")}
+            if d.delay is not None:
+                out.add(("delay steps > 0", d.delay.steps(stage.dt) > 0))
+                out.add(("delay mode", d.delay.mode))
+            if d.measurement_noise is not None:
+                out.add(("noise mode", d.measurement_noise.mode))
+        return out
+
+    sample = sample_runs(stage)
+    full = run_definitions(stage, stage.robot_parameters("pendubot"), 0)
+    assert len(sample) < 50 < len(full)
+    assert kinds(sample) == kinds(full)
