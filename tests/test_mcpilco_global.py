@@ -241,7 +241,8 @@ def test_absorbing_region_gives_the_goal_cost_from_the_first_state_inside_on():
     assert float(on[:, k].abs().max()) == 0.0 and float(off[-1, k]) > 0.0
     # the mean cost: the per-particle costs summed over time, averaged over the particles
     J = global_v3.rollout_cost_global(model, policy, x, cfg, torch.Generator().manual_seed(2), 0.25, region)
-    assert float(J) == pytest.approx(float(on.sum(0).mean()), rel=1e-12) and float(J) < float(off.sum(0).mean())
+    J, on, off = float(J.detach()), float(on.detach().sum(0).mean()), float(off.detach().sum(0).mean())
+    assert J == pytest.approx(on, rel=1e-12) and J < off
 
 
 def test_absorbing_region_gradients_hard_and_soft():
