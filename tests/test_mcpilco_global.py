@@ -151,6 +151,9 @@ def test_validate_v3_cli_bad_input_is_one_line():
     r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.validate_v3", "--robot", "pendubot",
                         "--rho-factors", "a,b"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.startswith("error: --rho-factors") and "Traceback" not in r.stderr
+    r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.validate_v3", "--robot", "pendubot",
+                        "--lqr-Rs", "none,-1"], check=False, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.startswith("error: --lqr-Rs") and "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])

@@ -19,6 +19,8 @@ common:
   switch_back_rho_factor: 5.0  # back to the policy when (y-g)^T S (y-g) > this x the switch level
   brake_energy: 0.1            # J above the upright's energy from which the policy brakes (deploy.EnergyBrake)
   brake_torque: 6.0            # Nm, the v3 / v2 / hw torque limit of the active joint
+  lqr_Q: null                  # the stabiliser's Q / R diagonals; null: controllers/lqr.yml's
+  lqr_R: null
 pendubot: {}
 acrobot:
   rho_factor: 4.0
@@ -36,3 +38,5 @@ types:                       # the type of every option, null defaults included 
   switch_back_rho_factor: float
   brake_energy: float
   brake_torque: float
+  lqr_Q: floats
+  lqr_R: floats

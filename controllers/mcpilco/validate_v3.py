@@ -47,6 +47,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--rho-factors", default="1,2,4", help="switch levels x the computed ROA")
     parser.add_argument("--back-factors", default="2,4,8", help="switch back outside this x the switch level")
     parser.add_argument("--brake-energies", default="1", help="energy brake margins [J] (deploy.EnergyBrake)")
+    parser.add_argument("--lqr-Rs", default="none",
+                        help="the stabiliser's R (one value for both joints; 'none': lqr.yml's), comma-separated")
     parser.add_argument("--repetitions", type=int, default=10, help="60 s episodes per option (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="validation seed (root VALIDATION_ENTROPY + seed)")
     parser.add_argument("--policy-dir", type=Path, default=None,
@@ -59,6 +61,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         rhos = _floats(args.rho_factors, "--rho-factors")
         backs = _floats(args.back_factors, "--back-factors")
         brakes = _floats(args.brake_energies, "--brake-energies")
+        lqr_rs = [None if v.strip().lower() in ("none", "null") else v for v in args.lqr_Rs.split(",")]
+        lqr_rs = [v if v is None else _floats(v, "--lqr-Rs")[0] for v in lqr_rs]
+        if any(v is not None and not v > 0 for v in lqr_rs):
+            raise HarnessError("--lqr-Rs must be positive (or 'none')")
         folder = args.policy_dir or deploy.POLICY_DIR / args.robot / "global"
         if args.trials.strip():
             try:
@@ -77,15 +83,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         base = controller_config("mcpilco_global", args.robot)
         root = VALIDATION_ENTROPY + args.seed
         table = []
-        for k, rho, back, brake in itertools.product(trials, rhos, backs, brakes):
+        for k, rho, back, brake, lr in itertools.product(trials, rhos, backs, brakes, lqr_rs):
             cfg = {**base, "policy": str(paths[k]), "rho_factor": rho, "switch_back_rho_factor": back,
-                   "brake_energy": brake}
+                   "brake_energy": brake, "lqr_R": None if lr is None else [lr, lr]}
             t0 = time.perf_counter()
             run = simulate_v3(deploy.build(args.robot, params, cfg), args.robot, stage, seeds=(root,),
                               repetitions=args.repetitions)
             s = score_v3(run)
             row = {"trial": k, "rho_factor": rho, "switch_back_rho_factor": back, "brake_energy": brake,
-                   "score_mean": s["score_mean"],
+                   "lqr_R": cfg["lqr_R"], "score_mean": s["score_mean"],
                    "score_std": s["score_std"], "swingups_mean": s["swingups_mean"],
                    "seconds": round(time.perf_counter() - t0, 1)}
             table.append(row)
