@@ -129,3 +129,92 @@ def test_deployed_controller_agrees_with_policy_and_resets_between_runs(tmp_path
     # a batch of two equals the single run to the last bit
     np.testing.assert_array_equal(both.X[0], one.X)
     np.testing.assert_array_equal(both.X[1], one.X)
+
+
+def _sequence_controller(cmds: np.ndarray, mode: str) -> PolicyController:
+    """A hold controller whose 'policy' returns the next value of ``cmds`` at every control instant (per row)."""
+    state = {"k": 0}
+
+    def fn(X):
+        v = cmds[min(state["k"], len(cmds) - 1)]
+        state["k"] += 1
+        return np.full(len(X), v)
+
+    ctrl = PolicyController(fn, active=0, hold=10, mode=mode)
+    ctrl.state = state
+    return ctrl
+
+
+def test_ramp_hold_goes_linearly_from_the_previous_command_and_zoh_is_unchanged():
+    cmds = np.array([1.0, -0.5, -0.5, 0.3])
+    X = np.zeros((1, 4))
+    out = {}
+    for mode in ("zoh", "ramp"):
+        ctrl = _sequence_controller(cmds, mode)
+        ctrl.reset_batch(1)
+        out[mode] = np.array([ctrl.get_control_batch(0.0, X)[0] for _ in range(40)])
+        assert np.all(out[mode][:, 1] == 0.0)
+    np.testing.assert_array_equal(out["zoh"][:, 0], np.repeat(cmds, 10))
+    prev = np.concatenate([[0.0], cmds[:-1]])
+    j = np.tile(np.arange(1, 11) / 10.0, 4)
+    ref = (1.0 - j) * np.repeat(prev, 10) + j * np.repeat(cmds, 10)
+    np.testing.assert_array_equal(out["ramp"][:, 0], ref)
+    # by hand: 0.1, 0.2, .., 1.0 towards the first command, then from 1.0 down to -0.5 in steps of 0.15
+    np.testing.assert_allclose(out["ramp"][:10, 0], np.arange(1, 11) / 10.0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(out["ramp"][10:20, 0], 1.0 - 0.15 * np.arange(1, 11), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(out["ramp"][20:30, 0], -0.5)
+    assert out["ramp"][9, 0] == 1.0 and out["ramp"][39, 0] == 0.3  # each period ends on its command
+    # a new run starts from 0 again (reset_batch clears the previous command)
+    ctrl = _sequence_controller(np.array([2.0]), "ramp")
+    ctrl.reset_batch(1)
+    for _ in range(25):
+        ctrl.get_control_batch(0.0, X)
+    ctrl.reset_batch(1)
+    assert ctrl.get_control_batch(0.0, X)[0, 0] == pytest.approx(0.2, abs=1e-15)
+    with pytest.raises(ValueError, match="hold mode"):
+        PolicyController(lambda X: X[:, 0], active=0, mode="foh")
+
+
+def test_ramp_hold_frozen_where_inactive_and_batched_equals_per_run(tmp_path):
+    arrays = _random_policy(5).arrays()
+    path = _save(tmp_path, arrays)
+    params = load_stage("v2").robot_parameters("pendubot")
+    config = SimConfig(t_final=0.6)
+    cfg = dict(controller_config("mcpilco", "pendubot"), policy=str(path), rho=0.1)
+    zoh = simulate(build("pendubot", params, cfg), params, config=config)
+    ctrl = build("pendubot", params, {**cfg, "hold_mode": "ramp"})
+    assert ctrl.first.mode == "ramp"
+    one = simulate(ctrl, params, config=config)
+    again = simulate(ctrl, params, config=config)
+    p2 = params.replace(m2=params.m2 * 1.05)
+    two = simulate(ctrl, p2, config=config)
+    both = simulate_batch(ctrl, [params, p2, params], config=config)
+    np.testing.assert_array_equal(one.X, again.X)
+    np.testing.assert_array_equal(both.X[0], one.X)
+    np.testing.assert_array_equal(both.X[1], two.X)
+    np.testing.assert_array_equal(both.X[2], one.X)
+    assert not np.array_equal(one.U, zoh.U)
+    # "active" rows only: a row off the policy keeps its counter and previous command
+    pc = PolicyController(lambda X: X[:, 0].copy(), active=1, hold=10, mode="ramp")
+    pc.reset_batch(2)
+    X = np.array([[1.0, 0, 0, 0], [2.0, 0, 0, 0]])
+    u0 = pc.get_control_batch(0.0, X, active=np.array([True, False]))
+    assert u0[0, 1] == pytest.approx(0.1) and u0[1, 1] == 0.0 and list(pc.count) == [1, 0]
+    u1 = pc.get_control_batch(0.0, X, active=np.array([True, True]))
+    assert u1[0, 1] == pytest.approx(0.2) and u1[1, 1] == pytest.approx(0.2)
+
+
+def test_hold_mode_from_policy_json_when_the_yml_says_null(tmp_path):
+    arrays = _random_policy(5).arrays()
+    path = tmp_path / "r.npz"
+    save_policy(path, arrays, {"u_max": 1.5, "hold_mode": "ramp"})
+    params = load_stage("v2").robot_parameters("pendubot")
+    cfg = dict(controller_config("mcpilco", "pendubot"), policy=str(path), rho=0.1)
+    assert cfg["hold_mode"] is None
+    assert build("pendubot", params, cfg).first.mode == "ramp"
+    assert build("pendubot", params, {**cfg, "hold_mode": "zoh"}).first.mode == "zoh"
+    assert build("pendubot", params, dict(cfg, policy=str(_save(tmp_path, arrays)))).first.mode == "zoh"
+    from simulator.errors import HarnessError
+
+    with pytest.raises(HarnessError, match="hold_mode"):
+        build("pendubot", params, {**cfg, "hold_mode": "foh"})

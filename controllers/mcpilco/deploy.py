@@ -4,8 +4,8 @@ inside a switch region (baselines.md D.8, our own ROA). Registry names: ``mcpilc
 ``mcpilco_global`` (the global v3 policy, ``deploy_global.py`` / ``deploy_global.yml``);
 each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
 
-* :class:`PolicyController`: batch controller; per run a call counter (reset by ``reset_batch``) and the held
-  torque. A new action is computed when the run's counter is a multiple of ``hold`` (10 simulator steps = 50 Hz,
+* :class:`PolicyController`: batch controller; per run a call counter (reset by ``reset_batch``), the held
+  torque and (``hold_mode: ramp``, first-order hold) the previous command the ramp starts from. A new action is computed when the run's counter is a multiple of ``hold`` (10 simulator steps = 50 Hz,
   counted from the start of each run); the counter only advances on calls where the run uses the policy, so it
   freezes while the LQR is active (the reference's behaviour). No state is shared between runs or batches.
 * :func:`build`: policy file (``trained_policies/<robot>/<variant>/policy.npz`` or a path given as ``policy``), the LQR of
@@ -26,6 +26,7 @@ import numpy as np
 
 from controllers.base import BatchController
 from controllers.mcpilco.io import load_policy
+from simulator.errors import HarnessError
 from simulator.parameters import ModelParameters
 
 
@@ -48,22 +49,38 @@ def _policy_dir() -> Path:
 
 
 POLICY_DIR = _policy_dir()
+HOLD_MODES = ("zoh", "ramp")  # zero-order hold / first-order hold (ramp) of the policy's commands
+
+
+def ramp_value(prev: np.ndarray | float, new: np.ndarray | float, j: int, hold: int) -> np.ndarray | float:
+    """The ramp's command at sub-step ``j`` (0 .. hold-1) of a period from ``prev`` to ``new``: (1 - a) prev + a new
+    with a = (j + 1) / hold (the formula of :func:`controllers.mcpilco.kernels.ramp_output` and of the particles'
+    torque channel); its mean over the period is 0.45 prev + 0.55 new for hold 10."""
+    a = (j + 1) / hold
+    return (1.0 - a) * prev + a * new
 
 
 class PolicyController(BatchController):
-    """Zero-order hold of ``fn`` (states [m, 4] -> active torques [m]) on joint ``active`` (0 or 1)."""
+    """Hold of ``fn`` (states [m, 4] -> active torques [m]) on joint ``active`` (0 or 1). ``mode`` ``zoh``: the
+    new command is applied for the ``hold`` steps; ``ramp`` (first-order hold): at sub-step j = 0 .. hold-1 of a
+    control period the applied command is ``prev + (j + 1) / hold * (new - prev)`` with ``prev`` the run's previous
+    command (0 at the start of each run), so it reaches the new command at the period's last step."""
 
     supports_active = True
 
-    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], active: int, hold: int = 10):
+    def __init__(self, fn: Callable[[np.ndarray], np.ndarray], active: int, hold: int = 10, mode: str = "zoh"):
+        if mode not in HOLD_MODES:
+            raise ValueError(f"hold mode must be one of {', '.join(HOLD_MODES)}, got {mode!r}")
         self.fn = fn
         self.active_joint = int(active)
         self.hold = int(hold)
+        self.mode = mode
         self.reset_batch(1)
 
     def reset_batch(self, n: int) -> None:
         self.count = np.zeros(n, dtype=np.int64)
         self.held = np.zeros(n)
+        self.prev = np.zeros(n)  # ramp: the command of the previous control period
 
     def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         X = np.asarray(X, dtype=float)
@@ -74,9 +91,14 @@ class PolicyController(BatchController):
         new = np.empty(n, dtype=bool)
         k = _kernels()
         if k.hold_tick(self.count, self.hold, use, new):  # new = use & (count % hold == 0); count[use] += 1
+            if self.mode == "ramp":
+                self.prev[new] = self.held[new]
             self.held[new] = self.fn(X[new])
         out = np.empty((n, 2))
-        k.hold_output(self.held, use, self.active_joint, out)  # held where used, else 0; the other joint 0
+        if self.mode == "ramp":  # prev + ((count - 1) % hold + 1) / hold * (held - prev) where used, else 0
+            k.ramp_output(self.prev, self.held, self.count, self.hold, use, self.active_joint, out)
+        else:
+            k.hold_output(self.held, use, self.active_joint, out)  # held where used, else 0; the other joint 0
         return out
 
 
@@ -137,7 +159,10 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     fn = NumpyPolicy.from_arrays(arrays, u_max)
     if config.get("brake_energy") is not None:
         fn = EnergyBrake(fn, params, active, float(config["brake_energy"]), float(config.get("brake_torque") or u_max))
-    first = PolicyController(fn, active, int(config.get("hold_steps", 10)))
+    mode = str(config.get("hold_mode") or meta.get("hold_mode") or "zoh")
+    if mode not in HOLD_MODES:
+        raise HarnessError(f"hold_mode must be one of {', '.join(HOLD_MODES)}, got {mode!r}")
+    first = PolicyController(fn, active, int(config.get("hold_steps", 10)), mode)
     if not config.get("use_lqr", True):
         return _rate_limited(first, config)
     lcfg = controller_config("lqr", robot)

@@ -4,6 +4,7 @@ common:
   policy: null                 # null: trained_policies/<robot>/<variant>/policy.npz; or a path to any compatible npz
   u_max: null                  # Nm; null: from the policy's json (1.5 if there is none)
   hold_steps: 10               # simulator steps per policy update (50 Hz at dt = 2 ms), counted per run
+  hold_mode: null              # zoh | ramp (first-order hold from the previous command); null: the policy json's (zoh if none)
   use_lqr: true                # switch to controllers/lqr.yml's LQR inside the region of attraction
   rho: null                    # null: controllers.roa.region_of_attraction(robot)
   # switch to the LQR when (y-g)^T S (y-g) < rho_factor * rho (1: exactly the computed ROA). Chosen, with the
@@ -38,6 +39,7 @@ types:                       # the type of every option, null defaults included 
   policy: path
   u_max: float
   hold_steps: int
+  hold_mode: zoh|ramp
   use_lqr: bool
   rho: float
   rho_factor: float

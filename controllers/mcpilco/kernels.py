@@ -135,3 +135,17 @@ def hold_output(held, use, joint, out):
         out[r, 0] = 0.0
         out[r, 1] = 0.0
         out[r, joint] = held[r] if use[r] else 0.0
+
+
+@njit(cache=True)
+def ramp_output(prev, held, count, hold, use, joint, out):
+    """out [n, 2] of the first-order hold: on ``joint`` where use[r], (1 - a) prev[r] + a held[r] with
+    a = (j + 1) / hold and j = (count[r] - 1) % hold the sub-step of the period (count already advanced by
+    :func:`hold_tick`; a = 1 gives held[r] exactly); 0.0 elsewhere."""
+    for r in range(held.shape[0]):
+        out[r, 0] = 0.0
+        out[r, 1] = 0.0
+        if use[r]:
+            j = (count[r] - 1) % hold
+            a = (j + 1) / hold
+            out[r, joint] = (1.0 - a) * prev[r] + a * held[r]
