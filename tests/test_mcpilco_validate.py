@@ -50,6 +50,7 @@ def test_validate_cli_bad_input_exits_2(capsys):
     assert validate.main(["--robot", "pendubot", "--rho-factors", "a,b"]) == 2
     assert validate.main(["--robot", "pendubot", "--rate-limits", "-1"]) == 2
     assert validate.main(["--robot", "pendubot", "--lqr-steps", "x"]) == 2
+    assert validate.main(["--robot", "pendubot", "--hold-modes", "zoh,foh"]) == 2
 
 
 @pytest.fixture
@@ -75,3 +76,18 @@ def test_train_cli_bad_init_exits_2(tmp_path, capsys, torch_globals):
     with pytest.raises(SystemExit) as exc:
         train.main(["--robot", "pendubot", "--variant", "fast"])
     assert exc.value.code == 2
+
+
+def test_hold_modes_grid_rows_are_paired(tmp_path):
+    """--hold-modes none,zoh,ramp: three rows on the same runs; zoh equals the policy json's default (a policy
+    without hold_mode), the ramp differs."""
+    import json
+
+    out = tmp_path / "v.json"
+    assert validate.main(["--robot", "pendubot", "--n", "2", "--n-perf", "2", "--rho-factors", "4", "--holds", "10",
+                          "--hold-modes", "none,zoh,ramp", "--out", str(out)]) == 0
+    table = json.loads(out.read_text())["table"]
+    assert [r["hold_mode"] for r in table] == [None, "zoh", "ramp"]
+    keys = ("perf", *validate.FAMILIES)
+    assert {k: table[0][k] for k in keys} == {k: table[1][k] for k in keys}
+    assert table[2]["perf"] != table[1]["perf"]

@@ -1,4 +1,4 @@
-"""Validation runs for the MC-PILCO deployment choices (switch region, hold, LQR on/off, torque rate limit, switch
+"""Validation runs for the MC-PILCO deployment choices (switch region, hold and hold mode, LQR on/off, torque rate limit, switch
 back to the policy, which policy file), from a seed family of their own that the scored benchmark does not contain.
 
     python -m controllers.mcpilco.validate --robot pendubot --variant robust [--n 40] [--seed 0] [--jobs 1]
@@ -133,7 +133,8 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
     return out
 
 
-OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance")
+OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance",
+               "hold_mode")
 
 
 def _values(text: str, cast: type) -> list[Any]:
@@ -161,6 +162,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "every step), comma-separated")
     parser.add_argument("--switch-backs", default="none",
                         help="switch_back_distance values to try, rad ('none': never back to the policy)")
+    parser.add_argument("--hold-modes", default="none",
+                        help="hold_mode values to try: zoh, ramp (first-order hold) or 'none' (the policy json's, zoh "
+                        "if it names none), comma-separated")
     parser.add_argument("--no-lqr-too", action="store_true", help="also try use_lqr: false")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
     args = parser.parse_args(argv)
@@ -173,6 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             rates = _values(args.rate_limits, float)
             lqr_steps = _values(args.lqr_steps, int)
             backs = _values(args.switch_backs, float)
+            modes = _values(args.hold_modes, str)
         except ValueError:
             raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs must be "
                                "comma-separated numbers") from None
@@ -180,6 +185,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise HarnessError("--rate-limits must be positive (or 'none')")
         if any(s is not None and s < 0 for s in lqr_steps):
             raise HarnessError("--lqr-steps must be >= 0 (or 'none')")
+        if any(m is not None and m not in deploy.HOLD_MODES for m in modes):
+            raise HarnessError(f"--hold-modes must be among {', '.join(deploy.HOLD_MODES)} (or 'none')")
         name = "mcpilco" if args.variant == "robust" else "mcpilco_report"
         base = controller_config(name, args.robot)
         if args.policy is not None:
@@ -188,12 +195,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         stage = load_stage("v2")
         params = stage.robot_parameters(args.robot)
         runs = validation_runs(stage, params, args.n, args.n_perf, args.seed)
+        # the hold mode varies fastest: the rows of a grid without --hold-modes keep their order
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
-                    "switch_back_distance": b}
-                   for r, h, q, s, b in itertools.product(rhos, holds, rates, lqr_steps, backs)
+                    "switch_back_distance": b, "hold_mode": m}
+                   for r, h, q, s, b, m in itertools.product(rhos, holds, rates, lqr_steps, backs, modes)
                    if q is not None or s is None]
         if args.no_lqr_too:
-            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q} for h, q in itertools.product(holds, rates)]
+            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m}
+                        for h, q, m in itertools.product(holds, rates, modes)]
         table = []
         for opt in options:
             cfg = {**base, **opt}
