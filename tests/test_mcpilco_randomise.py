@@ -206,3 +206,79 @@ def test_each_cost_term_ablation_differs_from_cost_only_in_that_weight_alone(ter
     assert cfg["cost"][term] == 0.0 and base["cost"][term] > 0.0
     assert {k: v for k, v in cfg.items() if k != "cost"} == {k: v for k, v in base.items() if k != "cost"}
     assert {k: v for k, v in cfg["cost"].items() if k != term} == {k: v for k, v in base["cost"].items() if k != term}
+
+
+@pytest.mark.parametrize("disturbed", [False, True])
+def test_ramp_torque_channel_equals_simulator_applied_torques(disturbed):
+    """First-order hold: commands ramped from the previous one over the 10 sub-steps (deploy hold_mode ramp); the
+    particles' channel (u_from = previous command) gives the simulator's applied torques, with and without
+    responsiveness, torque noise and a pulse, and the run_trial sample is their 20 ms mean."""
+    from controllers.mcpilco.loop import _Sequence, run_trial
+
+    steps = 200
+    cmds = np.random.default_rng(1).uniform(-1.5, 1.5, steps // 10)
+    cmds[3] = cmds[2]  # a repeated command: the ramp is flat there
+    calls = iter(cmds)
+    ctrl = PolicyController(lambda X: np.full(len(X), next(calls)), active=0, hold=10, mode="ramp")
+    t = np.arange(0, 0.4, 0.002)
+    profile = np.zeros((2, len(t)))
+    dist, k, sig, pulse = Disturbances(), None, None, None
+    if disturbed:
+        profile[0] = 4.0 * np.exp(-((t - 0.2) ** 2) / (2 * 0.05**2))
+        dist = Disturbances(responsiveness=Responsiveness(0.3), torque_noise=TorqueNoise(0.7),
+                            pulses=TorquePulses(profile))
+        k, sig = torch.tensor([0.3]), torch.tensor([0.7])
+    res = simulate_batch(ctrl, [PARAMS], [dist], [np.random.default_rng(5)], config=SimConfig(t_final=0.4))
+    applied = res.U[0, :, 0]
+    z = np.random.default_rng(5).standard_normal((steps, 2))[:, 0]
+    ul, prev = torch.zeros(1), torch.zeros(1)
+    for kk in range(steps // 10):
+        sl = slice(10 * kk, 10 * kk + 10)
+        if disturbed:
+            pulse = torch.tensor(profile[0, sl])[:, None]
+        zz = torch.tensor(z[sl])[:, None] if disturbed else None
+        cmd = torch.tensor([cmds[kk]])
+        if not disturbed:  # by hand: 0.1 .. 1.0 of the way from the previous command
+            ref = (1 - np.arange(1, 11) / 10) * float(prev[0]) + np.arange(1, 11) / 10 * cmds[kk]
+            np.testing.assert_allclose(applied[sl], ref, rtol=0, atol=1e-12)
+        mean, ul = torque_channel(cmd, ul, k, sig, zz, pulse, 6.0, u_from=prev)
+        assert float(mean[0]) == pytest.approx(applied[sl].mean(), abs=1e-12)
+        assert float(ul[0]) == pytest.approx(applied[sl][-1], abs=1e-12)
+        if not disturbed:
+            assert float(mean[0]) == pytest.approx(0.45 * float(prev[0]) + 0.55 * cmds[kk], abs=1e-12)
+        prev = cmd
+    # the real trial's 50 Hz torque sample: the 20 ms mean of the ramp (zoh: the held command)
+    tr = run_trial(_Sequence(cmds), PARAMS, 0.4, "ramp")
+    np.testing.assert_allclose(tr["U"], 0.45 * np.concatenate([[0.0], cmds[:-1]]) + 0.55 * cmds, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run_trial(_Sequence(cmds), PARAMS, 0.4)["U"], cmds, rtol=0, atol=1e-12)
+
+
+def test_ramp_rollout_carries_the_previous_command_and_zoh_is_today():
+    """hold_mode ramp in the particles: the model gets 0.45 u_prev + 0.55 u (no torque family on); zoh: the default
+    config gives the same rollout as before (hold_mode not given)."""
+    model, pol, cfg = _setup()
+    off = randomise.all_off(randomise.default_config())
+    x0 = torch.zeros(4)
+    J0, S0 = rollout_cost(model, pol, x0, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True, rand=off)
+    Jz, Sz = rollout_cost(model, pol, x0, dataclasses.replace(cfg, hold_mode="zoh"), torch.Generator().manual_seed(7),
+                          0.25, return_states=True, rand=off)
+    assert torch.equal(S0, Sz) and torch.equal(J0, Jz)
+    rcfg = dataclasses.replace(cfg, hold_mode="ramp")
+    J1, S1 = rollout_cost(model, pol, x0, rcfg, torch.Generator().manual_seed(7), 0.25, return_states=True, rand=off)
+    assert not torch.equal(S0, S1)
+    # rebuild the ramp rollout by hand with the model step and the same random numbers (dropout 0)
+    _, S2 = rollout_cost(model, pol, x0, rcfg, torch.Generator().manual_seed(8), 0.0, return_states=True, rand=off)
+    gen = torch.Generator().manual_seed(8)
+    x = randomise.start_states(off, x0, cfg.x0_var, cfg.n_particles, gen, None)
+    from controllers.mcpilco.particles import _model_noise_and_masks
+
+    eps, masks = _model_noise_and_masks(cfg.n_particles, cfg.horizon, pol.linear_weights.shape[0], 0.0, gen, x.dtype)
+    prev = torch.zeros(cfg.n_particles)
+    with torch.no_grad():
+        for t in range(cfg.horizon - 1):
+            u = pol(x)
+            x = model.step(x, 0.45 * prev + 0.55 * u, eps[t], None, None)
+            prev = u
+            torch.testing.assert_close(x, S2[t + 1].detach(), rtol=0, atol=1e-10)
+    with pytest.raises(ValueError, match="ramp"):
+        rollout_cost(model, pol, x0, rcfg, torch.Generator().manual_seed(7), 0.25)

@@ -5,7 +5,9 @@
    the policy runs on the 500 Hz RK4 simulator (stage-v2 nominal plant) with a zero-order hold of Ts (10 steps);
    all data are kept.
 
-Data are sampled at the control instants: x_k = X[10 k], u_k the held torque, next state x_{k+1}.
+Data are sampled at the control instants: x_k = X[10 k], u_k the held torque, next state x_{k+1}. With
+``opt.hold_mode`` ``ramp`` (first-order hold) every real trial ramps the commands and u_k is the mean applied
+torque over the 20 ms (0.45 u_{k-1} + 0.55 u_k of the commands), the torque the particles' model gets, too.
 The returned policy is the one whose *real* trial had the lowest cost (the same saturated cost as in the
 particles, on the 50 Hz samples of the trial), so a late trial that got worse does not replace a better one.
 """
@@ -64,7 +66,10 @@ class LoopConfig:
     init_policy: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The fields as a dict; the hold mode (``opt.hold_mode``) as the top-level ``hold_mode``."""
+        out = dataclasses.asdict(self)
+        out["hold_mode"] = out["opt"].pop("hold_mode")
+        return out
 
 
 class _Sequence:
@@ -80,16 +85,21 @@ class _Sequence:
         return np.full(len(X), v)
 
 
-def run_trial(fn: Callable[[np.ndarray], np.ndarray], params, seconds: float) -> dict[str, np.ndarray]:
-    """Run ``fn`` (states [n, 4] -> active torques [n]) on the simulator for ``seconds`` with the 50 Hz hold.
-    Returns the 50 Hz samples: X [K+1, 4], U [K] and the full 500 Hz trajectory (T, X500)."""
+def run_trial(fn: Callable[[np.ndarray], np.ndarray], params, seconds: float, hold_mode: str = "zoh") -> dict[str, np.ndarray]:
+    """Run ``fn`` (states [n, 4] -> active torques [n]) on the simulator for ``seconds`` with the 50 Hz hold
+    (``hold_mode`` zoh or ramp). Returns the 50 Hz samples: X [K+1, 4], U [K] (zoh: the held torque; ramp: the
+    mean applied torque of each 20 ms) and the full 500 Hz trajectory (T, X500)."""
     active = 0 if params.actuation[0] == 1.0 else 1
-    ctrl = PolicyController(fn, active=active, hold=HOLD)
+    ctrl = PolicyController(fn, active=active, hold=HOLD, mode=hold_mode)
     traj = simulate(ctrl, params, config=SimConfig(t_final=seconds))
     K = len(traj.U) // HOLD
+    if hold_mode == "zoh":
+        U = traj.U[: K * HOLD : HOLD, active].copy()
+    else:
+        U = traj.U[: K * HOLD, active].reshape(K, HOLD).mean(axis=1)
     return {
         "X": traj.X[: K * HOLD + 1 : HOLD].copy(),
-        "U": traj.U[: K * HOLD : HOLD, active].copy(),
+        "U": U,
         "T500": traj.T,
         "X500": traj.X,
     }
@@ -182,7 +192,8 @@ def learn(
         data_Xn.append(trial["X"][1:])
 
     n_explore = round(cfg.explore_seconds / Ts)
-    explore = run_trial(_Sequence(rng.uniform(-cfg.u_max, cfg.u_max, n_explore)), params, cfg.explore_seconds)
+    hm = cfg.opt.hold_mode
+    explore = run_trial(_Sequence(rng.uniform(-cfg.u_max, cfg.u_max, n_explore)), params, cfg.explore_seconds, hm)
     add(explore)
     interaction = cfg.explore_seconds
     log(f"exploration: {cfg.explore_seconds:.1f} s, max height {trial_summary(explore, params)['max_height']:.3f} m")
@@ -194,7 +205,7 @@ def learn(
         init_arrays, _ = load_policy(cfg.init_policy)
         policy = TorchPolicy(*(torch.as_tensor(init_arrays[k]) for k in ("log_lengthscales", "centers", "linear_weights")),
                              cfg.u_max)
-        first = run_trial(NumpyPolicy.from_arrays(init_arrays, cfg.u_max), params, cfg.trial_seconds)
+        first = run_trial(NumpyPolicy.from_arrays(init_arrays, cfg.u_max), params, cfg.trial_seconds, hm)
         add(first)
         interaction += cfg.trial_seconds
         log(f"initial policy {cfg.init_policy} at u_M {cfg.u_max}: {cfg.trial_seconds:.1f} s, "
@@ -227,7 +238,7 @@ def learn(
         trace = optimise_policy(model, policy, np.zeros(4), opt_cfg, gen, prog, rand=rand, along=along)
         t_opt = time.perf_counter() - t0
         arrays = policy.arrays()
-        run = run_trial(NumpyPolicy.from_arrays(arrays, cfg.u_max), params, cfg.trial_seconds)
+        run = run_trial(NumpyPolicy.from_arrays(arrays, cfg.u_max), params, cfg.trial_seconds, hm)
         add(run)
         interaction += cfg.trial_seconds
         cost = real_cost(run["X"], cfg.opt.cost_lc, cfg.opt.horizon)

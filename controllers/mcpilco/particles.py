@@ -37,7 +37,9 @@ class OptConfig:
     particles N, horizon H (states incl. x0), initial variance; cost length l_c; Adam lr and steps; dropout p and
     its reduction; EMA monitor alpha [alpha_diff_cost], sigma_s [min_diff_cost], n_s [num_min_diff_cost],
     min_step, lr_reduction_ratio, lr_min; gradient clip factor (x the median of recent gradient norms);
-    ``compile``: torch.compile the particle step (training runs; tests stay eager)."""
+    ``compile``: torch.compile the particle step (training runs; tests stay eager); ``hold_mode``: ``zoh`` (the
+    command held for the 20 ms) or ``ramp`` (first-order hold from each particle's previous command, sub-stepped
+    in :func:`torque_channel`; randomised rollouts only)."""
 
     n_particles: int = 200
     horizon: int = 150
@@ -56,6 +58,7 @@ class OptConfig:
     clip_factor: float = 5.0
     max_nan_retries: int = 10
     compile: bool = False
+    hold_mode: str = "zoh"
 
 
 def saturated_cost(x: torch.Tensor, lc: float) -> torch.Tensor:
@@ -91,15 +94,21 @@ def score_cost(
 
 def torque_channel(
     u_cmd: torch.Tensor, u_last: torch.Tensor, k: torch.Tensor | None, sigma: torch.Tensor | None,
-    z: torch.Tensor | None, pulse: torch.Tensor | None, limit: float,
+    z: torch.Tensor | None, pulse: torch.Tensor | None, limit: float, u_from: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The simulator's torque path stepped at 2 ms for one held command (simulator.simulate: responsiveness ->
     torque noise -> clip -> pulse; ``u_last`` = the previous applied torque, pulse included). z, pulse [10, N].
-    Returns (mean applied torque over the 20 ms [N], last applied torque [N])."""
+    ``u_from`` (the previous command): the first-order hold, the command at sub-step j is (1 - a) u_from + a u_cmd,
+    a = (j + 1) / 10 (:func:`controllers.mcpilco.deploy.ramp_value`). Returns (mean applied torque over the 20 ms
+    [N], last applied torque [N])."""
     acc = torch.zeros_like(u_cmd)
     ul = u_last
     for j in range(randomise.SUBSTEPS):
-        nu = u_cmd if k is None else ul + k * (u_cmd - ul)
+        uc = u_cmd
+        if u_from is not None:
+            a = (j + 1) / randomise.SUBSTEPS
+            uc = (1.0 - a) * u_from + a * u_cmd
+        nu = uc if k is None else ul + k * (uc - ul)
         if sigma is not None:
             nu = nu + sigma * z[j]
         nu = torch.clamp(nu, -limit, limit)
@@ -111,10 +120,14 @@ def torque_channel(
 
 
 def make_robust_step(model: SpeedIntegrationModel, u_max: float, lc: float, weights: dict[str, float],
-                     pattern: tuple[bool, ...], compile: bool = False) -> Callable:
+                     pattern: tuple[bool, ...], compile: bool = False, hold_mode: str = "zoh") -> Callable:
     """One randomised particle step as a pure function (see :func:`rollout_cost`); ``pattern`` = which optional
-    inputs are present (delay, velocity noise, torque channel, per-particle constants), part of the cache key."""
-    key = ("robust", u_max, lc, tuple(sorted(weights.items())), pattern, compile)
+    inputs are present (delay, velocity noise, torque channel, per-particle constants), part of the cache key;
+    ``hold_mode`` ``ramp``: the torque channel always runs, from the particle's previous command ``u_prev``."""
+    if hold_mode not in ("zoh", "ramp"):
+        raise ValueError(f"hold_mode must be zoh or ramp, got {hold_mode!r}")
+    ramp = hold_mode == "ramp"
+    key = ("robust", u_max, lc, tuple(sorted(weights.items())), pattern, compile) + (("ramp",) if ramp else ())
     cache = model.__dict__.setdefault("_step_cache", {})
     if key in cache:
         return cache[key]
@@ -129,7 +142,9 @@ def make_robust_step(model: SpeedIntegrationModel, u_max: float, lc: float, weig
         if vs is not None:
             xin = torch.cat([xin[:, :2], xin[:, 2:] + vs[:, None] * vz], 1)
         u = policy_apply(xin, log_ls, centers, weights_, u_max, mask)
-        if k is not None or ts is not None or pulse is not None:
+        if ramp:
+            ua, ul = torque_channel(u, u_last, k, ts, tz, pulse, limit, u_from=u_prev)
+        elif k is not None or ts is not None or pulse is not None:
             ua, ul = torque_channel(u, u_last, k, ts, tz, pulse, limit)
         else:
             ua, ul = u, u
@@ -191,6 +206,8 @@ def rollout_cost(
     trial for the ``starts.along`` particles. Returns (J, states [H, N, 4] if requested)."""
     if rand is not None:
         return _rollout_cost_randomised(model, policy, x0, cfg, gen, p_drop, return_states, rand, along)
+    if cfg.hold_mode != "zoh":
+        raise ValueError("hold_mode ramp needs the randomised rollout (rand; randomise.all_off for none)")
     N, H = cfg.n_particles, cfg.horizon
     dt = x0.dtype
     x = x0[None, :] + math.sqrt(cfg.x0_var) * torch.randn(N, 4, generator=gen, dtype=dt)
@@ -219,7 +236,7 @@ def _rollout_cost_randomised(model, policy, x0, cfg, gen, p_drop, return_states,
         cst = tuple(v if torch.is_tensor(v) else torch.full((N,), float(v), dtype=dt) for v in d.constants)
     pattern = (d.delay_w is not None, d.vel_sigma is not None, d.k is not None, d.torque_sigma is not None,
                d.pulse is not None, cst is not None)
-    step = make_robust_step(model, policy.u_max, cfg.cost_lc, rand["cost"], pattern, cfg.compile)
+    step = make_robust_step(model, policy.u_max, cfg.cost_lc, rand["cost"], pattern, cfg.compile, cfg.hold_mode)
     gpt = model.gp.tensors() if model.gp is not None else ()
     ll, c, w = policy.parameters()
     cost = saturated_cost(x, cfg.cost_lc).mean()

@@ -91,12 +91,17 @@ def main(argv: Sequence[str] | None = None) -> None:
                              "'none': a random policy)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: trained_policies/<robot>/<variant>)")
     parser.add_argument("--no-compile", action="store_true", help="eager torch (slower, no compile step)")
+    parser.add_argument("--hold-mode", choices=("zoh", "ramp"), default="zoh",
+                        help="robust variant, stage v2: ramp = first-order hold of the commands in the real trials "
+                        "and the particles (recorded in the policy json; deploy.yml hold_mode: null reads it)")
     parser.add_argument("--stage", choices=("v2", "v3", "hw"), default="v2",
                         help="hw: retrain a shipped policy on the hardware-like plant (needs --init; "
                         "controllers/mcpilco/retrain_hw.py, registry mcpilco_hw); v3: the global policy "
                         "(controllers/mcpilco/global_v3.py, registry mcpilco_global, default out "
                         "trained_policies/<robot>/global)")
     args = parser.parse_args(argv)
+    if args.hold_mode != "zoh" and (args.stage != "v2" or args.variant != "robust"):
+        parser.error("--hold-mode ramp is for the robust variant on stage v2")
     if args.stage == "v3":  # --- the global v3 policy (issue 12): its own loop and settings (global_v3.yml)
         if args.variant != "robust" or args.randomise is not None:
             parser.error("--stage v3 trains the global policy: --variant and --randomise do not apply")
@@ -146,6 +151,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         cfg = robust_settings(args.robot, None if init_path is None else str(init_path), rand)
     if args.no_compile:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, compile=False))
+    if args.hold_mode != "zoh":
+        cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, hold_mode=args.hold_mode))
     out = args.out or Path(__file__).resolve().parents[2] / "trained_policies" / args.robot / args.variant
     out.mkdir(parents=True, exist_ok=True)
     command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
@@ -165,6 +172,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         "variant": args.variant,
         "active_joint": 0 if args.robot == "pendubot" else 1,
         "control_period_s": cfg.model.Ts,
+        "hold_mode": cfg.opt.hold_mode,
         "training_command": command,
         "seed": args.seed,
         # totals include the initial policy's own training (robust variant started from the report's policy)
@@ -184,7 +192,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     }
     save_policy(out / "policy.npz", result["arrays"], meta)
     for k, arrays in enumerate(result["trial_arrays"], 1):  # every trial's policy, for inspection
-        save_policy(out / "trials" / f"trial_{k}.npz", arrays, {"u_max": cfg.u_max, "trial": k, "seed": args.seed})
+        save_policy(out / "trials" / f"trial_{k}.npz", arrays, {"u_max": cfg.u_max, "trial": k, "seed": args.seed,
+                                                                     "hold_mode": cfg.opt.hold_mode})
     log(f"saved {out / 'policy.npz'} (wall {meta['wall_time_s']:.0f} s, interaction {meta['interaction_s']:.1f} s, "
         f"of which this run {result['wall_seconds']:.0f} s, {result['interaction_seconds']:.1f} s)")
     log_file.close()
