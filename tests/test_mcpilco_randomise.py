@@ -266,13 +266,15 @@ def test_ramp_rollout_carries_the_previous_command_and_zoh_is_today():
     rcfg = dataclasses.replace(cfg, hold_mode="ramp")
     J1, S1 = rollout_cost(model, pol, x0, rcfg, torch.Generator().manual_seed(7), 0.25, return_states=True, rand=off)
     assert not torch.equal(S0, S1)
+    grads = torch.autograd.grad(J1, pol.parameters())  # the gradient flows through the ramp
+    assert all(bool(torch.isfinite(g).all()) for g in grads) and any(float(g.abs().max()) > 0 for g in grads)
     # rebuild the ramp rollout by hand with the model step and the same random numbers (dropout 0)
     _, S2 = rollout_cost(model, pol, x0, rcfg, torch.Generator().manual_seed(8), 0.0, return_states=True, rand=off)
     gen = torch.Generator().manual_seed(8)
     x = randomise.start_states(off, x0, cfg.x0_var, cfg.n_particles, gen, None)
     from controllers.mcpilco.particles import _model_noise_and_masks
 
-    eps, masks = _model_noise_and_masks(cfg.n_particles, cfg.horizon, pol.linear_weights.shape[0], 0.0, gen, x.dtype)
+    eps, _ = _model_noise_and_masks(cfg.n_particles, cfg.horizon, pol.linear_weights.shape[0], 0.0, gen, x.dtype)
     prev = torch.zeros(cfg.n_particles)
     with torch.no_grad():
         for t in range(cfg.horizon - 1):

@@ -5,7 +5,8 @@ inside a switch region (baselines.md D.8, our own ROA). Registry names: ``mcpilc
 each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
 
 * :class:`PolicyController`: batch controller; per run a call counter (reset by ``reset_batch``), the held
-  torque and (``hold_mode: ramp``, first-order hold) the previous command the ramp starts from. A new action is computed when the run's counter is a multiple of ``hold`` (10 simulator steps = 50 Hz,
+  torque and (``hold_mode: ramp``, first-order hold) the previous command the ramp starts from. A new action is
+  computed when the run's counter is a multiple of ``hold`` (10 simulator steps = 50 Hz,
   counted from the start of each run); the counter only advances on calls where the run uses the policy, so it
   freezes while the LQR is active (the reference's behaviour). No state is shared between runs or batches.
 * :func:`build`: policy file (``trained_policies/<robot>/<variant>/policy.npz`` or a path given as ``policy``), the LQR of
@@ -63,8 +64,9 @@ def ramp_value(prev: np.ndarray | float, new: np.ndarray | float, j: int, hold: 
 class PolicyController(BatchController):
     """Hold of ``fn`` (states [m, 4] -> active torques [m]) on joint ``active`` (0 or 1). ``mode`` ``zoh``: the
     new command is applied for the ``hold`` steps; ``ramp`` (first-order hold): at sub-step j = 0 .. hold-1 of a
-    control period the applied command is ``prev + (j + 1) / hold * (new - prev)`` with ``prev`` the run's previous
-    command (0 at the start of each run), so it reaches the new command at the period's last step."""
+    control period the applied command is ``(1 - a) prev + a new``, a = (j + 1) / hold (:func:`ramp_value`), with
+    ``prev`` the run's previous command (0 at the start of each run), so it reaches the new command exactly at the
+    period's last step. While a run is on the LQR its counter and both commands stay frozen, as in ``zoh``."""
 
     supports_active = True
 
@@ -95,7 +97,7 @@ class PolicyController(BatchController):
                 self.prev[new] = self.held[new]
             self.held[new] = self.fn(X[new])
         out = np.empty((n, 2))
-        if self.mode == "ramp":  # prev + ((count - 1) % hold + 1) / hold * (held - prev) where used, else 0
+        if self.mode == "ramp":  # (1 - a) prev + a held, a = ((count - 1) % hold + 1) / hold, where used, else 0
             k.ramp_output(self.prev, self.held, self.count, self.hold, use, self.active_joint, out)
         else:
             k.hold_output(self.held, use, self.active_joint, out)  # held where used, else 0; the other joint 0

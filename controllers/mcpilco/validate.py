@@ -1,5 +1,5 @@
-"""Validation runs for the MC-PILCO deployment choices (switch region, hold and hold mode, LQR on/off, torque rate limit, switch
-back to the policy, which policy file), from a seed family of their own that the scored benchmark does not contain.
+"""Validation runs for the MC-PILCO deployment choices (switch region, hold and hold mode, LQR on/off, torque rate
+limit, switch back to the policy, which policy file), from a seed family of their own that the scored benchmark does not contain.
 
     python -m controllers.mcpilco.validate --robot pendubot --variant robust [--n 40] [--seed 0] [--jobs 1]
 
