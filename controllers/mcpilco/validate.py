@@ -1,5 +1,5 @@
-"""Validation runs for the MC-PILCO deployment choices (switch region, hold, LQR on/off, torque rate limit, switch
-back to the policy, which policy file), from a seed family of their own that the scored benchmark does not contain.
+"""Validation runs for the MC-PILCO deployment choices (switch region, hold and hold mode, LQR on/off, torque rate
+limit, switch back to the policy, which policy file), from a seed family of their own that the scored benchmark does not contain.
 
     python -m controllers.mcpilco.validate --robot pendubot --variant robust [--n 40] [--seed 0] [--jobs 1]
 
@@ -135,7 +135,7 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
 
 
 OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance",
-               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_R")
+               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_R", "hold_mode")
 
 
 def _values(text: str, cast: type) -> list[Any]:
@@ -174,6 +174,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--lqr-Rs", default="none",
                         help="the stabiliser's R (one value for both joints) to try ('none': lqr.yml's); its ROA must be "
                         "cached (python -m controllers.roa --robot R --R v,v) or it is computed, minutes")
+    parser.add_argument("--hold-modes", default="none",
+                        help="hold_mode values to try: zoh, ramp (first-order hold) or 'none' (the policy json's, zoh "
+                        "if it names none), comma-separated")
     parser.add_argument("--no-lqr-too", action="store_true", help="also try use_lqr: false")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
     args = parser.parse_args(argv)
@@ -190,6 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             afters = _values(args.recovery_afters, float)
             brakes = _values(args.recovery_brakes, float)
             lqr_rs = _values(args.lqr_Rs, float)
+            modes = _values(args.hold_modes, str)
         except ValueError:
             raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs / "
                                "--back-rho-factors / --recovery-afters / --recovery-brakes / --lqr-Rs must be "
@@ -204,6 +208,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise HarnessError("--rate-limits must be positive (or 'none')")
         if any(s is not None and s < 0 for s in lqr_steps):
             raise HarnessError("--lqr-steps must be >= 0 (or 'none')")
+        if any(m is not None and m not in deploy.HOLD_MODES for m in modes):
+            raise HarnessError(f"--hold-modes must be among {', '.join(deploy.HOLD_MODES)} (or 'none')")
         name = "mcpilco" if args.variant == "robust" else "mcpilco_report"
         base = controller_config(name, args.robot)
         if args.policy is not None:
@@ -215,15 +221,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         stage = load_stage("v2")
         params = stage.robot_parameters(args.robot)
         runs = validation_runs(stage, params, args.n, args.n_perf, args.seed)
+        # the hold mode varies fastest: the rows of a grid without --hold-modes keep their order
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
                     "switch_back_distance": b, "switch_back_rho_factor": br, "recovery_after": a,
                     "recovery_brake_energy": e, "recovery_policy": None if a is None else recovery,
-                    "lqr_R": None if lr is None else [lr, lr]}
-                   for r, h, q, s, b, br, a, e, lr in itertools.product(rhos, holds, rates, lqr_steps, backs, back_rhos,
-                                                                        afters, brakes, lqr_rs)
+                    "lqr_R": None if lr is None else [lr, lr], "hold_mode": m}
+                   for r, h, q, s, b, br, a, e, lr, m in itertools.product(rhos, holds, rates, lqr_steps, backs,
+                                                                           back_rhos, afters, brakes, lqr_rs, modes)
                    if (q is not None or s is None) and (a is not None or e is None)]
         if args.no_lqr_too:
-            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q} for h, q in itertools.product(holds, rates)]
+            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m}
+                        for h, q, m in itertools.product(holds, rates, modes)]
         table = []
         for opt in options:
             cfg = {**base, **opt}
