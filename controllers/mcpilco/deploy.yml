@@ -51,7 +51,7 @@ acrobot:
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
   # validated 0.338 at best)
   policy: trained_policies/acrobot/robust/trials/trial_4.npz
-  rho_factor: 8.0
+  rho_factor: 12.0             # 8 until the stabiliser's second grid (below)
   rate_limit: 0.2
   rate_limit_lqr_steps: 0
   switch_back_distance: 1.5
@@ -61,9 +61,10 @@ acrobot:
   recovery_policy: trained_policies/acrobot/global/policy.npz
   recovery_after: 2.5
   recovery_brake_energy: 0.5
-  # and the softer stabiliser R = 1.1 (ROA cached in controllers/data/roa_acrobot_a9de7dac1d145b2e.json): 0.510
-  # against 0.480 (validation_trial_4_recovery_4.json: R none, 0.33, 1.1, 3.3 x rho 4, 8, 16)
-  lqr_R: [1.1, 1.1]
+  # and a softer stabiliser: R = 1.1 at rho 8: 0.510 against 0.480 (validation_trial_4_recovery_4.json: R none,
+  # 0.33, 1.1, 3.3 x rho 4, 8, 16); second grid R 0.66, 1.1, 2.0 x rho 6, 8, 12, then 16, 24 for R 2.0: R 2.0 at
+  # rho 12, 0.518 (..._recovery_5.json, _6.json; its ROA cached in controllers/data/roa_acrobot_<S hash>.json)
+  lqr_R: [2.0, 2.0]
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
