@@ -100,10 +100,12 @@ def test_set_overrides_options_with_their_declared_types(tmp_path):
     policy = write_policy(tmp_path / "my_policy.npz")
     out = tmp_path / "o"
     proc = cli("--controller", "mcpilco", "--robot", "pendubot", "--set", f"policy={policy}", "--set", "rho_factor=1",
-               "--set", "use_lqr=false", "--out", str(out), *PERF)
+               "--set", "use_lqr=false", "--set", "recovery_policy=null", "--out", str(out), *PERF)
     scores = assert_complete(proc, out, "performance")
-    assert scores["set"] == {"policy": str(policy.resolve()), "rho_factor": 1.0, "use_lqr": False}
-    # the zero policy without LQR applies zero torque: the pendulum never moves
+    assert scores["set"] == {"policy": str(policy.resolve()), "rho_factor": 1.0, "use_lqr": False,
+                             "recovery_policy": None}
+    # the zero policy without LQR (and without the deployed recovery policy) applies zero torque: the pendulum
+    # never moves
     assert scores["performance"]["energy"] == 0.0
     assert_one_line_error(cli("--controller", "mcpilco", "--robot", "pendubot", "--set", "rho_fator=1", *PERF),
                           "unknown option", "rho_factor")

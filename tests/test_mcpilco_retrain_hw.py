@@ -224,13 +224,13 @@ def test_mcpilco_hw_deploys_the_validated_choice(tmp_path):
         ctrl = make_controller("mcpilco_hw", "pendubot", params=HW.controller_parameters("pendubot"),
                                overrides={"policy": str(path)})
         if use_lqr:
-            base = make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0})
+            base = make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0, "lqr_R": None})
             assert ctrl.rho == pytest.approx(2.0 * base.rho)
         else:
             assert isinstance(ctrl, PolicyController)
         assert make_controller("mcpilco_hw", "pendubot", overrides={"policy": str(path), "use_lqr": True,
                                                                     "rho_factor": 1.0}).rho == pytest.approx(
-            make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0}).rho)
+            make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0, "lqr_R": None}).rho)
 
 
 @pytest.mark.parametrize("robot, design_min", [("pendubot", 9), ("acrobot", 7)])  # measured 10/10, 8/10
