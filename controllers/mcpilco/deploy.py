@@ -58,18 +58,10 @@ POLICY_DIR = _policy_dir()
 HOLD_MODES = ("zoh", "ramp")  # zero-order hold / first-order hold (ramp) of the policy's commands
 
 
-def ramp_value(prev: np.ndarray | float, new: np.ndarray | float, j: int, hold: int) -> np.ndarray | float:
-    """The ramp's command at sub-step ``j`` (0 .. hold-1) of a period from ``prev`` to ``new``: (1 - a) prev + a new
-    with a = (j + 1) / hold (the formula of :func:`controllers.mcpilco.kernels.ramp_output` and of the particles'
-    torque channel); its mean over the period is 0.45 prev + 0.55 new for hold 10."""
-    a = (j + 1) / hold
-    return (1.0 - a) * prev + a * new
-
-
 class PolicyController(BatchController):
     """Hold of ``fn`` (states [m, 4] -> active torques [m]) on joint ``active`` (0 or 1). ``mode`` ``zoh``: the
     new command is applied for the ``hold`` steps; ``ramp`` (first-order hold): at sub-step j = 0 .. hold-1 of a
-    control period the applied command is ``(1 - a) prev + a new``, a = (j + 1) / hold (:func:`ramp_value`), with
+    control period the applied command is ``(1 - a) prev + a new``, a = (j + 1) / hold (:func:`controllers.mcpilco.kernels.ramp_output`), with
     ``prev`` the run's previous command (0 at the start of each run), so it reaches the new command exactly at the
     period's last step. While a run is on the LQR its counter and both commands stay frozen, as in ``zoh``."""
 
@@ -160,10 +152,8 @@ def recovery_path(config: dict[str, Any]) -> Path | None:
 def data_files(robot: str, config: dict[str, Any]) -> list[Path]:
     """The files this controller reads besides the code: the policy npz and its json (checkpoint fingerprint), and
     the recovery policy's."""
-    paths = [policy_path(robot, config)]
-    if recovery_path(config) is not None:
-        paths.append(recovery_path(config))
-    return [q for p in paths for q in (p, p.with_suffix(".json"))]
+    paths = [policy_path(robot, config), recovery_path(config)]
+    return [q for p in paths if p is not None for q in (p, p.with_suffix(".json"))]
 
 
 def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
@@ -183,9 +173,9 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     mode = str(config.get("hold_mode") or meta.get("hold_mode") or "zoh")
     if mode not in HOLD_MODES:
         raise HarnessError(f"hold_mode must be one of {', '.join(HOLD_MODES)}, got {mode!r}")
-    later, later_from = None, np.inf
-    if recovery_path(config) is not None:
-        r_arrays, r_meta = load_policy(recovery_path(config))
+    later, later_from, recovery = None, np.inf, recovery_path(config)
+    if recovery is not None:
+        r_arrays, r_meta = load_policy(recovery)
         r_max = float(r_meta.get("u_max") or 1.5)
         later = NumpyPolicy.from_arrays(r_arrays, r_max)
         if config.get("recovery_brake_energy") is not None:

@@ -99,7 +99,7 @@ def torque_channel(
     """The simulator's torque path stepped at 2 ms for one held command (simulator.simulate: responsiveness ->
     torque noise -> clip -> pulse; ``u_last`` = the previous applied torque, pulse included). z, pulse [10, N].
     ``u_from`` (the previous command): the first-order hold, the command at sub-step j is (1 - a) u_from + a u_cmd,
-    a = (j + 1) / 10 (:func:`controllers.mcpilco.deploy.ramp_value`). Returns (mean applied torque over the 20 ms
+    a = (j + 1) / 10 (as :func:`controllers.mcpilco.kernels.ramp_output` deploys it). Returns (mean applied torque over the 20 ms
     [N], last applied torque [N])."""
     acc = torch.zeros_like(u_cmd)
     ul = u_last

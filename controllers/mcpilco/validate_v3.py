@@ -61,10 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         rhos = _floats(args.rho_factors, "--rho-factors")
         backs = _floats(args.back_factors, "--back-factors")
         brakes = _floats(args.brake_energies, "--brake-energies")
-        lqr_rs = [None if v.strip().lower() in ("none", "null") else v for v in args.lqr_Rs.split(",")]
-        lqr_rs = [v if v is None else _floats(v, "--lqr-Rs")[0] for v in lqr_rs]
-        if any(v is not None and not v > 0 for v in lqr_rs):
-            raise HarnessError("--lqr-Rs must be positive (or 'none')")
+        lqr_rs = [None if v.strip().lower() in ("none", "null") else _floats(v, "--lqr-Rs")[0]
+                  for v in args.lqr_Rs.split(",")]  # _floats: one positive number, else a one-line error
         folder = args.policy_dir or deploy.POLICY_DIR / args.robot / "global"
         if args.trials.strip():
             try:
