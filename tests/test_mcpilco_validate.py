@@ -32,6 +32,24 @@ def test_validation_runs_are_seeded_and_not_benchmark_runs():
     assert all(r["params"] != params for r in a if r["family"] == "performance")
 
 
+def test_perf_spread_scales_the_performance_plants():
+    """--perf-spread s: the performance runs' factors lie in [1 - s, 1 + s]; s = 0.03 is the historical
+    U(0.97, 1.03) draw bit for bit; the robustness runs do not depend on it."""
+    stage = load_stage("v2")
+    params = stage.robot_parameters("acrobot")
+    old = validate.validation_runs(stage, params, 2, 20, seed=3)
+    g = validate._rng(3, 100, 4)
+    f = g.uniform(0.97, 1.03, 6)
+    assert old[4]["params"].m1 == params.m1 * f[0] and old[4]["params"].I2 == params.I2 * f[5]
+    for s in (0.01, 0.003):
+        new = validate.validation_runs(stage, params, 2, 20, seed=3, perf_spread=s)
+        ratio = np.array([[r["params"].m1 / params.m1, r["params"].I2 / params.I2] for r in new[:20]])
+        assert np.all(np.abs(ratio - 1.0) <= s + 1e-15) and np.abs(ratio - 1.0).max() > 0.5 * s
+        assert [r["value"] for r in new[20:]] == [r["value"] for r in old[20:]]
+    zero = validate.validation_runs(stage, params, 2, 3, seed=3, perf_spread=0.0)
+    assert all(r["params"] == params for r in zero[:3])
+
+
 def test_every_option_sees_the_same_noise_draws():
     """The runs' noise generators are copied per evaluation: a grid row does not depend on the rows before it."""
     from controllers.registry import make_controller
@@ -42,6 +60,8 @@ def test_every_option_sees_the_same_noise_draws():
     make = lambda: make_controller("mcpilco", "pendubot")
     first = validate.evaluate(make, runs, stage)
     assert validate.evaluate(make, runs, stage) == first
+    # the performance run swings up: success 1, and the quality (mean over successes) is then the mean score
+    assert first["perf_success"] == 1.0 and first["perf_quality"] == first["perf"] > 0.0
 
 
 def test_validate_cli_bad_input_exits_2(capsys):
@@ -57,6 +77,8 @@ def test_validate_cli_bad_input_exits_2(capsys):
                           "--recovery-afters", "2"]) == 2
     assert "does not exist" in capsys.readouterr().err
     assert validate.main(["--robot", "pendubot", "--hold-modes", "zoh,foh"]) == 2
+    assert validate.main(["--robot", "pendubot", "--perf-spread", "-0.01"]) == 2
+    assert "--perf-spread" in capsys.readouterr().err
 
 
 @pytest.fixture

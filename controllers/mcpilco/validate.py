@@ -6,8 +6,10 @@ limit, switch back to the policy, which policy file), from a seed family of thei
 Runs (all 10 s, stage v2, batched):
 
 * ``performance``: ``n_perf`` runs of the swing-up from rest with a slightly perturbed plant (every mass, centre of
-  mass and inertia x U(0.97, 1.03)); the RealAI v2 score of each (the scored performance run is the exact nominal
-  plant: not among them);
+  mass and inertia x U(1 - s, 1 + s), ``--perf-spread`` s, default 0.03); the RealAI v2 score of each (the scored
+  performance run is the exact nominal plant: not among them). ``perf_success`` is the fraction of them that swing
+  up and ``perf_quality`` the mean score of those that do: at s = 0.03 the mean score mixes the success rate on
+  changed plants (which the model family already counts) into the estimate of the nominal run's quality;
 * one family per robustness criterion, ``n`` runs each, with *continuous* random levels over the benchmark's
   ranges (not its grid): model (one swept parameter at a uniform value over its sweep range), velocity noise
   sigma ~ U(0, 0.5), torque noise sigma ~ U(0, 1.1), responsiveness k ~ U(0.1, 2), delay ~ U(0, 0.04) s, torque
@@ -58,13 +60,15 @@ def _rng(seed: int, family: int, i: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([VALIDATION_ENTROPY, seed], spawn_key=(family, i)))
 
 
-def validation_runs(stage: Stage, nominal: ModelParameters, n: int, n_perf: int, seed: int) -> list[dict[str, Any]]:
-    """The runs: dicts with family, value, params, disturbances and rng (for noise)."""
+def validation_runs(stage: Stage, nominal: ModelParameters, n: int, n_perf: int, seed: int,
+                    perf_spread: float = 0.03) -> list[dict[str, Any]]:
+    """The runs: dicts with family, value, params, disturbances and rng (for noise); the performance runs' plant
+    factors are U(1 - perf_spread, 1 + perf_spread)."""
     cfg = stage.robustness
     runs: list[dict[str, Any]] = []
     for i in range(n_perf):
         g = _rng(seed, 100, i)
-        f = g.uniform(0.97, 1.03, 6)
+        f = g.uniform(1.0 - perf_spread, 1.0 + perf_spread, 6)
         p = nominal.replace(m1=nominal.m1 * f[0], m2=nominal.m2 * f[1], r1=nominal.r1 * f[2], r2=nominal.r2 * f[3],
                             I1=nominal.I1 * f[4], I2=nominal.I2 * f[5])
         runs.append({"family": "performance", "value": 0.0, "params": p, "dist": Disturbances(), "rng": None})
@@ -122,6 +126,9 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
         crit = performance_criteria(T, X, U, r["params"], stage.performance, t_final=stage.t_final)
         scores.append(0.0 if res.failure[i] else realai_score(crit, stage.performance, "v2"))
     out["perf"] = float(np.mean(scores)) if scores else float("nan")
+    won = [v for v in scores if v > 0.0]
+    out["perf_success"] = len(won) / len(scores) if scores else float("nan")
+    out["perf_quality"] = float(np.mean(won)) if won else float("nan")
     n_p = len(perf_runs)
     res.X, res.failure = res.X[n_p:], res.failure[n_p:]
     ok = final_state_success(res.X[:, -1], stage.goal, stage.robustness["success_epsilon"])
@@ -154,6 +161,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--n", type=int, default=40, help="runs per robustness family (default 40)")
     parser.add_argument("--n-perf", type=int, default=10, help="performance runs (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="validation seed (default 0)")
+    parser.add_argument("--perf-spread", type=float, default=0.03,
+                        help="the performance runs' plant factors are U(1 - s, 1 + s) (default 0.03)")
     parser.add_argument("--rho-factors", default="0.5,1,2,4", help="switch levels x the computed ROA")
     parser.add_argument("--holds", default="10,1", help="hold_steps to try")
     parser.add_argument("--rate-limits", default="none",
@@ -183,6 +192,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.n < 1 or args.n_perf < 0:
             raise HarnessError("--n must be >= 1 and --n-perf >= 0")
+        if not 0.0 <= args.perf_spread < 0.5:
+            raise HarnessError("--perf-spread must be in [0, 0.5)")
         try:
             rhos = [float(v) for v in args.rho_factors.split(",")]
             holds = [int(v) for v in args.holds.split(",")]
@@ -220,7 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         policy = deploy.policy_path(args.robot, base)
         stage = load_stage("v2")
         params = stage.robot_parameters(args.robot)
-        runs = validation_runs(stage, params, args.n, args.n_perf, args.seed)
+        runs = validation_runs(stage, params, args.n, args.n_perf, args.seed, args.perf_spread)
         # the hold mode varies fastest: the rows of a grid without --hold-modes keep their order
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
                     "switch_back_distance": b, "switch_back_rho_factor": br, "recovery_after": a,
@@ -247,7 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("best on validation:", json.dumps({k: best[k] for k in (*OPTION_KEYS, "avg") if k in best}))
     out = args.out or policy.with_name("validation.json")
     record = {"robot": args.robot, "variant": args.variant, "policy": str(policy), "seed": args.seed, "n": args.n,
-              "n_perf": args.n_perf, "entropy": VALIDATION_ENTROPY, "command": "python -m controllers.mcpilco.validate "
+              "n_perf": args.n_perf, "perf_spread": args.perf_spread, "entropy": VALIDATION_ENTROPY, "command": "python -m controllers.mcpilco.validate "
               + " ".join(argv if argv is not None else sys.argv[1:]), "table": table, "best": best}
     out.write_text(json.dumps(record, indent=1) + "\n")
     return 0
