@@ -113,7 +113,7 @@ def test_deployed_controller_agrees_with_policy_and_resets_between_runs(tmp_path
     arrays = _random_policy(5).arrays()
     path = _save(tmp_path, arrays)
     params = load_stage("v2").robot_parameters("pendubot")
-    cfg = dict(controller_config("mcpilco", "pendubot"), policy=str(path), rho=0.1)
+    cfg = dict(controller_config("mcpilco", "pendubot"), policy=str(path), rho=0.1, hold_mode="zoh")
     ctrl = build("pendubot", params, cfg)
     X = _states(4)
     ctrl.reset_batch(4)
@@ -242,7 +242,7 @@ def test_ramp_hold_frozen_where_inactive_and_batched_equals_per_run(tmp_path):
     path = _save(tmp_path, arrays)
     params = load_stage("v2").robot_parameters("pendubot")
     config = SimConfig(t_final=0.6)
-    cfg = dict(controller_config("mcpilco", "pendubot"), policy=str(path), rho=0.1)
+    cfg = dict(controller_config("mcpilco", "pendubot"), policy=str(path), rho=0.1, hold_mode="zoh")
     zoh = simulate(build("pendubot", params, cfg), params, config=config)
     ctrl = build("pendubot", params, {**cfg, "hold_mode": "ramp"})
     assert ctrl.first.mode == "ramp"
@@ -271,8 +271,7 @@ def test_hold_mode_from_policy_json_when_the_yml_says_null(tmp_path):
     path = tmp_path / "r.npz"
     save_policy(path, arrays, {"u_max": 1.5, "hold_mode": "ramp"})
     params = load_stage("v2").robot_parameters("pendubot")
-    cfg = dict(controller_config("mcpilco", "pendubot"), policy=str(path), rho=0.1)
-    assert cfg["hold_mode"] is None
+    cfg = dict(controller_config("mcpilco", "pendubot"), policy=str(path), rho=0.1, hold_mode=None)
     assert build("pendubot", params, cfg).first.mode == "ramp"
     assert build("pendubot", params, {**cfg, "hold_mode": "zoh"}).first.mode == "zoh"
     assert build("pendubot", params, dict(cfg, policy=str(_save(tmp_path, arrays)))).first.mode == "zoh"

@@ -69,10 +69,13 @@ def test_deployed_mcpilco_ends_upright(robot, name):
                    "themselves (with use_lqr: false they pass through the top); see trained_policies/README.md")
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_robust_policy_alone_ends_in_the_success_box(robot):
-    """use_lqr: false: the nominal 10 s run of mcpilco ends inside the stage's success box."""
+    """use_lqr: false: the nominal 10 s run of mcpilco ends inside the stage's success box, and by balancing: in
+    the box for the whole last second (the fourth deployment's acrobot run ends in the box by passing through it
+    at 9.7 s, which is not what the issue asks for)."""
     _load(robot, "robust")
     stage = load_stage("v2")
     params = stage.robot_parameters(robot)
     cfg = {**controller_config("mcpilco", robot), "use_lqr": False}
     tr = simulate(deploy.build(robot, params, cfg), params, config=SimConfig.from_stage(stage))
-    assert final_state_success(tr.X[-1:], stage.goal, stage.robustness["success_epsilon"])[0]
+    last = tr.T >= tr.T[-1] - 1.0
+    assert final_state_success(tr.X[last], stage.goal, stage.robustness["success_epsilon"]).all()

@@ -40,31 +40,41 @@ pendubot:
   recovery_after: 1.5
   recovery_brake_energy: 0.1
   switch_back_rho_factor: 8.0
-  rate_limit: 0.5
-  rate_limit_lqr_steps: 25
+  # (third round: rate limit 0.5 on the first 25 LQR steps; replaced in the fourth round, below)
   # and a softer stabiliser of its own, R = 1.1 (10 x lqr.yml's; its ROA computed and cached in
   # controllers/data/roa_pendubot_b275e200130295e1.json): 0.660 against 0.636 (validation_recovery_5.json: R none,
   # 0.33, 1.1, 3.3 x rho 2, 4, 8; the delay family 0.56 -> 0.85)
   lqr_R: [1.1, 1.1]
+  # fourth round, on the revised criterion (performance runs within +-1 % of the nominal plant, --perf-spread 0.01;
+  # the third round's choice: 0.719 there): rate limit 0.2 Nm/step on the policy and the first 10 LQR steps, with
+  # the first-order hold: 0.737 (ablation_cost/validation_round4_{1,2,3,4}.json: rho x R, then rate x LQR steps x
+  # hold mode, then the edge of that grid, then rho x R again)
+  rate_limit: 0.2
+  rate_limit_lqr_steps: 10
+  hold_mode: ramp
 acrobot:
   # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
   # validated 0.338 at best)
   policy: trained_policies/acrobot/robust/trials/trial_4.npz
-  rho_factor: 12.0             # 8 until the stabiliser's second grid (below)
-  rate_limit: 0.2
+  rho_factor: 8.0              # 8, then 12 after the stabiliser's second grid (below), 8 again in the fourth round
+  rate_limit: 0.3              # 0.2 until the fourth round
   rate_limit_lqr_steps: 0
   switch_back_distance: 1.5
   # third round: the recovery policy (acrobot/global/policy.npz, energy brake 0.5 J) from 2.5 s on: 0.480 against
   # 0.428 (robust/validation_trial_4_recovery_{1,2,3}.json; a switch back on leaving a region and a limit on the
   # handover did not help)
   recovery_policy: trained_policies/acrobot/global/policy.npz
-  recovery_after: 2.5
+  recovery_after: 2.0          # 2.5 until the fourth round
   recovery_brake_energy: 0.5
   # and a softer stabiliser: R = 1.1 at rho 8: 0.510 against 0.480 (validation_trial_4_recovery_4.json: R none,
   # 0.33, 1.1, 3.3 x rho 4, 8, 16); second grid R 0.66, 1.1, 2.0 x rho 6, 8, 12, then 16, 24 for R 2.0: R 2.0 at
   # rho 12, 0.518 (..._recovery_5.json, _6.json; its ROA cached in controllers/data/roa_acrobot_<S hash>.json)
   lqr_R: [2.0, 2.0]
+  # fourth round, on the revised criterion (performance runs within +-1 %, --perf-spread 0.01; the third round's
+  # choice: 0.512 there): rho 8 with R 2.0 (0.543), then rate limit 0.3 on the policy, switch back 1.5 rad and the
+  # recovery from 2.0 s: 0.558 (robust/validation_trial_4_round4_{1,2,3,4}.json; the handover limit and the
+  # first-order hold validated lower)
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
