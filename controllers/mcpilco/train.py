@@ -94,6 +94,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--hold-mode", choices=("zoh", "ramp"), default="zoh",
                         help="robust variant, stage v2: ramp = first-order hold of the commands in the real trials "
                         "and the particles (recorded in the policy json; deploy.yml hold_mode: null reads it)")
+    parser.add_argument("--horizon", type=int, default=None,
+                        help="robust variant, stage v2: particle horizon in 50 Hz states (train.yml's opt.horizon, 100 = "
+                        "2 s, by default; recorded in the policy json's config.opt.horizon), e.g. 150 for a policy that "
+                        "must stay up")
     parser.add_argument("--stage", choices=("v2", "v3", "hw"), default="v2",
                         help="hw: retrain a shipped policy on the hardware-like plant (needs --init; "
                         "controllers/mcpilco/retrain_hw.py, registry mcpilco_hw); v3: the global policy "
@@ -109,6 +113,10 @@ def main(argv: Sequence[str] | None = None) -> None:
         parser.error("--region-factor and --region-softness are for --stage v3")
     if args.hold_mode != "zoh" and (args.stage != "v2" or args.variant != "robust"):
         parser.error("--hold-mode ramp is for the robust variant on stage v2")
+    if args.horizon is not None and (args.stage != "v2" or args.variant != "robust"):
+        parser.error("--horizon is for the robust variant on stage v2")
+    if args.horizon is not None and not 2 <= args.horizon <= 1000:
+        parser.error(f"--horizon must be an integer in [2, 1000], got {args.horizon}")
     if args.stage == "v3":  # --- the global v3 policy (issue 12): its own loop and settings (global_v3.yml)
         if args.variant != "robust" or args.randomise is not None:
             parser.error("--stage v3 trains the global policy: --variant and --randomise do not apply")
@@ -170,6 +178,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, compile=False))
     if args.hold_mode != "zoh":
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, hold_mode=args.hold_mode))
+    if args.horizon is not None:
+        cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, horizon=args.horizon))
     out = args.out or Path(__file__).resolve().parents[2] / "trained_policies" / args.robot / args.variant
     out.mkdir(parents=True, exist_ok=True)
     command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
