@@ -97,3 +97,25 @@ def test_hold_modes_grid_rows_are_paired(tmp_path):
     keys = ("perf", *validate.FAMILIES)
     assert {k: table[0][k] for k in keys} == {k: table[1][k] for k in keys}
     assert table[2]["perf"] != table[1]["perf"]
+
+
+def test_no_lqr_rows_run_the_recovery_grid_with_a_recovery_policy(tmp_path):
+    """--no-lqr-too with --recovery-policy: the policy-only rows try every recovery option (none: no recovery
+    policy at all); without --recovery-policy they keep the deployed recovery options (keys absent)."""
+    import json
+
+    from controllers.mcpilco.deploy import POLICY_DIR
+
+    rec = POLICY_DIR / "pendubot" / "global" / "policy.npz"
+    out = tmp_path / "v.json"
+    assert validate.main(["--robot", "pendubot", "--n", "1", "--n-perf", "1", "--rho-factors", "4", "--holds", "10",
+                          "--recovery-policy", str(rec), "--recovery-afters", "none,1.5", "--no-lqr-too",
+                          "--out", str(out)]) == 0
+    table = json.loads(out.read_text())["table"]
+    no_lqr = [r for r in table if not r["use_lqr"]]
+    assert [(r["recovery_after"], r["recovery_policy"]) for r in no_lqr] == [(None, None), (1.5, str(rec.resolve()))]
+    assert [r["recovery_after"] for r in table if r["use_lqr"]] == [None, 1.5]
+    assert validate.main(["--robot", "pendubot", "--n", "1", "--n-perf", "1", "--rho-factors", "4", "--holds", "10",
+                          "--no-lqr-too", "--out", str(out)]) == 0
+    no_lqr = [r for r in json.loads(out.read_text())["table"] if not r["use_lqr"]]
+    assert len(no_lqr) == 1 and "recovery_after" not in no_lqr[0]

@@ -177,7 +177,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--hold-modes", default="none",
                         help="hold_mode values to try: zoh, ramp (first-order hold) or 'none' (the policy json's, zoh "
                         "if it names none), comma-separated")
-    parser.add_argument("--no-lqr-too", action="store_true", help="also try use_lqr: false")
+    parser.add_argument("--no-lqr-too", action="store_true",
+                        help="also try use_lqr: false (with --recovery-policy: over the recovery grid, too)")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
     args = parser.parse_args(argv)
     try:
@@ -230,8 +231,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                                                                            back_rhos, afters, brakes, lqr_rs, modes)
                    if (q is not None or s is None) and (a is not None or e is None)]
         if args.no_lqr_too:
-            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m}
-                        for h, q, m in itertools.product(holds, rates, modes)]
+            # with --recovery-policy the policy-only rows run the recovery grid too (without: the deployed recovery)
+            rec = ([{"recovery_after": a, "recovery_brake_energy": e, "recovery_policy": None if a is None else recovery}
+                    for a, e in itertools.product(afters, brakes) if a is not None or e is None]
+                   if recovery is not None else [{}])
+            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m, **r}
+                        for h, q, m, r in itertools.product(holds, rates, modes, rec)]
         table = []
         for opt in options:
             cfg = {**base, **opt}

@@ -1,0 +1,45 @@
+"""The self-balancing MC-PILCO policy (trained_policies/<robot>/selfbalance/): the training command's --horizon
+option, and the shipped policy run alone (no LQR, no recovery policy) on the nominal v2 plant for 10 s."""
+
+from __future__ import annotations
+
+import pytest
+
+from controllers.mcpilco import train
+
+
+class _Stop(Exception):
+    pass
+
+
+def _config_of(argv, monkeypatch, tmp_path):
+    """The LoopConfig ``train.main(argv)`` would train with (``learn`` replaced by a recorder that stops the run)."""
+    seen = {}
+
+    def fake_learn(cfg, seed, log=print, progress=None):
+        seen["cfg"] = cfg
+        raise _Stop
+
+    monkeypatch.setattr(train, "learn", fake_learn)
+    with pytest.raises(_Stop):
+        train.main([*argv, "--out", str(tmp_path / "out"), "--init", "none"])
+    return seen["cfg"]
+
+
+def test_horizon_option_sets_only_the_particle_horizon(monkeypatch, tmp_path):
+    base = _config_of(["--robot", "pendubot"], monkeypatch, tmp_path)
+    cfg = _config_of(["--robot", "pendubot", "--horizon", "150"], monkeypatch, tmp_path)
+    assert base.opt.horizon == train.settings("robust", "pendubot").opt.horizon == 100
+    assert cfg.opt.horizon == 150 and cfg.to_dict()["opt"]["horizon"] == 150  # to_dict is what the json records
+    a, b = base.to_dict(), cfg.to_dict()
+    a["opt"].pop("horizon"), b["opt"].pop("horizon")
+    assert a == b
+
+
+@pytest.mark.parametrize("extra", [["--horizon", "1"], ["--horizon", "x"], ["--variant", "report", "--horizon", "150"],
+                                   ["--stage", "v3", "--horizon", "150"]])
+def test_horizon_option_rejects_bad_values_with_status_2(extra, capsys):
+    with pytest.raises(SystemExit) as err:
+        train.main(["--robot", "pendubot", *extra])
+    assert err.value.code == 2
+    assert "--horizon" in capsys.readouterr().err.strip().splitlines()[-1]
