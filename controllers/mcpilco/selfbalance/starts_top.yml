@@ -1,0 +1,93 @@
+# Self-balancing policy, second mixture (after starts.yml's run passed through the top, trained_policies/README.md):
+# half of the particles at the top in a narrower spread (goal + N(0, diag(0.08, 0.08, 0.3, 0.3)^2)), 20 % along the
+# last real trial, 30 % hanging. Used with python -m controllers.mcpilco.train --variant robust --randomise <this>
+# --horizon 150.
+params:
+  enabled: false
+  probability: 0.05
+  relative:
+    m1r1:
+    - 0.7
+    - 1.3
+    I1:
+    - 0.7
+    - 1.3
+    m2r2:
+    - 0.7
+    - 1.3
+    m2:
+    - 0.7
+    - 1.3
+    I2:
+    - 0.7
+    - 1.3
+  absolute:
+    Ir:
+    - 0.0
+    - 0.00012
+    b1:
+    - -0.12
+    - 0.12
+    cf1:
+    - -0.24
+    - 0.24
+    b2:
+    - -0.12
+    - 0.12
+    cf2:
+    - -0.24
+    - 0.24
+velocity_noise:
+  enabled: false
+  probability: 0.08
+  sigma:
+  - 0.0
+  - 0.55
+torque_noise:
+  enabled: false
+  probability: 0.08
+  sigma:
+  - 0.0
+  - 1.2
+responsiveness:
+  enabled: false
+  probability: 0.08
+  k:
+  - 0.1
+  - 2.0
+delay:
+  enabled: false
+  probability: 0.08
+  seconds:
+  - 0.0
+  - 0.04
+pulses:
+  enabled: false
+  probability: 0.05
+  amplitude:
+  - 0.5
+  - 5.0
+  sigma:
+  - 0.05
+  - 0.1
+  centre:
+  - 0.3
+  - 1.0
+starts:
+  top: 0.5
+  top_sigma:
+  - 0.08
+  - 0.08
+  - 0.3
+  - 0.3
+  along: 0.2
+  along_sigma:
+  - 0.05
+  - 0.05
+  - 0.2
+  - 0.2
+cost:
+  velocity: 0.005
+  torque: 1.0
+  torque_change: 0.2
+  energy: 0.3
