@@ -1,5 +1,6 @@
-"""The self-balancing MC-PILCO policy (trained_policies/<robot>/selfbalance/): the training command's --horizon
-option, and the shipped policy run alone (no LQR, no recovery policy) on the nominal v2 plant for 10 s."""
+"""Tooling for a self-balancing MC-PILCO policy (trained_policies/README.md, "Self-balancing policy"): the training
+command's --horizon option. (No self-balancing policy is shipped yet; the policy-only goal stays the strict xfail in
+tests/test_mcpilco_trained.py.)"""
 
 from __future__ import annotations
 
@@ -44,33 +45,3 @@ def test_horizon_option_rejects_bad_values_with_status_2(extra, capsys):
     assert err.value.code == 2
     assert "--horizon" in capsys.readouterr().err.strip().splitlines()[-1]
 
-
-SHIPPED = ["pendubot"]  # robots with a trained_policies/<robot>/selfbalance/ policy
-
-
-@pytest.mark.parametrize("robot", SHIPPED)
-def test_shipped_selfbalance_policy_alone_ends_in_the_success_box(robot):
-    """The shipped policy alone (no LQR, no recovery policy, no rate limit) on the nominal v2 plant, 10 s, through
-    the deployment's own controller: it swings up and is still inside the success box at the end."""
-    import numpy as np
-
-    from controllers.mcpilco import deploy
-    from controllers.mcpilco.io import load_policy
-    from scoring.robustness import final_state_success
-    from simulator import plant
-    from simulator.simulate import SimConfig, simulate
-    from simulator.stage import load_stage
-
-    path = deploy.POLICY_DIR / robot / "selfbalance" / "policy.npz"
-    _, meta = load_policy(path)  # shipped: a missing file fails here
-    assert meta["robot"] == robot and meta["config"]["opt"]["horizon"] == 150
-    assert meta["interaction_s"] <= 60.0 and meta["commit"] and isinstance(meta["seed"], int)
-    stage = load_stage("v2")
-    params = stage.robot_parameters(robot)
-    ctrl = deploy.build(robot, params, {"policy": str(path), "use_lqr": False})
-    tr = simulate(ctrl, params, config=SimConfig.from_stage(stage))
-    assert tr.T[-1] == pytest.approx(10.0)
-    assert np.abs(tr.U).max() <= meta["u_max"] + 1e-9
-    h = plant.end_effector_height(tr.X, params)
-    assert (h[tr.T >= 5.0] > 0.45).all()  # up for the whole second half, not passing through at the end
-    assert final_state_success(tr.X[-1:], stage.goal, stage.robustness["success_epsilon"])[0]
