@@ -107,14 +107,16 @@ def test_set_overrides_options_with_their_declared_types(tmp_path):
     # the zero policy without LQR (and without the deployed recovery policy) applies zero torque: the pendulum
     # never moves
     assert scores["performance"]["energy"] == 0.0
-    assert_one_line_error(cli("--controller", "mcpilco", "--robot", "pendubot", "--set", "rho_fator=1", *PERF),
-                          "unknown option", "rho_factor")
-    assert_one_line_error(cli("--controller", "mcpilco", "--robot", "pendubot", "--set", "rho_factor=big", *PERF),
-                          "rho_factor", "expected float")
-    assert_one_line_error(cli("--controller", "mcpilco", "--robot", "pendubot", "--set", "policy=nowhere.npz", *PERF),
-                          "does not exist")
-    assert_one_line_error(cli("--controller", "tvlqr", "--robot", "pendubot", "--set", "num_break", *PERF),
-                          "KEY=VALUE")
+    # no --out: the default results/<robot>/<controller> (its lock taken before these errors), under tmp_path, not
+    # the checkout's results/ that other tests (pytest -n) and users share
+    assert_one_line_error(cli("--controller", "mcpilco", "--robot", "pendubot", "--set", "rho_fator=1", *PERF,
+                              cwd=tmp_path), "unknown option", "rho_factor")
+    assert_one_line_error(cli("--controller", "mcpilco", "--robot", "pendubot", "--set", "rho_factor=big", *PERF,
+                              cwd=tmp_path), "rho_factor", "expected float")
+    assert_one_line_error(cli("--controller", "mcpilco", "--robot", "pendubot", "--set", "policy=nowhere.npz", *PERF,
+                              cwd=tmp_path), "does not exist")
+    assert_one_line_error(cli("--controller", "tvlqr", "--robot", "pendubot", "--set", "num_break", *PERF,
+                              cwd=tmp_path), "KEY=VALUE")
 
 
 def trajectory_csv(path, t_end=10.0, rows=None):
