@@ -22,8 +22,11 @@ browser:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null) \
 	  || echo "chromium not installed: the browser test will be skipped"; }
 
+# the suite on TEST_WORKERS processes (pytest-xdist; TEST_WORKERS=0: in this process). --dist loadgroup keeps the
+# tests of one @pytest.mark.xdist_group on one worker (a module's shared fixture is then set up once)
+TEST_WORKERS ?= 2
 test: $(STAMP) browser
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
 lint: $(STAMP)
 	$(PY) -m ruff check .

@@ -18,6 +18,9 @@ from tests.small_stage import small_stage_file
 
 distributed = pytest.importorskip("distributed")
 
+# one worker of ``pytest -n`` (--dist loadgroup) runs the whole module: the module's cluster is started once
+pytestmark = pytest.mark.xdist_group("dask_cluster")
+
 
 @pytest.fixture(scope="module")
 def cluster():
@@ -98,13 +101,15 @@ def test_local_n_cluster_and_in_memory_objects(tmp_path):
     assert spec.simulated == len(spec.rows)
 
 
-def test_in_memory_objects_are_refused_by_a_remote_cluster_and_bad_schedulers_are_one_line_errors():
+def test_in_memory_objects_are_refused_by_a_remote_cluster_and_bad_schedulers_are_one_line_errors(tmp_path):
     with pytest.raises(HarnessError, match="in-memory controller object runs only on the local backends"):
         scoring.evaluate(Damped(), "pendubot", scheduler="tcp://127.0.0.1:1", progress=False)
-    assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--scheduler", "nonsense"),
+    # no --out: the default results/pendubot/lqr (locked while the scheduler is tried) under tmp_path, not the
+    # checkout's results/
+    assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--scheduler", "nonsense", cwd=tmp_path),
                           "--scheduler")
     assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--scheduler", "tcp://127.0.0.1:9",
-                              "--criteria", "robustness"), "cannot reach the Dask scheduler")
+                              "--criteria", "robustness", cwd=tmp_path), "cannot reach the Dask scheduler")
 
 
 def test_remote_path_sends_the_stage_file_and_file_specs_and_records_dying_workers(cluster, tmp_path):
