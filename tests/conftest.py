@@ -1,4 +1,5 @@
-"""Shared fixtures: where the conformance data lives (one helper: tests/conformance.py)."""
+"""Shared fixtures: where the conformance data lives (one helper: tests/conformance.py); the order in which
+``make test`` (pytest -n 2, --dist loadgroup) hands out the tests."""
 
 from __future__ import annotations
 
@@ -7,6 +8,31 @@ from pathlib import Path
 import pytest
 
 from tests.conformance import conformance_path
+
+#: the longest tests (measured with --durations, 16 Dec: 30-100 s each, most of them several processes), started
+#: first so that the two workers of ``pytest -n 2`` end together instead of one of them finishing a long test alone
+#: at the end. Only the order changes; every test runs.
+LONGEST_FIRST = (
+    "tests/test_api_readme.py::",
+    "tests/test_properties.py::test_controller_outputs",
+    "tests/test_dask.py::",
+    "tests/test_wheel.py::",
+    "tests/test_cli_faults.py::test_ctrl_c_concurrent_runs_and_tampered_checkpoints",
+    "tests/test_stage_cli.py::test_v3_registered_controller_writes_its_scores_and_plots",
+    "tests/test_mpc.py::test_batch_equals_single_bitwise",
+    "tests/test_ilqr.py::test_short_trajopt_converges_monotone_within_limits",
+    "tests/test_cli_faults.py::test_uncopyable_factory_product_gets_one_instance_per_run",
+    "tests/test_leaderboard_stages.py::test_v3_build_scores_every_registered_controller_and_reuses",
+    "tests/test_v3.py::",
+)
+
+
+def _rank(item: pytest.Item) -> int:
+    return next((i for i, prefix in enumerate(LONGEST_FIRST) if item.nodeid.startswith(prefix)), len(LONGEST_FIRST))
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    items.sort(key=_rank)  # stable: collection order within each rank and among all other tests
 
 
 @pytest.fixture
