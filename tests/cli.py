@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -29,6 +30,11 @@ def cli(*args: str, timeout: float = 300, cwd: Path = ROOT) -> subprocess.Comple
 def popen(*args: str, cwd: Path = ROOT) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "scoring.run", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=cwd, env=env())
+
+
+def sigint_state() -> str:
+    """This (test) process's SIGINT disposition and blocked signals, for assertion messages."""
+    return f"test process: SIGINT {signal.getsignal(signal.SIGINT)!r}, blocked {signal.pthread_sigmask(signal.SIG_BLOCK, [])}"
 
 
 def assert_one_line_error(proc: subprocess.CompletedProcess, *fragments: str) -> str:

@@ -3,11 +3,19 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 import pytest
 
 from tests.conformance import conformance_path
+
+# A test run started in the background of a non-interactive shell (`cmd &`, as a CI runner or nohup may start it)
+# inherits an ignored SIGINT (POSIX), and so would every CLI subprocess it starts, which then cannot be interrupted:
+# the Ctrl-C tests (tests/test_cli_faults.py) need Python's default handling there. A Python handler here becomes
+# SIG_DFL across exec in the children, where Python installs its own.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 #: the longest tests (measured with --durations, 16 Dec: 30-100 s each, most of them several processes), started
 #: first so that the two workers of ``pytest -n 2`` end together instead of one of them finishing a long test alone

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from tests.cli import FIXTURES, assert_complete, assert_one_line_error, cli, popen, read_rows
+from tests.cli import FIXTURES, assert_complete, assert_one_line_error, cli, popen, read_rows, sigint_state
 
 QUICK = ("--no-plots", "--quiet")
 
@@ -107,7 +107,7 @@ def test_ctrl_c_concurrent_runs_and_tampered_checkpoints(tmp_path):
     _wait_for(ckpt / "chunk_001.json", run)
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=60)
-    assert run.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+    assert run.returncode == 130 and "interrupted" in err and "Traceback" not in err, (sigint_state(), err)
     assert not (out / "scores.json").exists()
     chunk0 = json.loads((ckpt / "chunk_000.json").read_text())
     chunk0["rows"] = [r for r in chunk0["rows"] if r["success"]]
@@ -161,6 +161,6 @@ def test_ctrl_c_interrupts_a_file_spec_run_in_its_workers_and_the_rerun_resumes(
     _wait_for(tmp_path / ".checkpoint" / "chunk_000.json", run)
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=60)
-    assert run.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+    assert run.returncode == 130 and "interrupted" in err and "Traceback" not in err, (sigint_state(), err)
     again = cli(*args, "--quiet")
     assert_complete(again, tmp_path, "robustness")
