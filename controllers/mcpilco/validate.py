@@ -233,21 +233,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         stage = load_stage("v2")
         params = stage.robot_parameters(args.robot)
         runs = validation_runs(stage, params, args.n, args.n_perf, args.seed, args.perf_spread)
+        # the recovery options: after x brake (a brake needs a recovery policy); one grid for both kinds of row
+        recoveries = [{"recovery_after": a, "recovery_brake_energy": e, "recovery_policy": None if a is None else recovery}
+                      for a, e in itertools.product(afters, brakes) if a is not None or e is None]
         # the hold mode varies fastest: the rows of a grid without --hold-modes keep their order
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
-                    "switch_back_distance": b, "switch_back_rho_factor": br, "recovery_after": a,
-                    "recovery_brake_energy": e, "recovery_policy": None if a is None else recovery,
+                    "switch_back_distance": b, "switch_back_rho_factor": br, **rec,
                     "lqr_R": None if lr is None else [lr, lr], "hold_mode": m}
-                   for r, h, q, s, b, br, a, e, lr, m in itertools.product(rhos, holds, rates, lqr_steps, backs,
-                                                                           back_rhos, afters, brakes, lqr_rs, modes)
-                   if (q is not None or s is None) and (a is not None or e is None)]
+                   for r, h, q, s, b, br, rec, lr, m in itertools.product(rhos, holds, rates, lqr_steps, backs,
+                                                                         back_rhos, recoveries, lqr_rs, modes)
+                   if q is not None or s is None]
         if args.no_lqr_too:
             # with --recovery-policy the policy-only rows run the recovery grid too (without: the deployed recovery)
-            rec = ([{"recovery_after": a, "recovery_brake_energy": e, "recovery_policy": None if a is None else recovery}
-                    for a, e in itertools.product(afters, brakes) if a is not None or e is None]
-                   if recovery is not None else [{}])
-            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m, **r}
-                        for h, q, m, r in itertools.product(holds, rates, modes, rec)]
+            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m, **rec}
+                        for h, q, m, rec in itertools.product(holds, rates, modes,
+                                                              recoveries if recovery is not None else [{}])]
         table = []
         for opt in options:
             cfg = {**base, **opt}
