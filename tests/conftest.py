@@ -47,3 +47,16 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 def conformance() -> Path:
     """The conformance folder; skipped with its path as the reason (failed under DPBENCH_REQUIRE_CONFORMANCE)."""
     return conformance_path()
+
+
+@pytest.fixture
+def torch_globals():
+    """train.main sets torch's process-wide settings (threads, float64, flush-denormal) and restores them on return,
+    also when it exits: checked here, since flushed subnormals would break later tests in the same process
+    (hypothesis refuses to generate floats then)."""
+    import torch
+
+    threads, dtype = torch.get_num_threads(), torch.get_default_dtype()
+    yield
+    assert (torch.get_num_threads(), torch.get_default_dtype()) == (threads, dtype)
+    assert torch.tensor(1e-310, dtype=torch.float64).item() != 0.0  # subnormals not flushed

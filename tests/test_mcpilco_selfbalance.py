@@ -27,7 +27,7 @@ def _config_of(argv, monkeypatch, tmp_path):
     return seen["cfg"]
 
 
-def test_horizon_option_sets_only_the_particle_horizon(monkeypatch, tmp_path):
+def test_horizon_option_sets_only_the_particle_horizon(monkeypatch, tmp_path, torch_globals):
     base = _config_of(["--robot", "pendubot"], monkeypatch, tmp_path)
     cfg = _config_of(["--robot", "pendubot", "--horizon", "150"], monkeypatch, tmp_path)
     assert base.opt.horizon == train.settings("robust", "pendubot").opt.horizon == 100

@@ -81,19 +81,6 @@ def test_validate_cli_bad_input_exits_2(capsys):
     assert "--perf-spread" in capsys.readouterr().err
 
 
-@pytest.fixture
-def torch_globals():
-    """train.main sets torch's process-wide settings (threads, float64, flush-denormal): restored afterwards, since
-    flushed subnormals break later tests in the same process (hypothesis refuses to generate floats then)."""
-    import torch
-
-    threads, dtype = torch.get_num_threads(), torch.get_default_dtype()
-    yield
-    torch.set_flush_denormal(False)
-    torch.set_num_threads(threads)
-    torch.set_default_dtype(dtype)
-
-
 def test_train_cli_bad_init_exits_2(tmp_path, capsys, torch_globals):
     from controllers.mcpilco import train
 

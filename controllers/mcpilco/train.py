@@ -72,6 +72,19 @@ def robust_settings(robot: str, init: str | None = None, randomise: dict | None 
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    """The command (see the module docstring). Training sets torch's process-wide settings (one thread, float64,
+    flushed subnormals); they are restored on return, so that ``main(argv)`` called in a process (the tests, a
+    notebook) leaves no flushed subnormals behind (torch has no getter for that flag: back to its default, off)."""
+    threads, dtype = torch.get_num_threads(), torch.get_default_dtype()
+    try:
+        return _main(argv)
+    finally:
+        torch.set_flush_denormal(False)
+        torch.set_num_threads(threads)
+        torch.set_default_dtype(dtype)
+
+
+def _main(argv: Sequence[str] | None) -> None:
     # --- issue 12 item 5: --stage hw retrains a shipped policy on the hardware-like plant (retrain_hw.py) ---
     from controllers.mcpilco import retrain_hw
 
