@@ -22,6 +22,9 @@ from simulator.trajectory import write_atomic
 POLICY_FORM = "sum_of_gaussians_with_angles"
 FEATURES = ["dq1", "dq2", "cos q1", "cos q2", "sin q1", "sin q2"]
 KEYS = ("log_lengthscales", "centers", "linear_weights")
+#: the optional balance head (controllers.mcpilco.policy): both or neither, each of shape (4,)
+HEAD_KEYS = ("balance_gain", "balance_log_width")
+POLICY_FORM_HEAD = POLICY_FORM + "+balance_head"
 
 
 class PolicyFileError(HarnessError, ValueError):
@@ -62,6 +65,17 @@ def validate_arrays(arrays: dict[str, np.ndarray], source: str = "policy") -> di
         raise PolicyFileError(f"{source}: centers has shape {c.shape}, expected (Nb, 6)")
     if w.shape != (c.shape[0],):
         raise PolicyFileError(f"{source}: linear_weights has shape {w.shape}, expected ({c.shape[0]},)")
+    present = [k for k in HEAD_KEYS if k in arrays]
+    if present and len(present) != len(HEAD_KEYS):
+        missing_head = [k for k in HEAD_KEYS if k not in arrays]
+        raise PolicyFileError(f"{source}: balance head incomplete: has {present[0]} but not {missing_head[0]}")
+    for k in present:
+        v = np.asarray(arrays[k])
+        if v.dtype.kind not in "biuf":
+            raise PolicyFileError(f"{source}: {k} is not real numeric (dtype {v.dtype})")
+        if v.shape != (4,):
+            raise PolicyFileError(f"{source}: {k} has shape {v.shape}, expected (4,)")
+        out[k] = np.array(v, dtype=float)
     for k, v in out.items():
         if not np.isfinite(v).all():
             raise PolicyFileError(f"{source}: {k} has non-finite values")
@@ -76,7 +90,8 @@ def save_policy(path: str | Path, arrays: dict[str, np.ndarray], meta: dict[str,
     buf = _io.BytesIO()
     np.savez(buf, **arrays)
     write_atomic(path, _fixed_zip_times(buf.getvalue()))
-    info = {"policy_form": POLICY_FORM, "features": FEATURES, "n_basis": int(arrays["centers"].shape[0]), **meta}
+    form = POLICY_FORM_HEAD if HEAD_KEYS[0] in arrays else POLICY_FORM
+    info = {"policy_form": form, "features": FEATURES, "n_basis": int(arrays["centers"].shape[0]), **meta}
     write_atomic(path.with_suffix(".json"), json.dumps(info, indent=2, sort_keys=False) + "\n")
 
 

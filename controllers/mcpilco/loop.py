@@ -64,6 +64,10 @@ class LoopConfig:
     #: robust variant: start from this policy file (the report variant's policy) instead of a random policy; its
     #: policy is run once on the simulator after the exploration (a data trial), and no multi-start is done
     init_policy: str | None = None
+    #: robust variant: add a balance head to the policy (controllers.mcpilco.policy; a dict with ``sigma`` [4], the
+    #: gate widths, and ``freeze_rbf``: train only the head). Gain 0 at the start, unless the initial policy has a
+    #: head already (then it is trained on from there). None: the plain policy.
+    balance_head: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a dict; the hold mode (``opt.hold_mode``) as the top-level ``hold_mode``."""
@@ -125,6 +129,9 @@ def _multi_start(cfg: LoopConfig, model, first: TorchPolicy, gen: torch.Generato
     best: tuple[float, TorchPolicy] | None = None
     for k in range(cfg.n_starts):
         cand = first if k == 0 else TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
+        if k and cfg.balance_head is not None:
+            cand = TorchPolicy.from_arrays(with_balance_head(cand.arrays(), cfg.balance_head), cfg.u_max,
+                                           freeze_rbf=bool(cfg.balance_head.get("freeze_rbf", False)))
         trace = optimise_policy(model, cand, np.zeros(4), short, gen, prog, rand=cfg.randomise, along=along)
         score = float(np.mean(trace["J"][-10:]))
         log(f"start {k + 1}/{cfg.n_starts}: J {trace['J'][0]:.2f} -> {score:.2f}")
@@ -132,6 +139,16 @@ def _multi_start(cfg: LoopConfig, model, first: TorchPolicy, gen: torch.Generato
             best = (score, cand)
     assert best is not None
     return best[1]
+
+
+def with_balance_head(arrays: dict[str, np.ndarray], head: dict[str, Any]) -> dict[str, np.ndarray]:
+    """``arrays`` with a balance head: kept where the file has one, else gain 0 and gate widths ``head['sigma']``."""
+    from controllers.mcpilco.policy import HEAD_KEYS
+
+    if HEAD_KEYS[0] in arrays:
+        return dict(arrays)
+    sigma = np.asarray(head["sigma"], dtype=float)
+    return {**arrays, "balance_gain": np.zeros(4), "balance_log_width": np.log(sigma)}
 
 
 def curriculum(rand: dict[str, Any]) -> dict[str, Any]:
@@ -156,8 +173,7 @@ def _choose_in_model(cfg, params, data_X, data_U, data_Xn, trial_arrays, history
     for k, (arrays, entry) in enumerate(zip(trial_arrays, history), 1):
         if not math.isfinite(entry["t_up"]):
             continue
-        pol = TorchPolicy(*(torch.as_tensor(arrays[key]) for key in ("log_lengthscales", "centers", "linear_weights")),
-                          cfg.u_max)
+        pol = TorchPolicy.from_arrays(arrays, cfg.u_max)
         with torch.no_grad():
             J, _ = rollout_cost(model, pol, torch.zeros(4, dtype=torch.float64), ocfg,
                                 torch.Generator().manual_seed(CHECK_SEED), 0.0, rand=cfg.randomise, along=along)
@@ -199,12 +215,17 @@ def learn(
     log(f"exploration: {cfg.explore_seconds:.1f} s, max height {trial_summary(explore, params)['max_height']:.3f} m")
 
     policy = TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
+    if cfg.balance_head is not None and not cfg.init_policy:
+        policy = TorchPolicy.from_arrays(with_balance_head(policy.arrays(), cfg.balance_head), cfg.u_max,
+                                         freeze_rbf=bool(cfg.balance_head.get("freeze_rbf", False)))
     if cfg.init_policy:
         from controllers.mcpilco.io import load_policy
 
         init_arrays, _ = load_policy(cfg.init_policy)
-        policy = TorchPolicy(*(torch.as_tensor(init_arrays[k]) for k in ("log_lengthscales", "centers", "linear_weights")),
-                             cfg.u_max)
+        if cfg.balance_head is not None:
+            init_arrays = with_balance_head(init_arrays, cfg.balance_head)
+        policy = TorchPolicy.from_arrays(init_arrays, cfg.u_max,
+                                         freeze_rbf=bool((cfg.balance_head or {}).get("freeze_rbf", False)))
         first = run_trial(NumpyPolicy.from_arrays(init_arrays, cfg.u_max), params, cfg.trial_seconds, hm)
         add(first)
         interaction += cfg.trial_seconds

@@ -120,14 +120,16 @@ def torque_channel(
 
 
 def make_robust_step(model: SpeedIntegrationModel, u_max: float, lc: float, weights: dict[str, float],
-                     pattern: tuple[bool, ...], compile: bool = False, hold_mode: str = "zoh") -> Callable:
+                     pattern: tuple[bool, ...], compile: bool = False, hold_mode: str = "zoh", n_head: int = 0) -> Callable:
     """One randomised particle step as a pure function (see :func:`rollout_cost`); ``pattern`` = which optional
     inputs are present (delay, velocity noise, torque channel, per-particle constants), part of the cache key;
-    ``hold_mode`` ``ramp``: the torque channel always runs, from the particle's previous command ``u_prev``."""
+    ``hold_mode`` ``ramp``: the torque channel always runs, from the particle's previous command ``u_prev``;
+    ``n_head``: the number of balance-head tensors (0 or 2) that follow the policy's three arrays."""
     if hold_mode not in ("zoh", "ramp"):
         raise ValueError(f"hold_mode must be zoh or ramp, got {hold_mode!r}")
     ramp = hold_mode == "ramp"
-    key = ("robust", u_max, lc, tuple(sorted(weights.items())), pattern, compile) + (("ramp",) if ramp else ())
+    key = ("robust", u_max, lc, tuple(sorted(weights.items())), pattern, compile) + (("ramp",) if ramp else ()) + (
+        (("head", n_head),) if n_head else ())
     cache = model.__dict__.setdefault("_step_cache", {})
     if key in cache:
         return cache[key]
@@ -135,13 +137,14 @@ def make_robust_step(model: SpeedIntegrationModel, u_max: float, lc: float, weig
     Ts = model.config.Ts
     active = model.active
 
-    def step(x, xh1, xh2, u_last, u_prev, mask, eps, dw, vs, vz, k, ts, tz, pulse, cst, log_ls, centers, weights_, *gpt):
+    def step(x, xh1, xh2, u_last, u_prev, mask, eps, dw, vs, vz, k, ts, tz, pulse, cst, log_ls, centers, weights_, *rest):
+        head, gpt = rest[:n_head], rest[n_head:]
         xin = x
         if dw is not None:
             xin = dw[:, 0:1] * x + dw[:, 1:2] * xh1 + dw[:, 2:3] * xh2
         if vs is not None:
             xin = torch.cat([xin[:, :2], xin[:, 2:] + vs[:, None] * vz], 1)
-        u = policy_apply(xin, log_ls, centers, weights_, u_max, mask)
+        u = policy_apply(xin, log_ls, centers, weights_, u_max, mask, head)
         if ramp:
             ua, ul = torque_channel(u, u_last, k, ts, tz, pulse, limit, u_from=u_prev)
         elif k is not None or ts is not None or pulse is not None:
@@ -160,18 +163,19 @@ def make_robust_step(model: SpeedIntegrationModel, u_max: float, lc: float, weig
     return fn
 
 
-def make_step(model: SpeedIntegrationModel, u_max: float, lc: float, compile: bool = False) -> Callable:
-    """One particle time step as a pure function ``step(x, mask, eps, log_ls, centers, weights, *gp_tensors) ->
-    (x_next, mean cost of x_next)``; with ``compile`` it is ``torch.compile``-d once per model object and shape
-    (about a minute; then ~4x faster than eager on the CPU). The GP tensors are arguments, so refitting the GP
-    does not recompile."""
-    key = (u_max, lc, compile)
+def make_step(model: SpeedIntegrationModel, u_max: float, lc: float, compile: bool = False, n_head: int = 0) -> Callable:
+    """One particle time step as a pure function ``step(x, mask, eps, log_ls, centers, weights, *head,
+    *gp_tensors) -> (x_next, mean cost of x_next)`` (``n_head`` balance-head tensors, 0 or 2); with ``compile`` it
+    is ``torch.compile``-d once per model object and shape (about a minute; then ~4x faster than eager on the CPU).
+    The GP tensors are arguments, so refitting the GP does not recompile."""
+    key = (u_max, lc, compile) + ((("head", n_head),) if n_head else ())
     cache = model.__dict__.setdefault("_step_cache", {})
     if key in cache:
         return cache[key]
 
-    def step(x, mask, eps, log_ls, centers, weights, *gp_tensors):
-        u = policy_apply(x, log_ls, centers, weights, u_max, mask)
+    def step(x, mask, eps, log_ls, centers, weights, *rest):
+        head, gp_tensors = rest[:n_head], rest[n_head:]
+        u = policy_apply(x, log_ls, centers, weights, u_max, mask, head)
         xn = model.step(x, u, eps, gp_tensors if gp_tensors else None)
         return xn, saturated_cost(xn, lc).mean()
 
@@ -212,13 +216,13 @@ def rollout_cost(
     dt = x0.dtype
     x = x0[None, :] + math.sqrt(cfg.x0_var) * torch.randn(N, 4, generator=gen, dtype=dt)
     eps, masks = _model_noise_and_masks(N, H, policy.linear_weights.shape[0], p_drop, gen, dt)
-    step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile)
+    ll, c, w, *head = policy.parameters()
+    step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile, len(head))
     gpt = model.gp.tensors() if model.gp is not None else ()
-    ll, c, w = policy.parameters()
     cost = saturated_cost(x, cfg.cost_lc).mean()
     states = [x] if return_states else None
     for t in range(H - 1):
-        x, ct = step(x, masks[t], eps[t], ll, c, w, *gpt)
+        x, ct = step(x, masks[t], eps[t], ll, c, w, *head, *gpt)
         cost = cost + ct
         if states is not None:
             states.append(x)
@@ -236,9 +240,10 @@ def _rollout_cost_randomised(model, policy, x0, cfg, gen, p_drop, return_states,
         cst = tuple(v if torch.is_tensor(v) else torch.full((N,), float(v), dtype=dt) for v in d.constants)
     pattern = (d.delay_w is not None, d.vel_sigma is not None, d.k is not None, d.torque_sigma is not None,
                d.pulse is not None, cst is not None)
-    step = make_robust_step(model, policy.u_max, cfg.cost_lc, rand["cost"], pattern, cfg.compile, cfg.hold_mode)
+    ll, c, w, *head = policy.parameters()
+    step = make_robust_step(model, policy.u_max, cfg.cost_lc, rand["cost"], pattern, cfg.compile, cfg.hold_mode,
+                            len(head))
     gpt = model.gp.tensors() if model.gp is not None else ()
-    ll, c, w = policy.parameters()
     cost = saturated_cost(x, cfg.cost_lc).mean()
     states = [x] if return_states else None
     xh1 = xh2 = x
@@ -249,7 +254,7 @@ def _rollout_cost_randomised(model, policy, x0, cfg, gen, p_drop, return_states,
             x, xh1, xh2, u_last, u_prev, masks[t], eps[t], d.delay_w, d.vel_sigma,
             None if d.vel_z is None else d.vel_z[t], d.k, d.torque_sigma,
             None if d.torque_z is None else d.torque_z[t], None if d.pulse is None else d.pulse[t], cst,
-            ll, c, w, *gpt,
+            ll, c, w, *head, *gpt,
         )
         xh2, xh1, x = xh1, x, xn
         cost = cost + ct
@@ -303,7 +308,7 @@ def optimise_policy(
     """
     x0t = torch.as_tensor(np.asarray(x0, dtype=float))
     along_t = None if along is None else torch.as_tensor(np.asarray(along, dtype=float))
-    params = policy.parameters()
+    params = policy.trainable() if hasattr(policy, "trainable") else policy.parameters()
     lr, p, sigma_s = cfg.lr, cfg.p_drop, cfg.min_diff_cost
     opt = torch.optim.Adam(params, lr=lr)
     monitor = PlateauMonitor(cfg.alpha)

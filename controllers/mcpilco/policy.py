@@ -6,6 +6,17 @@ all bases), centres c_j and weights w_j (the layout of the published ``policy_1_
     s = phi / l,   a = sum_j w_j exp(-||c_j / l - s||^2),   u = u_M tanh(a / u_M)   [Nm]
 
 No factor 1/2, no bias. Dropout (training only) multiplies the basis activations by a Bernoulli mask / (1 - p).
+
+Optional balance head (our extension, ``balance_gain`` k [4] and ``balance_log_width`` log sigma [4] in the npz):
+a gated linear feedback about the upright that takes over from the sum of Gaussians near the top,
+
+    e = [wrap(q1 - pi), wrap(q2), q1', q2'],   g = exp(-1/2 sum_i (e_i / sigma_i)^2),
+    a = (1 - g) a_rbf + g k.e,   u = u_M tanh(a / u_M)
+
+(wrap to (-pi, pi] by atan2). A sum of broad Gaussians cannot make the ~30 Nm/rad slope that balancing at the top
+needs (trained_policies/README.md, "Self-balancing policy"); the head can, and it is trained like every other policy
+parameter by the particle rollouts. Policies without the head keys are the plain form, bit for bit. In training the
+gain is held as k / GAIN_SCALE, so that Adam's step of about lr per step moves k by GAIN_SCALE x lr.
 """
 
 from __future__ import annotations
@@ -21,6 +32,33 @@ if TYPE_CHECKING:  # torch is imported where it is used, so the numpy deployment
     import torch
 
 N_FEATURES = 6
+#: the balance head's gain is optimised in units of this many Nm per rad (rad/s)
+GAIN_SCALE = 40.0
+HEAD_KEYS = ("balance_gain", "balance_log_width")
+
+
+def head_error_torch(x: torch.Tensor) -> torch.Tensor:
+    """x [N, 4] -> e [N, 4] = [wrap(q1 - pi), wrap(q2), q1', q2'] (wrapped by atan2 into (-pi, pi])."""
+    import torch
+
+    s1, c1 = torch.sin(x[:, 0]), torch.cos(x[:, 0])
+    return torch.stack([torch.atan2(-s1, -c1), torch.atan2(torch.sin(x[:, 1]), torch.cos(x[:, 1])), x[:, 2], x[:, 3]], 1)
+
+
+def head_error_numpy(x: np.ndarray) -> np.ndarray:
+    """x [n, 4] -> e [n, 4], as :func:`head_error_torch`."""
+    return np.stack([np.arctan2(-np.sin(x[:, 0]), -np.cos(x[:, 0])), np.arctan2(np.sin(x[:, 1]), np.cos(x[:, 1])),
+                     x[:, 2], x[:, 3]], 1)
+
+
+def blend_head_numpy(x: np.ndarray, a: np.ndarray, gain: np.ndarray, log_width: np.ndarray) -> np.ndarray:
+    """The pre-tanh output with the balance head: (1 - g) a + g k.e (row-independent elementwise arithmetic)."""
+    e = head_error_numpy(x)
+    z = e * np.exp(-log_width)
+    q = z[:, 0] * z[:, 0] + z[:, 1] * z[:, 1] + z[:, 2] * z[:, 2] + z[:, 3] * z[:, 3]
+    g = np.exp(-0.5 * q)
+    lin = e[:, 0] * gain[0] + e[:, 1] * gain[1] + e[:, 2] * gain[2] + e[:, 3] * gain[3]
+    return (1.0 - g) * a + g * lin
 
 
 def features_torch(x: torch.Tensor) -> torch.Tensor:
@@ -44,8 +82,10 @@ def policy_apply(
     linear_weights: torch.Tensor,
     u_max: float,
     mask: torch.Tensor | None = None,
+    head: tuple[torch.Tensor, torch.Tensor] | tuple[()] = (),
 ) -> torch.Tensor:
-    """The policy as a pure function: x [N, 4] -> u [N] (mask [N, Nb] scaled by 1/(1-p), or None)."""
+    """The policy as a pure function: x [N, 4] -> u [N] (mask [N, Nb] scaled by 1/(1-p), or None); ``head``:
+    the balance head's (gain / GAIN_SCALE, log width), or () for the plain policy."""
     import torch
 
     inv = torch.exp(-log_lengthscales)
@@ -56,17 +96,46 @@ def policy_apply(
     if mask is not None:
         act = act * mask
     a = act @ linear_weights
+    if head:
+        gain_raw, log_width = head
+        e = head_error_torch(x)
+        g = torch.exp(-0.5 * ((e * torch.exp(-log_width)) ** 2).sum(1))
+        a = (1.0 - g) * a + g * (e @ (GAIN_SCALE * gain_raw))
     return u_max * torch.tanh(a / u_max)
 
 
 class TorchPolicy:
-    """Trainable parameters ``log_lengthscales [6]``, ``centers [Nb, 6]``, ``linear_weights [Nb]`` (leaf tensors)."""
+    """Trainable parameters ``log_lengthscales [6]``, ``centers [Nb, 6]``, ``linear_weights [Nb]`` (leaf tensors),
+    and with ``head`` = (gain [4], log width [4]) the balance head's (gain held as gain / GAIN_SCALE).
+    ``freeze_rbf``: only the head is trained (:meth:`trainable`)."""
 
-    def __init__(self, log_lengthscales: torch.Tensor, centers: torch.Tensor, linear_weights: torch.Tensor, u_max: float):
-        self.log_lengthscales = log_lengthscales.detach().clone().requires_grad_(True)
-        self.centers = centers.detach().clone().requires_grad_(True)
-        self.linear_weights = linear_weights.detach().clone().requires_grad_(True)
+    def __init__(self, log_lengthscales: torch.Tensor, centers: torch.Tensor, linear_weights: torch.Tensor, u_max: float,
+                 head: tuple[torch.Tensor, torch.Tensor] | None = None, freeze_rbf: bool = False):
+        if freeze_rbf and head is None:
+            raise ValueError("freeze_rbf needs a balance head (nothing else would be trained)")
+        rbf_grad = not freeze_rbf
+        self.log_lengthscales = log_lengthscales.detach().clone().requires_grad_(rbf_grad)
+        self.centers = centers.detach().clone().requires_grad_(rbf_grad)
+        self.linear_weights = linear_weights.detach().clone().requires_grad_(rbf_grad)
         self.u_max = float(u_max)
+        self.freeze_rbf = bool(freeze_rbf)
+        self.head: tuple = ()
+        if head is not None:
+            gain, log_width = head
+            self.head = ((gain.detach().clone() / GAIN_SCALE).requires_grad_(True),
+                         log_width.detach().clone().requires_grad_(True))
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], u_max: float, freeze_rbf: bool = False) -> TorchPolicy:
+        """From the npz layout (with the balance head where its keys are present)."""
+        import torch
+
+        head = None
+        if HEAD_KEYS[0] in arrays:
+            head = tuple(torch.as_tensor(np.asarray(arrays[k], dtype=float)) for k in HEAD_KEYS)
+        return cls(*(torch.as_tensor(np.asarray(arrays[k], dtype=float)) for k in ("log_lengthscales", "centers",
+                                                                                   "linear_weights")),
+                   u_max, head, freeze_rbf)
 
     @classmethod
     def random(cls, n_basis: int, u_max: float, gen: torch.Generator, vel_range: float = 2.0 * math.pi) -> TorchPolicy:
@@ -82,19 +151,29 @@ class TorchPolicy:
         return cls(torch.zeros(N_FEATURES, dtype=dt), centers, w, u_max)
 
     def parameters(self) -> list[torch.Tensor]:
-        return [self.log_lengthscales, self.centers, self.linear_weights]
+        """All parameters, in the order the particle steps take them: the three arrays, then the head's."""
+        return [self.log_lengthscales, self.centers, self.linear_weights, *self.head]
+
+    def trainable(self) -> list[torch.Tensor]:
+        """The parameters the optimiser moves (only the head's with ``freeze_rbf``)."""
+        return list(self.head) if self.freeze_rbf else self.parameters()
 
     def __call__(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         """x [N, 4] -> u [N]; ``mask`` [N, Nb] already scaled by 1/(1-p) (None: no dropout)."""
-        return policy_apply(x, self.log_lengthscales, self.centers, self.linear_weights, self.u_max, mask)
+        return policy_apply(x, self.log_lengthscales, self.centers, self.linear_weights, self.u_max, mask, self.head)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The npz layout: log_lengthscales (6,), centers (Nb, 6), linear_weights (Nb,)."""
-        return {
+        """The npz layout: log_lengthscales (6,), centers (Nb, 6), linear_weights (Nb,) [, balance_gain (4,),
+        balance_log_width (4,)]."""
+        out = {
             "log_lengthscales": self.log_lengthscales.detach().numpy().copy(),
             "centers": self.centers.detach().numpy().copy(),
             "linear_weights": self.linear_weights.detach().numpy().copy(),
         }
+        if self.head:
+            out["balance_gain"] = (GAIN_SCALE * self.head[0].detach()).numpy().copy()
+            out["balance_log_width"] = self.head[1].detach().numpy().copy()
+        return out
 
     def state(self) -> list[torch.Tensor]:
         return [p.detach().clone() for p in self.parameters()]
@@ -110,15 +189,18 @@ class TorchPolicy:
 class NumpyPolicy:
     """Deployment form of the same policy, vectorised over states: ``__call__(X [n, 4]) -> u [n]``."""
 
-    def __init__(self, log_lengthscales: np.ndarray, centers: np.ndarray, linear_weights: np.ndarray, u_max: float):
+    def __init__(self, log_lengthscales: np.ndarray, centers: np.ndarray, linear_weights: np.ndarray, u_max: float,
+                 head: tuple[np.ndarray, np.ndarray] | None = None):
         self.inv_ls = np.exp(-np.asarray(log_lengthscales, dtype=float))
         self.cs = np.asarray(centers, dtype=float) * self.inv_ls  # [Nb, 6]
         self.w = np.asarray(linear_weights, dtype=float)
         self.u_max = float(u_max)
+        self.head = None if head is None else tuple(np.asarray(h, dtype=float).copy() for h in head)
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray], u_max: float) -> NumpyPolicy:
-        return cls(arrays["log_lengthscales"], arrays["centers"], arrays["linear_weights"], u_max)
+        head = tuple(arrays[k] for k in HEAD_KEYS) if HEAD_KEYS[0] in arrays else None
+        return cls(arrays["log_lengthscales"], arrays["centers"], arrays["linear_weights"], u_max, head)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """u [n] for states X [n, 4]: compiled squared distances and row sums, numpy's exp and tanh; bit-identical
@@ -128,6 +210,8 @@ class NumpyPolicy:
         squared_distances(X, self.inv_ls, np.ascontiguousarray(self.cs.T), d2)
         a = np.empty(len(X))
         weighted_row_sums(np.exp(-d2), np.ascontiguousarray(self.w), a)
+        if self.head is not None:
+            a = blend_head_numpy(X, a, *self.head)
         return self.u_max * np.tanh(a / self.u_max)
 
     def call_numpy(self, X: np.ndarray) -> np.ndarray:
@@ -139,4 +223,6 @@ class NumpyPolicy:
         for j in range(1, s.shape[1]):
             d2 = d2 + (s[:, None, j] - self.cs[None, :, j]) ** 2
         a = np.sum(np.exp(-d2) * self.w, axis=1)
+        if self.head is not None:
+            a = blend_head_numpy(np.atleast_2d(np.asarray(X, dtype=float)), a, *self.head)
         return self.u_max * np.tanh(a / self.u_max)

@@ -179,6 +179,8 @@ def resolve_init(robot: str, spec: str) -> InitPolicy:
         arrays, meta = load_policy(path)
     except PolicyFileError as err:
         raise RetrainError(f"--init: {err}") from None
+    if "balance_gain" in arrays:
+        raise RetrainError(f"--init: '{spec}' has a balance head; the hw retraining trains the plain form")
     run_folder = path.parent.parent if path.parent.name == "trials" else path.parent
     if "wall_time_s" not in meta and path.parent.name == "trials":  # a trial file: its training run's record
         run_json = run_folder / "policy.json"

@@ -59,6 +59,36 @@ def settings(variant: str, robot: str) -> LoopConfig:
     return LoopConfig(robot=robot, model=model, opt=opt, **values)
 
 
+HEAD_FILE = Path(__file__).with_name("selfbalance") / "head.yml"
+
+
+def load_head_config(path: Path) -> dict:
+    """The balance head's settings (``sigma``: 4 positive gate widths [rad, rad, rad/s, rad/s]; ``freeze_rbf``:
+    bool; optional ``n_trials`` and ``steps`` per trial for the run); raises ValueError with a one-line message."""
+    try:
+        raw = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise ValueError(f"{path}: {str(err).splitlines()[0]}") from None
+    if not isinstance(raw, dict):
+        raise ValueError(f"{path}: expected a mapping with sigma and freeze_rbf")
+    unknown = sorted(set(raw) - {"sigma", "freeze_rbf", "n_trials", "steps"})
+    if unknown:
+        raise ValueError(f"{path}: unknown key {unknown[0]!r} (known: sigma, freeze_rbf, n_trials, steps)")
+    for key in ("n_trials", "steps"):
+        v = raw.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 10000):
+            raise ValueError(f"{path}: {key} must be an integer in [1, 10000], got {v!r}")
+    sigma = raw.get("sigma")
+    if (not isinstance(sigma, list) or len(sigma) != 4
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < float("inf") for v in sigma)):
+        raise ValueError(f"{path}: sigma must be a list of 4 positive numbers, got {sigma!r}")
+    freeze = raw.get("freeze_rbf", False)
+    if not isinstance(freeze, bool):
+        raise ValueError(f"{path}: freeze_rbf must be true or false, got {freeze!r}")
+    return {"sigma": [float(v) for v in sigma], "freeze_rbf": freeze, "n_trials": raw.get("n_trials"),
+            "steps": raw.get("steps")}
+
+
 def _sha256(path: Path) -> str:
     import hashlib
 
@@ -111,6 +141,10 @@ def _main(argv: Sequence[str] | None) -> None:
                         help="robust variant, stage v2: particle horizon in 50 Hz states (train.yml's opt.horizon, 100 = "
                         "2 s, by default; recorded in the policy json's config.opt.horizon), e.g. 150 for a policy that "
                         "must stay up")
+    parser.add_argument("--balance-head", nargs="?", type=Path, const=HEAD_FILE, default=None, metavar="YAML",
+                        help="robust variant, stage v2: add a balance head (gated linear feedback about the top, "
+                        "controllers/mcpilco/policy.py) to the policy, gain 0 at the start; YAML: gate widths and "
+                        f"freeze_rbf (default {HEAD_FILE.relative_to(ROOT_POLICIES.parent)})")
     parser.add_argument("--stage", choices=("v2", "v3", "hw"), default="v2",
                         help="hw: retrain a shipped policy on the hardware-like plant (needs --init; "
                         "controllers/mcpilco/retrain_hw.py, registry mcpilco_hw); v3: the global policy "
@@ -128,6 +162,15 @@ def _main(argv: Sequence[str] | None) -> None:
         parser.error("--hold-mode ramp is for the robust variant on stage v2")
     if args.horizon is not None and (args.stage != "v2" or args.variant != "robust"):
         parser.error("--horizon is for the robust variant on stage v2")
+    if args.balance_head is not None and (args.stage != "v2" or args.variant != "robust"):
+        parser.error("--balance-head is for the robust variant on stage v2")
+    head_cfg = None
+    if args.balance_head is not None:
+        try:
+            head_cfg = load_head_config(args.balance_head)
+        except ValueError as err:
+            print(f"error: --balance-head: {err}", file=sys.stderr)
+            sys.exit(2)
     if args.horizon is not None and not 2 <= args.horizon <= 1000:
         parser.error(f"--horizon must be an integer in [2, 1000], got {args.horizon}")
     if args.stage == "v3":  # --- the global v3 policy (issue 12): its own loop and settings (global_v3.yml)
@@ -136,7 +179,8 @@ def _main(argv: Sequence[str] | None) -> None:
         init = None if args.init is None or args.init.lower() == "none" else Path(args.init)
         if init is not None:
             try:
-                load_policy(init)
+                if "balance_gain" in load_policy(init)[0]:
+                    raise PolicyFileError(f"{init}: a policy with a balance head; --stage v3 trains the plain form")
             except PolicyFileError as err:
                 print(f"error: --init: {err}", file=sys.stderr)
                 sys.exit(2)
@@ -193,6 +237,12 @@ def _main(argv: Sequence[str] | None) -> None:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, hold_mode=args.hold_mode))
     if args.horizon is not None:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, horizon=args.horizon))
+    if head_cfg is not None:  # the head file may also set the number of trials and steps per trial
+        cfg = dataclasses.replace(cfg, balance_head=head_cfg)
+        if head_cfg["n_trials"] is not None:
+            cfg = dataclasses.replace(cfg, n_trials=head_cfg["n_trials"])
+        if head_cfg["steps"] is not None:
+            cfg = dataclasses.replace(cfg, steps=(head_cfg["steps"],))
     out = args.out or Path(__file__).resolve().parents[2] / "trained_policies" / args.robot / args.variant
     out.mkdir(parents=True, exist_ok=True)
     command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
