@@ -185,3 +185,68 @@ def test_v3_training_refuses_a_head_policy(tmp_path, capsys):
         train.main(["--robot", "pendubot", "--stage", "v3", "--init", str(tmp_path / "h.npz")])
     assert err.value.code == 2
     assert "balance head" in capsys.readouterr().err.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_model_lqr_gain_stabilises_the_models_linearisation(robot):
+    """The head's initial gain (init_lqr) is the discrete LQR of the model's 20 ms step at the top: the closed
+    loop of that linearisation is stable, and the gain is the LQR's (a smaller R gives a larger gain)."""
+    from controllers.mcpilco.loop import model_lqr_gain
+    from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
+
+    model = SpeedIntegrationModel(load_stage("v2").robot_parameters(robot), ModelConfig())
+    Q = [0.97, 0.93, 0.39, 0.26]
+    k = model_lqr_gain(model, Q, 1.1)
+    xs = torch.tensor([np.pi, 0.0, 0.0, 0.0], dtype=torch.float64)
+    A, B = torch.autograd.functional.jacobian(lambda x, u: model.step(x[None], u, None)[0], (xs, torch.zeros(1)))
+    A, B = A.numpy(), B.numpy().reshape(4, 1)
+    assert np.abs(np.linalg.eigvals(A)).max() > 1.0  # the upright is unstable open loop
+    assert np.abs(np.linalg.eigvals(A + B @ k[None, :])).max() < 1.0
+    assert np.abs(model_lqr_gain(model, Q, 0.11)).sum() > np.abs(k).sum()
+
+
+def test_init_lqr_in_the_head_file_is_validated(tmp_path, capsys):
+    ok = tmp_path / "ok.yml"
+    ok.write_text("sigma: [1, 1, 1, 1]\ninit_lqr: {Q: [1, 1, 0.5, 0], R: 2}\n")
+    assert train.load_head_config(ok)["init_lqr"] == {"Q": [1.0, 1.0, 0.5, 0.0], "R": 2.0}
+    for bad in ("init_lqr: {Q: [1, 1, 1], R: 1}", "init_lqr: {Q: [1, 1, 1, 1], R: 0}", "init_lqr: 3",
+                "init_lqr: {Q: [1, 1, 1, 1], R: 1, S: 2}"):
+        path = tmp_path / "bad.yml"
+        path.write_text("sigma: [1, 1, 1, 1]\n" + bad + "\n")
+        with pytest.raises(SystemExit) as err:
+            train.main(["--robot", "pendubot", "--balance-head", str(path), "--out", str(tmp_path / "o")])
+        assert err.value.code == 2
+        line = capsys.readouterr().err.strip().splitlines()
+        assert len(line) == 1 and "init_lqr must be a mapping" in line[0]
+
+
+def test_learn_starts_the_head_from_the_learnt_models_lqr(monkeypatch):
+    """With init_lqr the first optimisation starts from the gain of the model fitted to the first data (the RBF
+    part frozen), not from 0."""
+    import dataclasses
+
+    from controllers.mcpilco import loop
+    from controllers.mcpilco.model import ModelConfig
+
+    seen = {}
+
+    def fake_optimise(model, policy, x0, cfg, gen, progress=None, rand=None, along=None):
+        seen["gain"] = policy.arrays()["balance_gain"]
+        seen["k"] = loop.model_lqr_gain(model, [0.97, 0.93, 0.39, 0.26], 3.0)
+        seen["frozen"] = [p.requires_grad for p in policy.parameters()]
+        raise _Stop
+
+    monkeypatch.setattr(loop, "optimise_policy", fake_optimise)
+    torch.set_default_dtype(torch.float64)
+    try:
+        cfg = loop.LoopConfig(robot="pendubot", n_basis=8, explore_seconds=0.4, trial_seconds=0.4, n_trials=1,
+                              model=ModelConfig(n_inducing=10, hyper_max_points=20, hyper_steps=2),
+                              balance_head={"sigma": [0.5, 0.5, 3.0, 3.0], "freeze_rbf": True,
+                                            "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 3.0}})
+        cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, n_particles=4, horizon=5))
+        with pytest.raises(_Stop):
+            loop.learn(cfg, 0, log=lambda s: None)
+    finally:
+        torch.set_default_dtype(torch.float32)
+    np.testing.assert_allclose(seen["gain"], seen["k"], rtol=1e-12)
+    assert np.abs(seen["gain"]).max() > 1.0 and seen["frozen"] == [False, False, False, True, True]

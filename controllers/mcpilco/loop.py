@@ -151,6 +151,28 @@ def with_balance_head(arrays: dict[str, np.ndarray], head: dict[str, Any]) -> di
     return {**arrays, "balance_gain": np.zeros(4), "balance_log_width": np.log(sigma)}
 
 
+def model_lqr_gain(model: SpeedIntegrationModel, Q, R: float) -> np.ndarray:
+    """The balance head's initial gain from the *learnt* model: the model's mean 20 ms transition linearised at
+    the upright (autograd), then the discrete-time LQR with state weights ``Q`` [4] and torque weight ``R``.
+    Returns k [4] with u = k.e, e = x - [pi, 0, 0, 0] (k = -K)."""
+    import scipy.linalg
+
+    xs = torch.tensor([[math.pi, 0.0, 0.0, 0.0]], dtype=torch.float64)
+    us = torch.zeros(1, dtype=torch.float64)
+
+    def f(x, u):
+        with torch.no_grad():
+            gpt = model.gp.tensors() if model.gp is not None else None
+        return model.step(x[None, :], u, None, gpt)[0]
+
+    A, B = torch.autograd.functional.jacobian(f, (xs[0], us))
+    A, B = A.detach().numpy(), B.detach().numpy().reshape(4, 1)
+    Qm, Rm = np.diag(np.asarray(Q, dtype=float)), np.array([[float(R)]])
+    P = scipy.linalg.solve_discrete_are(A, B, Qm, Rm)
+    K = np.linalg.solve(Rm + B.T @ P @ B, B.T @ P @ A)
+    return -K[0]
+
+
 def curriculum(rand: dict[str, Any]) -> dict[str, Any]:
     """The early trials' randomisation: every family's probability halved, no score-cost terms."""
     out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in rand.items()}
@@ -242,6 +264,14 @@ def learn(
         log(f"trial {trial_k + 1}: model n={stats['n']:.0f} prior_rms={stats['prior_rms']:.4g} "
             f"gp_rms={stats['gp_rms']:.4g} sigma_n=({stats['sigma_n0']:.3g}, {stats['sigma_n1']:.3g}) "
             f"M={stats['inducing']:.0f} fit {t_fit:.1f} s")
+        head_init = (cfg.balance_head or {}).get("init_lqr")
+        if trial_k == 0 and head_init and policy.head and not float(torch.abs(policy.head[0].detach()).max()):
+            from controllers.mcpilco.policy import GAIN_SCALE
+
+            k0 = model_lqr_gain(model, head_init["Q"], head_init["R"])
+            with torch.no_grad():
+                policy.head[0].copy_(torch.as_tensor(k0) / GAIN_SCALE)
+            log(f"balance head: initial gain from the learnt model's LQR at the top: {np.round(k0, 2).tolist()}")
         steps = cfg.steps[min(trial_k, len(cfg.steps) - 1)]
         opt_cfg = dataclasses.replace(cfg.opt, max_steps=steps)
 

@@ -64,16 +64,25 @@ HEAD_FILE = Path(__file__).with_name("selfbalance") / "head.yml"
 
 def load_head_config(path: Path) -> dict:
     """The balance head's settings (``sigma``: 4 positive gate widths [rad, rad, rad/s, rad/s]; ``freeze_rbf``:
-    bool; optional ``n_trials`` and ``steps`` per trial for the run); raises ValueError with a one-line message."""
+    bool; optional ``n_trials`` and ``steps`` per trial for the run; optional ``init_lqr`` {Q [4], R}: the initial
+    gain from the LQR of the learnt model, :func:`controllers.mcpilco.loop.model_lqr_gain`); raises ValueError with
+    a one-line message."""
     try:
         raw = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as err:
         raise ValueError(f"{path}: {str(err).splitlines()[0]}") from None
     if not isinstance(raw, dict):
         raise ValueError(f"{path}: expected a mapping with sigma and freeze_rbf")
-    unknown = sorted(set(raw) - {"sigma", "freeze_rbf", "n_trials", "steps"})
+    unknown = sorted(set(raw) - {"sigma", "freeze_rbf", "n_trials", "steps", "init_lqr"})
     if unknown:
-        raise ValueError(f"{path}: unknown key {unknown[0]!r} (known: sigma, freeze_rbf, n_trials, steps)")
+        raise ValueError(f"{path}: unknown key {unknown[0]!r} (known: sigma, freeze_rbf, n_trials, steps, init_lqr)")
+    init = raw.get("init_lqr")
+    if init is not None:
+        q, r = (init.get("Q"), init.get("R")) if isinstance(init, dict) else (None, None)
+        if (not isinstance(init, dict) or set(init) != {"Q", "R"} or not isinstance(q, list) or len(q) != 4
+                or not all(_positive(v, zero_ok=True) for v in q) or not _positive(r)):
+            raise ValueError(f"{path}: init_lqr must be a mapping with Q (4 numbers >= 0) and R (> 0), got {init!r}")
+        init = {"Q": [float(v) for v in q], "R": float(r)}
     for key in ("n_trials", "steps"):
         v = raw.get(key)
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 10000):
@@ -86,7 +95,12 @@ def load_head_config(path: Path) -> dict:
     if not isinstance(freeze, bool):
         raise ValueError(f"{path}: freeze_rbf must be true or false, got {freeze!r}")
     return {"sigma": [float(v) for v in sigma], "freeze_rbf": freeze, "n_trials": raw.get("n_trials"),
-            "steps": raw.get("steps")}
+            "steps": raw.get("steps"), "init_lqr": init}
+
+
+def _positive(v, zero_ok: bool = False) -> bool:
+    return (isinstance(v, (int, float)) and not isinstance(v, bool) and v < float("inf")
+            and (v >= 0 if zero_ok else v > 0))
 
 
 def _sha256(path: Path) -> str:

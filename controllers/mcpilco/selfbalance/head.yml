@@ -1,10 +1,18 @@
 # The balance head of `train --balance-head` (controllers/mcpilco/policy.py): a gated linear feedback about the top,
 # a = (1 - g) a_rbf + g k.e with g = exp(-1/2 sum (e_i / sigma_i)^2), e = [wrap(q1 - pi), wrap(q2), q1', q2'].
-# The gain k starts at 0 and is learnt by the particle rollouts; the widths start here and are learnt too.
-# sigma: chosen before training from a check that a gated feedback of this width can hold the nominal swing-up's
-# arrival at 1.5 Nm and 50 Hz on both robots (a feedback of LQR gains in such a gate did; 0.3 rad failed on the
-# acrobot with some gains, 0.5 rad held with all tried) -- not from scoring results.
+# The gain k and the widths sigma are policy parameters, trained by the particle rollouts.
+#
+# Initial gain: the discrete-time LQR of the learnt model's 20 ms step at the top (loop.model_lqr_gain) with
+# lqr.yml's Q and the R below. (A first run from gain 0, both robots, did not learn to balance: the gains stayed
+# small, |k| < 8, and the gates widened; trained_policies/README.md, "Balance head".)
+# R and sigma: chosen on the validation runs' policy-only rows (use_lqr: false), the pendubot's recovery policy
+# with such a head (prior-mean model's LQR), R 0.11, 1.1, 3.0 x sigma (0.3, 0.3, 2, 2), (0.5, 0.5, 3, 3): R 3.0
+# with sigma 0.5 gave the highest policy-only validation avg (0.215; the plain policy 0.062) and 0.736 with the
+# LQR (the plain 0.737). Files: trained_policies/pendubot/balance/validation_init_grid.json (acrobot: its own).
 sigma: [0.5, 0.5, 3.0, 3.0]   # rad, rad, rad/s, rad/s
+init_lqr:
+  Q: [0.97, 0.93, 0.39, 0.26]
+  R: 3.0
 freeze_rbf: true              # train only the head: the swing-up part (the sum of Gaussians) stays the initial policy's
 # The run: 2 trials of 400 optimisation steps (train.yml's robust variant: 4 x 250), so that a head trained on the
 # pendubot's recovery policy (global/policy.npz, 48 s of interaction) stays within 60 s in total: 3 s exploration +
