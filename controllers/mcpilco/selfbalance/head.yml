@@ -8,7 +8,7 @@
 # R and sigma: chosen on the validation runs' policy-only rows (use_lqr: false), the pendubot's recovery policy
 # with such a head (prior-mean model's LQR), R 0.11, 1.1, 3.0 x sigma (0.3, 0.3, 2, 2), (0.5, 0.5, 3, 3): R 3.0
 # with sigma 0.5 gave the highest policy-only validation avg (0.215; the plain policy 0.062) and 0.736 with the
-# LQR (the plain 0.737). Files: trained_policies/pendubot/balance/validation_init_grid.json (acrobot: its own).
+# LQR (the plain 0.737). Grids: trained_policies/<robot>/balance_grid/validation_init_grid.json.
 sigma: [0.5, 0.5, 3.0, 3.0]   # rad, rad, rad/s, rad/s
 init_lqr:
   Q: [0.97, 0.93, 0.39, 0.26]
