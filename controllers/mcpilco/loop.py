@@ -131,7 +131,8 @@ def _multi_start(cfg: LoopConfig, model, first: TorchPolicy, gen: torch.Generato
         cand = first if k == 0 else TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
         if k and cfg.balance_head is not None:
             cand = TorchPolicy.from_arrays(with_balance_head(cand.arrays(), cfg.balance_head), cfg.u_max,
-                                           freeze_rbf=bool(cfg.balance_head.get("freeze_rbf", False)))
+                                           freeze_rbf=bool(cfg.balance_head.get("freeze_rbf", False)),
+                                         freeze_widths=bool(cfg.balance_head.get("freeze_widths", False)))
         trace = optimise_policy(model, cand, np.zeros(4), short, gen, prog, rand=cfg.randomise, along=along)
         score = float(np.mean(trace["J"][-10:]))
         log(f"start {k + 1}/{cfg.n_starts}: J {trace['J'][0]:.2f} -> {score:.2f}")
@@ -182,7 +183,7 @@ def curriculum(rand: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _choose_in_model(cfg, params, data_X, data_U, data_Xn, trial_arrays, history, rng, log):
+def _choose_in_model(cfg, params, data_X, data_U, data_Xn, trial_arrays, history, rng, log, first=1):
     """Robust variant: the policy of every trial whose real run got the end effector above 0.45 m is rolled out
     in the model learnt from *all* data with randomised particles (``check_particles``, generator seeded from a
     fixed validation seed, no interaction); the one with the lowest mean cost is kept. Returns (cost, arrays,
@@ -192,8 +193,8 @@ def _choose_in_model(cfg, params, data_X, data_U, data_Xn, trial_arrays, history
     ocfg = dataclasses.replace(cfg.opt, n_particles=cfg.check_particles, compile=False)
     along = torch.as_tensor(data_X[-1])
     best = None
-    for k, (arrays, entry) in enumerate(zip(trial_arrays, history), 1):
-        if not math.isfinite(entry["t_up"]):
+    for k, (arrays, entry) in enumerate(zip(trial_arrays, history), first):
+        if not math.isfinite(entry["t_up"]) and not entry.get("initial"):
             continue
         pol = TorchPolicy.from_arrays(arrays, cfg.u_max)
         with torch.no_grad():
@@ -239,7 +240,8 @@ def learn(
     policy = TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
     if cfg.balance_head is not None and not cfg.init_policy:
         policy = TorchPolicy.from_arrays(with_balance_head(policy.arrays(), cfg.balance_head), cfg.u_max,
-                                         freeze_rbf=bool(cfg.balance_head.get("freeze_rbf", False)))
+                                         freeze_rbf=bool(cfg.balance_head.get("freeze_rbf", False)),
+                                         freeze_widths=bool(cfg.balance_head.get("freeze_widths", False)))
     if cfg.init_policy:
         from controllers.mcpilco.io import load_policy
 
@@ -247,7 +249,8 @@ def learn(
         if cfg.balance_head is not None:
             init_arrays = with_balance_head(init_arrays, cfg.balance_head)
         policy = TorchPolicy.from_arrays(init_arrays, cfg.u_max,
-                                         freeze_rbf=bool((cfg.balance_head or {}).get("freeze_rbf", False)))
+                                         freeze_rbf=bool((cfg.balance_head or {}).get("freeze_rbf", False)),
+                                         freeze_widths=bool((cfg.balance_head or {}).get("freeze_widths", False)))
         first = run_trial(NumpyPolicy.from_arrays(init_arrays, cfg.u_max), params, cfg.trial_seconds, hm)
         add(first)
         interaction += cfg.trial_seconds
@@ -257,6 +260,7 @@ def learn(
     history: list[dict[str, Any]] = []
     best: tuple[float, dict[str, np.ndarray], int] | None = None
     trial_arrays: list[dict[str, np.ndarray]] = []
+    initial_candidate: dict[str, np.ndarray] | None = None
     for trial_k in range(cfg.n_trials):
         t0 = time.perf_counter()
         stats = model.fit(np.concatenate(data_X), np.concatenate(data_U), np.concatenate(data_Xn), rng)
@@ -272,6 +276,9 @@ def learn(
             with torch.no_grad():
                 policy.head[0].copy_(torch.as_tensor(k0) / GAIN_SCALE)
             log(f"balance head: initial gain from the learnt model's LQR at the top: {np.round(k0, 2).tolist()}")
+            # the head's initial policy is a candidate of the in-model check too (as trial 0, without a real run
+            # of its own: its swing-up part is the initial policy's, which was run)
+            initial_candidate = policy.arrays()
         steps = cfg.steps[min(trial_k, len(cfg.steps) - 1)]
         opt_cfg = dataclasses.replace(cfg.opt, max_steps=steps)
 
@@ -317,7 +324,14 @@ def learn(
     assert best is not None
     log(f"best real trial: {best[2]} (real cost {best[0]:.2f})")
     if cfg.randomise is not None:
-        best = _choose_in_model(cfg, params, data_X, data_U, data_Xn, trial_arrays, history, rng, log) or best
+        cands, hist = trial_arrays, history
+        if initial_candidate is not None:
+            cands, hist = [initial_candidate, *trial_arrays], [{"trial": 0, "initial": True, "t_up": float("nan")},
+                                                               *history]
+        best = _choose_in_model(cfg, params, data_X, data_U, data_Xn, cands, hist, rng, log, first=0 if
+                                initial_candidate is not None else 1) or best
+        if initial_candidate is not None:
+            history.insert(0, hist[0])
     log(f"chosen policy: trial {best[2]}")
     return {
         "arrays": best[1],

@@ -107,10 +107,11 @@ def policy_apply(
 class TorchPolicy:
     """Trainable parameters ``log_lengthscales [6]``, ``centers [Nb, 6]``, ``linear_weights [Nb]`` (leaf tensors),
     and with ``head`` = (gain [4], log width [4]) the balance head's (gain held as gain / GAIN_SCALE).
-    ``freeze_rbf``: only the head is trained (:meth:`trainable`)."""
+    ``freeze_rbf``: only the head is trained (:meth:`trainable`); ``freeze_widths``: not the head's gate widths."""
 
     def __init__(self, log_lengthscales: torch.Tensor, centers: torch.Tensor, linear_weights: torch.Tensor, u_max: float,
-                 head: tuple[torch.Tensor, torch.Tensor] | None = None, freeze_rbf: bool = False):
+                 head: tuple[torch.Tensor, torch.Tensor] | None = None, freeze_rbf: bool = False,
+                 freeze_widths: bool = False):
         if freeze_rbf and head is None:
             raise ValueError("freeze_rbf needs a balance head (nothing else would be trained)")
         rbf_grad = not freeze_rbf
@@ -123,10 +124,12 @@ class TorchPolicy:
         if head is not None:
             gain, log_width = head
             self.head = ((gain.detach().clone() / GAIN_SCALE).requires_grad_(True),
-                         log_width.detach().clone().requires_grad_(True))
+                         log_width.detach().clone().requires_grad_(not freeze_widths))
+        self.freeze_widths = bool(freeze_widths) and bool(self.head)
 
     @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray], u_max: float, freeze_rbf: bool = False) -> TorchPolicy:
+    def from_arrays(cls, arrays: dict[str, np.ndarray], u_max: float, freeze_rbf: bool = False,
+                    freeze_widths: bool = False) -> TorchPolicy:
         """From the npz layout (with the balance head where its keys are present)."""
         import torch
 
@@ -135,7 +138,7 @@ class TorchPolicy:
             head = tuple(torch.as_tensor(np.asarray(arrays[k], dtype=float)) for k in HEAD_KEYS)
         return cls(*(torch.as_tensor(np.asarray(arrays[k], dtype=float)) for k in ("log_lengthscales", "centers",
                                                                                    "linear_weights")),
-                   u_max, head, freeze_rbf)
+                   u_max, head, freeze_rbf, freeze_widths)
 
     @classmethod
     def random(cls, n_basis: int, u_max: float, gen: torch.Generator, vel_range: float = 2.0 * math.pi) -> TorchPolicy:
@@ -155,8 +158,10 @@ class TorchPolicy:
         return [self.log_lengthscales, self.centers, self.linear_weights, *self.head]
 
     def trainable(self) -> list[torch.Tensor]:
-        """The parameters the optimiser moves (only the head's with ``freeze_rbf``)."""
-        return list(self.head) if self.freeze_rbf else self.parameters()
+        """The parameters the optimiser moves (only the head's with ``freeze_rbf``; not its widths with
+        ``freeze_widths``)."""
+        out = list(self.head) if self.freeze_rbf else self.parameters()
+        return [p for p in out if p.requires_grad]
 
     def __call__(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         """x [N, 4] -> u [N]; ``mask`` [N, Nb] already scaled by 1/(1-p) (None: no dropout)."""

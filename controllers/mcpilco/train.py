@@ -73,9 +73,10 @@ def load_head_config(path: Path) -> dict:
         raise ValueError(f"{path}: {str(err).splitlines()[0]}") from None
     if not isinstance(raw, dict):
         raise ValueError(f"{path}: expected a mapping with sigma and freeze_rbf")
-    unknown = sorted(set(raw) - {"sigma", "freeze_rbf", "n_trials", "steps", "init_lqr"})
+    known = ("sigma", "freeze_rbf", "freeze_widths", "n_trials", "steps", "init_lqr")
+    unknown = sorted(set(raw) - set(known))
     if unknown:
-        raise ValueError(f"{path}: unknown key {unknown[0]!r} (known: sigma, freeze_rbf, n_trials, steps, init_lqr)")
+        raise ValueError(f"{path}: unknown key {unknown[0]!r} (known: {', '.join(known)})")
     init = raw.get("init_lqr")
     if init is not None:
         q, r = (init.get("Q"), init.get("R")) if isinstance(init, dict) else (None, None)
@@ -91,10 +92,12 @@ def load_head_config(path: Path) -> dict:
     if (not isinstance(sigma, list) or len(sigma) != 4
             or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < float("inf") for v in sigma)):
         raise ValueError(f"{path}: sigma must be a list of 4 positive numbers, got {sigma!r}")
-    freeze = raw.get("freeze_rbf", False)
-    if not isinstance(freeze, bool):
-        raise ValueError(f"{path}: freeze_rbf must be true or false, got {freeze!r}")
-    return {"sigma": [float(v) for v in sigma], "freeze_rbf": freeze, "n_trials": raw.get("n_trials"),
+    freeze, freeze_w = raw.get("freeze_rbf", False), raw.get("freeze_widths", False)
+    for key, v in (("freeze_rbf", freeze), ("freeze_widths", freeze_w)):
+        if not isinstance(v, bool):
+            raise ValueError(f"{path}: {key} must be true or false, got {v!r}")
+    return {"sigma": [float(v) for v in sigma], "freeze_rbf": freeze, "freeze_widths": freeze_w,
+            "n_trials": raw.get("n_trials"),
             "steps": raw.get("steps"), "init_lqr": init}
 
 

@@ -14,6 +14,11 @@ init_lqr:
   Q: [0.97, 0.93, 0.39, 0.26]
   R: 3.0
 freeze_rbf: true              # train only the head: the swing-up part (the sum of Gaussians) stays the initial policy's
+# and only its gain: a run that trained the widths too (pendubot, from the R 3.0 gain) raised the particle cost
+# from 96 to 133 within 150 steps while widening the gates, as the run from gain 0 had; so the widths stay those
+# chosen on the validation runs. The in-model check at the end compares the trials' policies with the head's
+# initial policy (trial 0), so the optimisation is kept only where the learnt model says it helped.
+freeze_widths: true
 # The run: 2 trials of 400 optimisation steps (train.yml's robust variant: 4 x 250), so that a head trained on the
 # pendubot's recovery policy (global/policy.npz, 48 s of interaction) stays within 60 s in total: 3 s exploration +
 # 3 s run of the initial policy + 2 x 3 s trials = 12 s.
