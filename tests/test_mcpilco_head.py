@@ -109,6 +109,11 @@ def test_freeze_rbf_moves_only_the_head():
     for k in ("log_lengthscales", "centers", "linear_weights"):
         assert np.array_equal(out[k], arrays[k])
     assert np.abs(out["balance_gain"]).max() > 0.1  # ~ 3 Adam steps x lr x GAIN_SCALE
+    pol = TorchPolicy.from_arrays(arrays, 1.5, freeze_rbf=True, freeze_widths=True)
+    assert pol.trainable() == [pol.head[0]]
+    optimise_policy(model, pol, x0, cfg, torch.Generator().manual_seed(0))
+    assert np.array_equal(pol.arrays()["balance_log_width"], arrays["balance_log_width"])
+    assert np.abs(pol.arrays()["balance_gain"]).max() > 0.1
     with pytest.raises(ValueError, match="freeze_rbf needs a balance head"):
         TorchPolicy(*(torch.as_tensor(arrays[k]) for k in ("log_lengthscales", "centers", "linear_weights")), 1.5,
                     freeze_rbf=True)
@@ -237,6 +242,7 @@ def test_learn_starts_the_head_from_the_learnt_models_lqr(monkeypatch):
         raise _Stop
 
     monkeypatch.setattr(loop, "optimise_policy", fake_optimise)
+    dtype = torch.get_default_dtype()
     torch.set_default_dtype(torch.float64)
     try:
         cfg = loop.LoopConfig(robot="pendubot", n_basis=8, explore_seconds=0.4, trial_seconds=0.4, n_trials=1,
@@ -247,6 +253,37 @@ def test_learn_starts_the_head_from_the_learnt_models_lqr(monkeypatch):
         with pytest.raises(_Stop):
             loop.learn(cfg, 0, log=lambda s: None)
     finally:
-        torch.set_default_dtype(torch.float32)
+        torch.set_default_dtype(dtype)
     np.testing.assert_allclose(seen["gain"], seen["k"], rtol=1e-12)
     assert np.abs(seen["gain"]).max() > 1.0 and seen["frozen"] == [False, False, False, True, True]
+
+
+def test_the_heads_initial_policy_is_a_candidate_of_the_in_model_check(tmp_path):
+    """A whole (tiny) run with init_lqr: the in-model check rolls out trial 0 (the head's initial policy, LQR
+    gain of the learnt model) beside the trials, and the history records it; the chosen arrays are one of them."""
+    import dataclasses
+
+    from controllers.mcpilco import loop
+    from controllers.mcpilco.model import ModelConfig
+    from controllers.mcpilco.randomise import all_off, default_config
+
+    dtype = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        save_policy(tmp_path / "init.npz", {k: v for k, v in _arrays(nb=8).items() if not k.startswith("balance")},
+                    {"u_max": 1.5})
+        cfg = loop.LoopConfig(robot="pendubot", n_basis=8, explore_seconds=0.4, trial_seconds=0.4, n_trials=1,
+                              steps=(2,), check_particles=4, init_policy=str(tmp_path / "init.npz"),
+                              randomise=all_off(default_config()), model=ModelConfig(n_inducing=10, hyper_max_points=20, hyper_steps=2),
+                              balance_head={"sigma": [0.5, 0.5, 3.0, 3.0], "freeze_rbf": True, "freeze_widths": True,
+                                            "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 3.0}})
+        cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, n_particles=4, horizon=5))
+        logs = []
+        out = loop.learn(cfg, 0, log=logs.append)
+    finally:
+        torch.set_default_dtype(dtype)
+    first = out["history"][0]
+    assert first["trial"] == 0 and first["initial"] and np.isfinite(first["model_check_cost"])
+    assert any(line.startswith("in-model check, trial 0:") for line in logs)
+    assert out["chosen_trial"] in (0, 1)
+    assert out["arrays"]["balance_gain"].shape == (4,)
