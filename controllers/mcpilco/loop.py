@@ -337,6 +337,7 @@ def learn(
         "arrays": best[1],
         "chosen_trial": best[2],
         "trial_arrays": trial_arrays,
+        "initial_arrays": initial_candidate,  # the balance head's initial policy (trial 0), or None
         "history": history,
         "interaction_seconds": interaction,
         "wall_seconds": time.perf_counter() - t_start,

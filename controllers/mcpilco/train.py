@@ -298,6 +298,9 @@ def _main(argv: Sequence[str] | None) -> None:
         "history": result["history"],
     }
     save_policy(out / "policy.npz", result["arrays"], meta)
+    if result.get("initial_arrays") is not None:  # the balance head's initial policy, the in-model check's trial 0
+        save_policy(out / "trials" / "trial_0.npz", result["initial_arrays"],
+                    {"u_max": cfg.u_max, "trial": 0, "seed": args.seed, "hold_mode": cfg.opt.hold_mode})
     for k, arrays in enumerate(result["trial_arrays"], 1):  # every trial's policy, for inspection
         save_policy(out / "trials" / f"trial_{k}.npz", arrays, {"u_max": cfg.u_max, "trial": k, "seed": args.seed,
                                                                      "hold_mode": cfg.opt.hold_mode})
