@@ -52,6 +52,12 @@ pendubot:
   rate_limit: 0.2
   rate_limit_lqr_steps: 10
   hold_mode: ramp
+  # fifth round: the recovery policy with a balance head (trained_policies/pendubot/balance/, train --balance-head;
+  # rule written before the grid: among the candidates within 0.016 of the best validation avg with the LQR, the
+  # highest policy-only avg): trial 0, the head's initial policy (gain: the learnt model's LQR), 0.732 with the LQR
+  # (the plain global policy 0.737, trials 1 / 2: 0.723 / 0.727) and 0.201 policy-only (plain 0.062, trials 1 / 2:
+  # 0.138 / 0.029) (balance/validation_round5.json)
+  recovery_policy: trained_policies/pendubot/balance/trials/trial_0.npz
 acrobot:
   # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
