@@ -1,9 +1,13 @@
 """Shared fixtures: where the conformance data lives (one helper: tests/conformance.py); the order in which
-``make test`` (pytest -n 2, --dist loadgroup) hands out the tests."""
+``make test`` (pytest -n 2, --dist loadgroup) hands out the tests, and numba's cache filled before it does."""
 
 from __future__ import annotations
 
+import os
 import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -33,6 +37,35 @@ LONGEST_FIRST = (
     "tests/test_leaderboard_stages.py::test_v3_build_scores_every_registered_controller_and_reuses",
     "tests/test_v3.py::",
 )
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In the controller of ``pytest -n N`` (N > 0), before the workers start: numba's cache filled once by two
+    processes side by side (tests/numba_warm.py says why), instead of by the workers compiling the same kernels at
+    the same time. With a warm cache (a second run) this takes ~2 s. A failure is a notice, not an error."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None) or config.option.collectonly:
+        return
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    t0 = time.monotonic()
+    procs = [subprocess.Popen([sys.executable, "-m", "tests.numba_warm", group], cwd=ROOT, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for group in ("mpc", "rest")]
+    failed = []
+    for proc in procs:
+        try:
+            output, _ = proc.communicate(timeout=600)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            output, _ = proc.communicate()
+        if proc.returncode != 0:
+            failed.append(f"{proc.args[-1]}: exit {proc.returncode}: {output.strip()[-500:]}")
+    line = f"numba cache filled in {time.monotonic() - t0:.0f} s (tests/numba_warm.py)"
+    if failed:
+        line = "notice: filling numba's cache failed (the tests compile what they need): " + "; ".join(failed)
+    print(line, file=sys.stderr)
 
 
 def _rank(item: pytest.Item) -> int:
