@@ -21,21 +21,23 @@ from tests.conformance import conformance_path
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
-#: the longest tests (measured with --durations, 16 Dec: 30-100 s each, most of them several processes), started
-#: first so that the two workers of ``pytest -n 2`` end together instead of one of them finishing a long test alone
-#: at the end. Only the order changes; every test runs.
+#: the longest tests (measured with --durations in a fresh clone with numba's cache filled first, 16 Dec, under
+#: load: 15-75 s each, most of them several processes), longest first, so that the two workers of ``pytest -n 2``
+#: end together instead of one of them finishing a long test alone at the end. Only the order changes; every test
+#: runs. (--dist loadgroup hands out the 5 tests of the dask_cluster group, ~110 s together, before any of these.)
 LONGEST_FIRST = (
     "tests/test_api_readme.py::",
     "tests/test_properties.py::test_controller_outputs",
-    "tests/test_dask.py::",
-    "tests/test_wheel.py::",
     "tests/test_cli_faults.py::test_ctrl_c_concurrent_runs_and_tampered_checkpoints",
     "tests/test_stage_cli.py::test_v3_registered_controller_writes_its_scores_and_plots",
-    "tests/test_mpc.py::test_batch_equals_single_bitwise",
-    "tests/test_ilqr.py::test_short_trajopt_converges_monotone_within_limits",
-    "tests/test_cli_faults.py::test_uncopyable_factory_product_gets_one_instance_per_run",
-    "tests/test_leaderboard_stages.py::test_v3_build_scores_every_registered_controller_and_reuses",
+    "tests/test_wheel.py::",
+    "tests/test_mcpilco_global.py::test_tiny_training_runs_end_to_end_and_the_controller_runs_on_v3",
     "tests/test_v3.py::",
+    "tests/test_leaderboard_stages.py::test_v3_build_scores_every_registered_controller_and_reuses",
+    "tests/test_cli_faults.py::test_uncopyable_factory_product_gets_one_instance_per_run",
+    "tests/test_cli_faults.py::test_ctrl_c_interrupts_a_file_spec_run_in_its_workers_and_the_rerun_resumes",
+    "tests/test_cli_faults.py::test_sys_exit_in_get_control_fails_those_runs_and_the_benchmark_completes",
+    "tests/test_rate_limit.py::test_a_rate_limited_deployment_is_batched_on_v3_and_equals_the_slow_loop",
 )
 
 
