@@ -24,6 +24,7 @@ browser:
 
 # the suite on TEST_WORKERS processes (pytest-xdist; TEST_WORKERS=0: in this process). --dist loadgroup keeps the
 # tests of one @pytest.mark.xdist_group on one worker (a module's shared fixture is then set up once)
+# and tests/conftest.py fills numba's cache (tests/numba_warm.py) before the workers start
 TEST_WORKERS ?= 2
 test: $(STAMP) browser
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
