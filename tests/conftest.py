@@ -1,9 +1,13 @@
 """Shared fixtures: where the conformance data lives (one helper: tests/conformance.py); the order in which
-``make test`` (pytest -n 2, --dist loadgroup) hands out the tests."""
+``make test`` (pytest -n 2, --dist loadgroup) hands out the tests, and numba's cache filled before it does."""
 
 from __future__ import annotations
 
+import os
 import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -17,22 +21,53 @@ from tests.conformance import conformance_path
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
-#: the longest tests (measured with --durations, 16 Dec: 30-100 s each, most of them several processes), started
-#: first so that the two workers of ``pytest -n 2`` end together instead of one of them finishing a long test alone
-#: at the end. Only the order changes; every test runs.
+#: the longest tests (measured with --durations in a fresh clone with numba's cache filled first, 16 Dec, under
+#: load: 15-75 s each, most of them several processes), longest first, so that the two workers of ``pytest -n 2``
+#: end together instead of one of them finishing a long test alone at the end. Only the order changes; every test
+#: runs. (--dist loadgroup hands out the 5 tests of the dask_cluster group, ~110 s together, before any of these.)
 LONGEST_FIRST = (
     "tests/test_api_readme.py::",
     "tests/test_properties.py::test_controller_outputs",
-    "tests/test_dask.py::",
-    "tests/test_wheel.py::",
     "tests/test_cli_faults.py::test_ctrl_c_concurrent_runs_and_tampered_checkpoints",
     "tests/test_stage_cli.py::test_v3_registered_controller_writes_its_scores_and_plots",
-    "tests/test_mpc.py::test_batch_equals_single_bitwise",
-    "tests/test_ilqr.py::test_short_trajopt_converges_monotone_within_limits",
-    "tests/test_cli_faults.py::test_uncopyable_factory_product_gets_one_instance_per_run",
-    "tests/test_leaderboard_stages.py::test_v3_build_scores_every_registered_controller_and_reuses",
+    "tests/test_wheel.py::",
+    "tests/test_mcpilco_global.py::test_tiny_training_runs_end_to_end_and_the_controller_runs_on_v3",
     "tests/test_v3.py::",
+    "tests/test_leaderboard_stages.py::test_v3_build_scores_every_registered_controller_and_reuses",
+    "tests/test_cli_faults.py::test_uncopyable_factory_product_gets_one_instance_per_run",
+    "tests/test_cli_faults.py::test_ctrl_c_interrupts_a_file_spec_run_in_its_workers_and_the_rerun_resumes",
+    "tests/test_cli_faults.py::test_sys_exit_in_get_control_fails_those_runs_and_the_benchmark_completes",
+    "tests/test_rate_limit.py::test_a_rate_limited_deployment_is_batched_on_v3_and_equals_the_slow_loop",
 )
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In the controller of ``pytest -n N`` (N > 0), before the workers start: numba's cache filled once by two
+    processes side by side (tests/numba_warm.py says why), instead of by the workers compiling the same kernels at
+    the same time. With a warm cache (a second run) this takes ~2 s. A failure is a notice, not an error."""
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None) or config.option.collectonly:
+        return
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    t0 = time.monotonic()
+    procs = [subprocess.Popen([sys.executable, "-m", "tests.numba_warm", group], cwd=ROOT, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for group in ("mpc", "rest")]
+    failed = []
+    for proc in procs:
+        try:
+            output, _ = proc.communicate(timeout=600)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            output, _ = proc.communicate()
+        if proc.returncode != 0:
+            failed.append(f"{proc.args[-1]}: exit {proc.returncode}: {output.strip()[-500:]}")
+    line = f"numba cache filled in {time.monotonic() - t0:.0f} s (tests/numba_warm.py)"
+    if failed:
+        line = "notice: filling numba's cache failed (the tests compile what they need): " + "; ".join(failed)
+    print(line, file=sys.stderr)
 
 
 def _rank(item: pytest.Item) -> int:
