@@ -1,6 +1,6 @@
 """The trained MC-PILCO policies shipped in trained_policies/<robot>/<variant>/ (skipped with a message where they
 are absent): metadata and budgets, the report variant's fast swing-up, the deployed controllers end upright, and
-the robust variant's policy balances by itself (LQR off)."""
+the robust variant's policies balance by themselves (LQR off)."""
 
 from __future__ import annotations
 
@@ -65,12 +65,7 @@ def test_deployed_mcpilco_ends_upright(robot, name):
     assert np.abs(y[2:]).max() < 0.1
 
 
-ACROBOT_ALONE = pytest.mark.xfail(strict=True, reason="issue 9 goal not reached on the acrobot: its policies do "
-                                  "not balance by themselves (with use_lqr: false they pass through the top, also "
-                                  "with a balance head); see trained_policies/README.md")
-
-
-@pytest.mark.parametrize("robot", ["pendubot", pytest.param("acrobot", marks=ACROBOT_ALONE)])
+@pytest.mark.parametrize("robot", ROBOTS)
 def test_robust_policy_alone_ends_in_the_success_box(robot):
     """use_lqr: false: the nominal 10 s run of mcpilco ends inside the stage's success box, and by balancing: in
     the box for the whole last second (the fourth deployment's acrobot run ends in the box by passing through it
@@ -84,20 +79,22 @@ def test_robust_policy_alone_ends_in_the_success_box(robot):
     assert final_state_success(tr.X[last], stage.goal, stage.robustness["success_epsilon"]).all()
 
 
-def test_pendubot_balance_head_policy_record():
-    """The pendubot's recovery policy with its balance head (deploy.yml) comes from the training command with
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_balance_head_policy_record(robot):
+    """The recovery policy with its balance head that deploy.yml names comes from the training command with
     --balance-head: the run's record, its interaction budget (with the global policy it starts from) and the head."""
-    path = POLICY_DIR / "pendubot" / "balance" / "policy.npz"
+    path = POLICY_DIR / robot / "balance" / "policy.npz"
     if not path.is_file():
         pytest.skip(f"no balance-head policy at {path}")
     arrays, meta = load_policy(path)
     assert "--balance-head" in meta["training_command"] and meta["config"]["balance_head"]["freeze_rbf"]
     assert meta["interaction_s"] <= 60.0 and meta["own_interaction_s"] == 12.0
     assert meta["policy_form"].endswith("+balance_head")
-    init, _ = load_policy(POLICY_DIR / "pendubot" / "global" / "policy.npz")
-    trial0, _ = load_policy(path.parent / "trials" / "trial_0.npz")
-    for a in (arrays, trial0):  # the sum of Gaussians is the global policy's (frozen), the head is new
+    deployed = controller_config("mcpilco", robot)["recovery_policy"]
+    assert "/balance/" in deployed
+    rec, _ = load_policy(POLICY_DIR.parent / deployed)
+    init, _ = load_policy(POLICY_DIR / robot / "global" / "policy.npz")
+    for a in (arrays, rec):  # the sum of Gaussians is the global policy's (frozen), the head is new
         for k in ("log_lengthscales", "centers", "linear_weights"):
             assert np.array_equal(a[k], init[k])
         assert np.abs(a["balance_gain"]).max() > 10.0
-    assert controller_config("mcpilco", "pendubot")["recovery_policy"].endswith("balance/trials/trial_0.npz")

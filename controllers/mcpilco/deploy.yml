@@ -81,6 +81,11 @@ acrobot:
   # choice: 0.512 there): rho 8 with R 2.0 (0.543), then rate limit 0.3 on the policy, switch back 1.5 rad and the
   # recovery from 2.0 s: 0.558 (robust/validation_trial_4_round4_{1,2,3,4}.json; the handover limit and the
   # first-order hold validated lower)
+  # fifth round (the pendubot's rule, written before the grids): the recovery policy with a balance head,
+  # balance/policy.npz (trial 0, the head's initial policy: the learnt model's LQR gain), 0.547 with the LQR (the
+  # plain global policy 0.558, trials 1 / 2: 0.549 / 0.550) and 0.120 policy-only (plain 0.097, trials 1 / 2: 0.015
+  # / 0.016) (balance/validation_round5.json); it does not balance the acrobot by itself
+  recovery_policy: trained_policies/acrobot/balance/policy.npz
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
