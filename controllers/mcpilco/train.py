@@ -62,6 +62,10 @@ def settings(variant: str, robot: str) -> LoopConfig:
 HEAD_FILE = Path(__file__).with_name("selfbalance") / "head.yml"
 
 
+class HeadConfigError(ValueError):
+    """A balance-head file (``--balance-head``) that cannot be used; the message is one line."""
+
+
 def load_head_config(path: Path) -> dict:
     """The balance head's settings (``sigma``: 4 positive gate widths [rad, rad, rad/s, rad/s]; ``freeze_rbf``:
     bool; optional ``n_trials`` and ``steps`` per trial for the run; optional ``init_lqr`` {Q [4], R}: the initial
@@ -72,7 +76,7 @@ def load_head_config(path: Path) -> dict:
     except (OSError, yaml.YAMLError) as err:
         raise ValueError(f"{path}: {str(err).splitlines()[0]}") from None
     if not isinstance(raw, dict):
-        raise ValueError(f"{path}: expected a mapping with sigma and freeze_rbf")
+        raise HeadConfigError(f"{path}: expected a mapping with sigma and freeze_rbf")
     known = ("sigma", "freeze_rbf", "freeze_widths", "n_trials", "steps", "init_lqr")
     unknown = sorted(set(raw) - set(known))
     if unknown:
@@ -95,7 +99,7 @@ def load_head_config(path: Path) -> dict:
     freeze, freeze_w = raw.get("freeze_rbf", False), raw.get("freeze_widths", False)
     for key, v in (("freeze_rbf", freeze), ("freeze_widths", freeze_w)):
         if not isinstance(v, bool):
-            raise ValueError(f"{path}: {key} must be true or false, got {v!r}")
+            raise HeadConfigError(f"{path}: {key} must be true or false, got {v!r}")
     return {"sigma": [float(v) for v in sigma], "freeze_rbf": freeze, "freeze_widths": freeze_w,
             "n_trials": raw.get("n_trials"),
             "steps": raw.get("steps"), "init_lqr": init}
