@@ -18,6 +18,7 @@ from controllers.registry import controller_config
 from simulator import plant
 from simulator.simulate import SimConfig, simulate
 from simulator.stage import load_stage
+from tests.test_mcpilco_selfbalance import _config_of, _Stop
 
 SIGMA = np.array([0.5, 0.5, 3.0, 3.0])
 
@@ -141,21 +142,8 @@ def test_head_can_hold_the_top_where_the_plain_policy_falls():
         assert held == (5 if with_head else 0), (with_head, held)
 
 
-class _Stop(Exception):
-    pass
-
-
 def test_balance_head_option_configures_the_run(monkeypatch, tmp_path, torch_globals):
-    seen = {}
-
-    def fake_learn(cfg, seed, log=print, progress=None):
-        seen["cfg"] = cfg
-        raise _Stop
-
-    monkeypatch.setattr(train, "learn", fake_learn)
-    with pytest.raises(_Stop):
-        train.main(["--robot", "pendubot", "--balance-head", "--out", str(tmp_path / "o"), "--init", "none"])
-    cfg = seen["cfg"]
+    cfg = _config_of(["--robot", "pendubot", "--balance-head"], monkeypatch, tmp_path)
     head = train.load_head_config(train.HEAD_FILE)
     assert cfg.balance_head == head and cfg.to_dict()["balance_head"]["sigma"] == head["sigma"]
     assert cfg.n_trials == head["n_trials"] and cfg.steps == (head["steps"],)
