@@ -91,15 +91,16 @@ def test_trained_policies_readme_sha256_table_matches_the_files():
             checked.add((variant, robot))
     assert len(checked) == 4
 
-def test_deployed_mcpilco_files_match_the_third_round_table():
+def test_deployed_mcpilco_files_match_the_readme_table():
     """The policy and recovery-policy files that deploy.yml deploys for `mcpilco` are the ones (by sha256) listed in
-    trained_policies/README.md's third-round table, i.e. the files the validation grids chose; a file replaced
-    under the same name (e.g. a new global policy) fails here."""
+    trained_policies/README.md's table of the deployed files (section "Balance head", since the fifth round), i.e.
+    the files the validation grids chose; a file replaced under the same name (e.g. a new global policy) fails
+    here."""
     from controllers.mcpilco import deploy
     from controllers.registry import controller_config
 
     text = (ROOT / "trained_policies" / "README.md").read_text()
-    section = re.search(r"^### Third round.*?(?=^##)", text, flags=re.MULTILINE | re.DOTALL)
+    section = re.search(r"^## Balance head.*?(?=^##)", text, flags=re.MULTILINE | re.DOTALL)
     assert section is not None
     rows = re.findall(r"^\| (pendubot|acrobot) \| `([^`]+)` \| `(policy|recovery_policy)` \| ([0-9a-f]{8,})…? \|",
                       section.group(0), flags=re.MULTILINE)
