@@ -131,8 +131,7 @@ def _multi_start(cfg: LoopConfig, model, first: TorchPolicy, gen: torch.Generato
         cand = first if k == 0 else TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
         if k and cfg.balance_head is not None:
             cand = TorchPolicy.from_arrays(with_balance_head(cand.arrays(), cfg.balance_head), cfg.u_max,
-                                           freeze_rbf=bool(cfg.balance_head.get("freeze_rbf", False)),
-                                         freeze_widths=bool(cfg.balance_head.get("freeze_widths", False)))
+                                           **_freeze(cfg))
         trace = optimise_policy(model, cand, np.zeros(4), short, gen, prog, rand=cfg.randomise, along=along)
         score = float(np.mean(trace["J"][-10:]))
         log(f"start {k + 1}/{cfg.n_starts}: J {trace['J'][0]:.2f} -> {score:.2f}")
@@ -140,6 +139,12 @@ def _multi_start(cfg: LoopConfig, model, first: TorchPolicy, gen: torch.Generato
             best = (score, cand)
     assert best is not None
     return best[1]
+
+
+def _freeze(cfg: LoopConfig) -> dict[str, bool]:
+    """The balance head's freeze flags of ``cfg`` as TorchPolicy keyword arguments (all False without a head)."""
+    head = cfg.balance_head or {}
+    return {"freeze_rbf": bool(head.get("freeze_rbf", False)), "freeze_widths": bool(head.get("freeze_widths", False))}
 
 
 def with_balance_head(arrays: dict[str, np.ndarray], head: dict[str, Any]) -> dict[str, np.ndarray]:
@@ -161,9 +166,9 @@ def model_lqr_gain(model: SpeedIntegrationModel, Q, R: float) -> np.ndarray:
     xs = torch.tensor([[math.pi, 0.0, 0.0, 0.0]], dtype=torch.float64)
     us = torch.zeros(1, dtype=torch.float64)
 
+    gpt = model.gp.tensors() if model.gp is not None else None
+
     def f(x, u):
-        with torch.no_grad():
-            gpt = model.gp.tensors() if model.gp is not None else None
         return model.step(x[None, :], u, None, gpt)[0]
 
     A, B = torch.autograd.functional.jacobian(f, (xs[0], us))
@@ -240,8 +245,7 @@ def learn(
     policy = TorchPolicy.random(cfg.n_basis, cfg.u_max, gen)
     if cfg.balance_head is not None and not cfg.init_policy:
         policy = TorchPolicy.from_arrays(with_balance_head(policy.arrays(), cfg.balance_head), cfg.u_max,
-                                         freeze_rbf=bool(cfg.balance_head.get("freeze_rbf", False)),
-                                         freeze_widths=bool(cfg.balance_head.get("freeze_widths", False)))
+                                         **_freeze(cfg))
     if cfg.init_policy:
         from controllers.mcpilco.io import load_policy
 
@@ -249,8 +253,7 @@ def learn(
         if cfg.balance_head is not None:
             init_arrays = with_balance_head(init_arrays, cfg.balance_head)
         policy = TorchPolicy.from_arrays(init_arrays, cfg.u_max,
-                                         freeze_rbf=bool((cfg.balance_head or {}).get("freeze_rbf", False)),
-                                         freeze_widths=bool((cfg.balance_head or {}).get("freeze_widths", False)))
+                                         **_freeze(cfg))
         first = run_trial(NumpyPolicy.from_arrays(init_arrays, cfg.u_max), params, cfg.trial_seconds, hm)
         add(first)
         interaction += cfg.trial_seconds
@@ -324,14 +327,11 @@ def learn(
     assert best is not None
     log(f"best real trial: {best[2]} (real cost {best[0]:.2f})")
     if cfg.randomise is not None:
-        cands, hist = trial_arrays, history
-        if initial_candidate is not None:
-            cands, hist = [initial_candidate, *trial_arrays], [{"trial": 0, "initial": True, "t_up": float("nan")},
-                                                               *history]
-        best = _choose_in_model(cfg, params, data_X, data_U, data_Xn, cands, hist, rng, log, first=0 if
-                                initial_candidate is not None else 1) or best
-        if initial_candidate is not None:
-            history.insert(0, hist[0])
+        cands, first = trial_arrays, 1
+        if initial_candidate is not None:  # trial 0 first, in the candidates and in the history
+            cands, first = [initial_candidate, *trial_arrays], 0
+            history.insert(0, {"trial": 0, "initial": True, "t_up": float("nan")})
+        best = _choose_in_model(cfg, params, data_X, data_U, data_Xn, cands, history, rng, log, first) or best
     log(f"chosen policy: trial {best[2]}")
     return {
         "arrays": best[1],

@@ -45,7 +45,7 @@ import torch
 import yaml
 
 from controllers.mcpilco.deploy import PolicyController
-from controllers.mcpilco.io import PolicyFileError, git_commit, load_policy, save_policy
+from controllers.mcpilco.io import HEAD_KEYS, PolicyFileError, git_commit, load_policy, save_policy
 from controllers.mcpilco.loop import HOLD, real_cost, trial_summary
 from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
 from controllers.mcpilco.particles import OptConfig, optimise_policy
@@ -179,7 +179,7 @@ def resolve_init(robot: str, spec: str) -> InitPolicy:
         arrays, meta = load_policy(path)
     except PolicyFileError as err:
         raise RetrainError(f"--init: {err}") from None
-    if "balance_gain" in arrays:
+    if HEAD_KEYS[0] in arrays:
         raise RetrainError(f"--init: '{spec}' has a balance head; the hw retraining trains the plain form")
     run_folder = path.parent.parent if path.parent.name == "trials" else path.parent
     if "wall_time_s" not in meta and path.parent.name == "trials":  # a trial file: its training run's record

@@ -31,7 +31,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import torch
 import yaml
 
-from controllers.mcpilco.io import PolicyFileError, git_commit, load_policy, save_policy
+from controllers.mcpilco.io import HEAD_KEYS, PolicyFileError, git_commit, load_policy, save_policy
 from controllers.mcpilco.loop import LoopConfig, learn
 from controllers.mcpilco.model import ModelConfig
 from controllers.mcpilco.particles import OptConfig
@@ -69,40 +69,39 @@ class HeadConfigError(ValueError):
 def load_head_config(path: Path) -> dict:
     """The balance head's settings (``sigma``: 4 positive gate widths [rad, rad, rad/s, rad/s]; ``freeze_rbf``:
     bool; optional ``n_trials`` and ``steps`` per trial for the run; optional ``init_lqr`` {Q [4], R}: the initial
-    gain from the LQR of the learnt model, :func:`controllers.mcpilco.loop.model_lqr_gain`); raises ValueError with
-    a one-line message."""
+    gain from the LQR of the learnt model, :func:`controllers.mcpilco.loop.model_lqr_gain`); raises
+    :class:`HeadConfigError` with a one-line message."""
     try:
         raw = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as err:
-        raise ValueError(f"{path}: {str(err).splitlines()[0]}") from None
+        raise HeadConfigError(f"{path}: {str(err).splitlines()[0]}") from None
     if not isinstance(raw, dict):
         raise HeadConfigError(f"{path}: expected a mapping with sigma and freeze_rbf")
     known = ("sigma", "freeze_rbf", "freeze_widths", "n_trials", "steps", "init_lqr")
     unknown = sorted(set(raw) - set(known))
     if unknown:
-        raise ValueError(f"{path}: unknown key {unknown[0]!r} (known: {', '.join(known)})")
+        raise HeadConfigError(f"{path}: unknown key {unknown[0]!r} (known: {', '.join(known)})")
     init = raw.get("init_lqr")
     if init is not None:
         q, r = (init.get("Q"), init.get("R")) if isinstance(init, dict) else (None, None)
         if (not isinstance(init, dict) or set(init) != {"Q", "R"} or not isinstance(q, list) or len(q) != 4
                 or not all(_positive(v, zero_ok=True) for v in q) or not _positive(r)):
-            raise ValueError(f"{path}: init_lqr must be a mapping with Q (4 numbers >= 0) and R (> 0), got {init!r}")
+            raise HeadConfigError(f"{path}: init_lqr must be a mapping with Q (4 numbers >= 0) and R (> 0), got {init!r}")
         init = {"Q": [float(v) for v in q], "R": float(r)}
     for key in ("n_trials", "steps"):
         v = raw.get(key)
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 10000):
-            raise ValueError(f"{path}: {key} must be an integer in [1, 10000], got {v!r}")
+            raise HeadConfigError(f"{path}: {key} must be an integer in [1, 10000], got {v!r}")
     sigma = raw.get("sigma")
     if (not isinstance(sigma, list) or len(sigma) != 4
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < float("inf") for v in sigma)):
-        raise ValueError(f"{path}: sigma must be a list of 4 positive numbers, got {sigma!r}")
+            or not all(_positive(v) for v in sigma)):
+        raise HeadConfigError(f"{path}: sigma must be a list of 4 positive numbers, got {sigma!r}")
     freeze, freeze_w = raw.get("freeze_rbf", False), raw.get("freeze_widths", False)
     for key, v in (("freeze_rbf", freeze), ("freeze_widths", freeze_w)):
         if not isinstance(v, bool):
             raise HeadConfigError(f"{path}: {key} must be true or false, got {v!r}")
     return {"sigma": [float(v) for v in sigma], "freeze_rbf": freeze, "freeze_widths": freeze_w,
-            "n_trials": raw.get("n_trials"),
-            "steps": raw.get("steps"), "init_lqr": init}
+            "n_trials": raw.get("n_trials"), "steps": raw.get("steps"), "init_lqr": init}
 
 
 def _positive(v, zero_ok: bool = False) -> bool:
@@ -164,8 +163,9 @@ def _main(argv: Sequence[str] | None) -> None:
                         "must stay up")
     parser.add_argument("--balance-head", nargs="?", type=Path, const=HEAD_FILE, default=None, metavar="YAML",
                         help="robust variant, stage v2: add a balance head (gated linear feedback about the top, "
-                        "controllers/mcpilco/policy.py) to the policy, gain 0 at the start; YAML: gate widths and "
-                        f"freeze_rbf (default {HEAD_FILE.relative_to(ROOT_POLICIES.parent)})")
+                        "controllers/mcpilco/policy.py) to the policy; YAML: gate widths, initial gain (0 or the learnt "
+                        "model's LQR), what is trained, trials and steps "
+                        f"(default {HEAD_FILE.relative_to(ROOT_POLICIES.parent)})")
     parser.add_argument("--stage", choices=("v2", "v3", "hw"), default="v2",
                         help="hw: retrain a shipped policy on the hardware-like plant (needs --init; "
                         "controllers/mcpilco/retrain_hw.py, registry mcpilco_hw); v3: the global policy "
@@ -189,7 +189,7 @@ def _main(argv: Sequence[str] | None) -> None:
     if args.balance_head is not None:
         try:
             head_cfg = load_head_config(args.balance_head)
-        except ValueError as err:
+        except HeadConfigError as err:
             print(f"error: --balance-head: {err}", file=sys.stderr)
             sys.exit(2)
     if args.horizon is not None and not 2 <= args.horizon <= 1000:
@@ -200,7 +200,7 @@ def _main(argv: Sequence[str] | None) -> None:
         init = None if args.init is None or args.init.lower() == "none" else Path(args.init)
         if init is not None:
             try:
-                if "balance_gain" in load_policy(init)[0]:
+                if HEAD_KEYS[0] in load_policy(init)[0]:
                     raise PolicyFileError(f"{init}: a policy with a balance head; --stage v3 trains the plain form")
             except PolicyFileError as err:
                 print(f"error: --init: {err}", file=sys.stderr)
