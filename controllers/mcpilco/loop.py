@@ -64,9 +64,10 @@ class LoopConfig:
     #: robust variant: start from this policy file (the report variant's policy) instead of a random policy; its
     #: policy is run once on the simulator after the exploration (a data trial), and no multi-start is done
     init_policy: str | None = None
-    #: robust variant: add a balance head to the policy (controllers.mcpilco.policy; a dict with ``sigma`` [4], the
-    #: gate widths, and ``freeze_rbf``: train only the head). Gain 0 at the start, unless the initial policy has a
-    #: head already (then it is trained on from there). None: the plain policy.
+    #: robust variant: add a balance head to the policy (controllers.mcpilco.policy; the dict of
+    #: train.load_head_config: ``sigma`` [4] gate widths, ``freeze_rbf`` / ``freeze_widths``, ``init_lqr``). The gain
+    #: starts at 0, or with ``init_lqr`` at the learnt model's LQR after the first fit; an initial policy that has a
+    #: head already keeps it. None: the plain policy.
     balance_head: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
