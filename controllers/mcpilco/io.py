@@ -16,14 +16,15 @@ from typing import Any
 
 import numpy as np
 
-from controllers.mcpilco.policy import HEAD_KEYS
 from simulator.errors import HarnessError
 from simulator.trajectory import write_atomic
 
 POLICY_FORM = "sum_of_gaussians_with_angles"
 FEATURES = ["dq1", "dq2", "cos q1", "cos q2", "sin q1", "sin q2"]
 KEYS = ("log_lengthscales", "centers", "linear_weights")
-#: the optional balance head (HEAD_KEYS of controllers.mcpilco.policy): both or neither, each of shape (4,)
+#: the optional balance head (controllers.mcpilco.policy): both or neither, each of shape (4,); defined here, not in
+#: policy.py, so that reading a policy file does not import the compiled kernels (numba)
+HEAD_KEYS = ("balance_gain", "balance_log_width")
 POLICY_FORM_HEAD = POLICY_FORM + "+balance_head"
 
 

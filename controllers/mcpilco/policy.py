@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from controllers.mcpilco.io import HEAD_KEYS
 from controllers.mcpilco.kernels import squared_distances, weighted_row_sums
 
 if TYPE_CHECKING:  # torch is imported where it is used, so the numpy deployment does not load it
@@ -34,7 +35,6 @@ if TYPE_CHECKING:  # torch is imported where it is used, so the numpy deployment
 N_FEATURES = 6
 #: the balance head's gain is optimised in units of this many Nm per rad (rad/s)
 GAIN_SCALE = 40.0
-HEAD_KEYS = ("balance_gain", "balance_log_width")
 
 
 def head_error_torch(x: torch.Tensor) -> torch.Tensor:
