@@ -70,6 +70,7 @@ def _pause_kind(controller: Any) -> str | None:
     from controllers.base import LinearFeedback, OpenLoopController, ZeroController
     from controllers.lqr import LQRController
     from controllers.mcpilco.deploy import PolicyController
+    from controllers.mcpilco.fused import FusedDeployment
     from controllers.rate_limit import RateLimited
     from controllers.riccati import RiccatiController
     from controllers.switching import SwitchingController
@@ -79,7 +80,7 @@ def _pause_kind(controller: Any) -> str | None:
     if kind in (LQRController, ZeroController, LinearFeedback, OpenLoopController, RiccatiController,
                 TVLQRController):
         return "stateless"
-    if kind is PolicyController:
+    if kind in (PolicyController, FusedDeployment):  # FusedDeployment: every piece of its state is per row
         return "masked"
     if kind is RateLimited and _pause_kind(controller.inner):
         return "masked"

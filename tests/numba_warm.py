@@ -32,8 +32,8 @@ def mpc() -> None:
 
 
 def rest() -> None:
-    """The simulator's kernels for every kind of robustness run (scoring.warm), LQR, TVLQR, Riccati, MC-PILCO and
-    its rate limit, stage v3's resets, the iLQR trajectory optimiser and rollouts."""
+    """The simulator's kernels for every kind of robustness run (scoring.warm), LQR, TVLQR, Riccati, MC-PILCO (its
+    fused step, policy with balance head, energy brake), stage v3's resets, the iLQR trajectory optimiser and rollouts."""
     import numpy as np
 
     import scoring.warm  # noqa: F401 - simulates a few steps of every kind of run of stage v2
@@ -48,6 +48,8 @@ def rest() -> None:
     for robot in ("pendubot", "acrobot"):
         for name in ("lqr", "mcpilco"):
             simulate(make_controller(name, robot), stage.robot_parameters(robot), config=short)
+    # the recovery policy (balance head, energy brake: their kernels), which a 0.02 s run does not reach
+    make_controller("mcpilco", "pendubot").first.later(np.zeros((2, 4)))
     for name in ("tvlqr", "ilqr_riccati"):
         simulate(make_controller(name, "pendubot"), stage.robot_parameters("pendubot"), config=short)
     v3 = load_stage("v3")

@@ -213,7 +213,7 @@ def test_retraining_raises_the_hw_score_over_the_v2_policy(robot):
 
 def test_mcpilco_hw_deploys_the_validated_choice(tmp_path):
     """deploy_hw: a null rho_factor / use_lqr take the policy json's validated level; level 0 = the policy alone."""
-    from controllers.mcpilco.deploy import PolicyController
+    from controllers.mcpilco.fused import FusedDeployment
     from controllers.mcpilco.io import save_policy
     from controllers.registry import make_controller
 
@@ -227,7 +227,7 @@ def test_mcpilco_hw_deploys_the_validated_choice(tmp_path):
             base = make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0, "lqr_R": None})
             assert ctrl.rho == pytest.approx(2.0 * base.rho)
         else:
-            assert isinstance(ctrl, PolicyController)
+            assert isinstance(ctrl, FusedDeployment) and ctrl.second is None  # the policy alone
         assert make_controller("mcpilco_hw", "pendubot", overrides={"policy": str(path), "use_lqr": True,
                                                                     "rho_factor": 1.0}).rho == pytest.approx(
             make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0, "lqr_R": None}).rho)

@@ -75,14 +75,27 @@ def test_bad_arguments_are_refused():
 
 
 def test_the_deployment_without_a_limit_is_the_plain_switching_controller():
+    from controllers.mcpilco import deploy
+    from controllers.mcpilco.fused import FusedDeployment
+    from controllers.registry import controller_config
+    from simulator.stage import load_stage
+
     plain = make_controller("mcpilco", "pendubot", overrides={"rate_limit": None})
-    assert type(plain) is SwitchingController
+    assert type(plain) is FusedDeployment and plain.rate_step is None
     limited = make_controller("mcpilco", "pendubot", overrides={"rate_limit": 0.1, "rate_limit_lqr_steps": 5})
-    assert type(limited) is RateLimited and limited.second_steps == 5
-    assert limited.rho == plain.rho and limited.switch_times.shape == (1,)  # read from the switching controller
+    assert type(limited) is FusedDeployment and limited.rate_step == 0.1 and limited.rate_second_steps == 5
+    assert limited.rho == plain.rho and limited.switch_times.shape == (1,)
     alone = make_controller("mcpilco", "pendubot", overrides={"rate_limit": 0.1, "rate_limit_lqr_steps": 5,
                                                                "use_lqr": False})
-    assert type(alone) is RateLimited and alone.second_steps is None
+    assert type(alone) is FusedDeployment and alone.second is None and alone.rate_second_steps is None
+    # the composed form (deploy.build_composed, the fused step's reference) is built of the general parts
+    params, cfg = load_stage("v2").robot_parameters("pendubot"), controller_config("mcpilco", "pendubot")
+    assert type(deploy.build_composed("pendubot", params, {**cfg, "rate_limit": None})) is SwitchingController
+    composed = deploy.build_composed("pendubot", params, {**cfg, "rate_limit": 0.1, "rate_limit_lqr_steps": 5})
+    assert type(composed) is RateLimited and composed.second_steps == 5 and composed.rho == plain.rho
+    composed = deploy.build_composed("pendubot", params, {**cfg, "rate_limit": 0.1, "rate_limit_lqr_steps": 5,
+                                                          "use_lqr": False})
+    assert type(composed) is RateLimited and composed.second_steps is None
 
 
 def test_a_rate_limited_deployment_is_batched_on_v3_and_equals_the_slow_loop():
@@ -98,6 +111,6 @@ def test_null_turns_a_per_robot_limit_off_but_not_a_non_nullable_option():
     from controllers.registry import ControllerSpecError, check_overrides
 
     assert check_overrides("mcpilco", ["rate_limit=null"]) == {"rate_limit": None}  # acrobot's 0.2 -> off
-    assert type(make_controller("mcpilco", "acrobot", overrides=["rate_limit=null"])) is SwitchingController
+    assert make_controller("mcpilco", "acrobot", overrides=["rate_limit=null"]).rate_step is None
     with pytest.raises(ControllerSpecError, match="rho_factor: expected float"):
         check_overrides("mcpilco", ["rho_factor=null"])

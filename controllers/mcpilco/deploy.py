@@ -119,8 +119,19 @@ class EnergyBrake:
         self.policy, self.params, self.active = policy, params, int(active)
         self.margin, self.torque = float(margin), float(torque)
         self.e_top = float(plant.total_energy(np.array([[np.pi, 0.0, 0.0, 0.0]]), params)[0])
+        c = plant.constants(params)
+        self._c = np.array([c.m11, c.m12, c.m22, c.h, c.m1gr1, c.m2gl1, c.m2g * c.r2], dtype=float)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
+        """The policy's torques, braked where the energy is over the margin (compiled:
+        :func:`controllers.mcpilco.kernels.brake_rows`; the array form is :meth:`call_numpy`)."""
+        X = np.ascontiguousarray(X, dtype=float)
+        u = np.array(self.policy(X), dtype=float)
+        _kernels().brake_rows(X, self._c, self.e_top, self.margin, self.torque, self.active, u)
+        return u
+
+    def call_numpy(self, X: np.ndarray) -> np.ndarray:
+        """The same torques with numpy array operations (the reference for the compiled path)."""
         from simulator import plant
 
         u = np.array(self.policy(X), dtype=float)
@@ -156,13 +167,14 @@ def data_files(robot: str, config: dict[str, Any]) -> list[Path]:
     return [q for p in paths if p is not None for q in (p, p.with_suffix(".json"))]
 
 
-def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
-    """Policy + LQR switching controller for ``robot`` (config from ``deploy.yml``)."""
+def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[str, Any]:
+    """The deployment's pieces for ``robot`` (config from ``deploy.yml``): the policy controller ``first``, the LQR
+    ``lqr`` (None with ``use_lqr: false``), the switch level ``rho``, the switch backs ``back`` (rad) and
+    ``back_rho`` (x rho), the rate limit ``rate`` and its ``lqr_steps``, the policy's json ``meta``."""
     from controllers.lqr import LQRController
     from controllers.mcpilco.policy import NumpyPolicy
     from controllers.registry import controller_config
     from controllers.roa import region_of_attraction
-    from controllers.switching import SwitchingController, in_region
 
     arrays, meta = load_policy(policy_path(robot, config))
     u_max = float(config.get("u_max") or meta.get("u_max") or 1.5)
@@ -183,12 +195,18 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
                                 float(config.get("brake_torque") or r_max))
         later_from = float(config.get("recovery_after") if config.get("recovery_after") is not None else 0.0)
     first = PolicyController(fn, active, int(config.get("hold_steps", 10)), mode, later, later_from)
+    step = config.get("rate_limit")
+    lqr_steps = config.get("rate_limit_lqr_steps")
+    parts: dict[str, Any] = {"first": first, "lqr": None, "rho": None, "back": None, "back_rho": None, "meta": meta,
+                             "rate": None if step is None else float(step),
+                             "lqr_steps": None if lqr_steps is None else int(lqr_steps)}
     if not config.get("use_lqr", True):
-        return _rate_limited(first, config)
+        parts["lqr_steps"] = None  # use_lqr: false, the policy alone: the limit acts on every step
+        return parts
     lcfg = controller_config("lqr", robot)
     Q = lcfg["Q"] if config.get("lqr_Q") is None else config["lqr_Q"]  # the deployment's own stabiliser, if given
     R = lcfg["R"] if config.get("lqr_R") is None else config["lqr_R"]
-    lqr = LQRController(
+    parts["lqr"] = LQRController(
         params,
         Q=Q,
         R=R,
@@ -196,14 +214,40 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
         cost_to_go_cut=lcfg.get("cost_to_go_cut", 1000.0),
         failure_value=lcfg.get("failure_value", 0.0),
     )
-    rho = float(config.get("rho") or region_of_attraction(robot, params=params, Q=Q, R=R)) * float(
+    parts["rho"] = float(config.get("rho") or region_of_attraction(robot, params=params, Q=Q, R=R)) * float(
         config.get("rho_factor", 1.0))
+    back, back_rho = config.get("switch_back_distance"), config.get("switch_back_rho_factor")
+    parts["back"] = None if back is None else float(back)
+    parts["back_rho"] = None if back_rho is None else float(back_rho)
+    return parts
+
+
+def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
+    """Policy + LQR switching controller for ``robot`` (config from ``deploy.yml``), stepped in two compiled calls
+    (:class:`controllers.mcpilco.fused.FusedDeployment`; bit for bit :func:`build_composed`'s torques)."""
+    from controllers.mcpilco.fused import FusedDeployment
+
+    p = _parts(robot, params, config)
+    back_level = None if p["back_rho"] is None else p["back_rho"] * p["rho"]
+    ctrl = FusedDeployment(p["first"], p["lqr"], p["rho"], p["back"], back_level, p["rate"], p["lqr_steps"])
+    ctrl.policy_meta = p["meta"]
+    return ctrl
+
+
+def build_composed(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
+    """The same controller composed of general parts (the reference form of :func:`build`): the policy controller,
+    switched to the LQR by :class:`controllers.switching.SwitchingController` inside the region ``rho``, behind
+    :class:`controllers.rate_limit.RateLimited`."""
+    from controllers.switching import SwitchingController, in_region
+
+    p = _parts(robot, params, config)
+    first, lqr, rho = p["first"], p["lqr"], p["rho"]
+    if lqr is None:
+        return _rate_limited(first, p["rate"], None)
     to_first = None
-    back = config.get("switch_back_distance")
-    back_rho = config.get("switch_back_rho_factor")
+    back, back_rho = p["back"], p["back_rho"]
     if back is not None or back_rho is not None:
-        back = None if back is None else float(back)
-        inside = None if back_rho is None else in_region(lqr.S, float(back_rho) * float(rho), lqr.goal)
+        inside = None if back_rho is None else in_region(lqr.S, back_rho * rho, lqr.goal)
 
         def to_first(t: float, X: np.ndarray) -> np.ndarray:
             out = np.zeros(len(X), dtype=bool)
@@ -213,21 +257,17 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
                 out |= ~inside(t, X)
             return out
 
-    ctrl = SwitchingController(first, lqr, in_region(lqr.S, float(rho), lqr.goal), to_first)
-    ctrl.policy_meta = meta
-    ctrl.rho = float(rho)
-    return _rate_limited(ctrl, config)
+    ctrl = SwitchingController(first, lqr, in_region(lqr.S, rho, lqr.goal), to_first)
+    ctrl.policy_meta = p["meta"]
+    ctrl.rho = rho
+    return _rate_limited(ctrl, p["rate"], p["lqr_steps"])
 
 
-def _rate_limited(ctrl: Any, config: dict[str, Any]) -> Any:
-    """``ctrl`` behind the torque rate limit ``config['rate_limit']`` (Nm per simulator step; null: none), on the
-    policy and the first ``config['rate_limit_lqr_steps']`` steps on the LQR (null: always)."""
-    step = config.get("rate_limit")
+def _rate_limited(ctrl: Any, step: float | None, lqr_steps: int | None) -> Any:
+    """``ctrl`` behind the torque rate limit ``step`` (Nm per simulator step; None: none), on the policy and the
+    first ``lqr_steps`` steps on the LQR (None: always)."""
     if step is None:
         return ctrl
     from controllers.rate_limit import RateLimited
 
-    lqr_steps = config.get("rate_limit_lqr_steps")
-    if lqr_steps is not None and not hasattr(ctrl, "active_second"):
-        lqr_steps = None  # use_lqr: false, the policy alone
-    return RateLimited(ctrl, float(step), None if lqr_steps is None else int(lqr_steps))
+    return RateLimited(ctrl, step, lqr_steps)

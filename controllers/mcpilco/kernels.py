@@ -149,3 +149,51 @@ def ramp_output(prev, held, count, hold, use, joint, out):
             j = (count[r] - 1) % hold
             a = (j + 1) / hold
             out[r, joint] = (1.0 - a) * prev[r] + a * held[r]
+
+
+@njit(cache=True)
+def brake_rows(X, c, e_top, margin, torque, joint, u):
+    """:class:`controllers.mcpilco.deploy.EnergyBrake` after the policy: u[r] = -torque * sign(X[r, 2 + joint])
+    where E(X[r]) - e_top > margin, with E = ``plant.kinetic_energy + plant.potential_energy`` written out in their
+    order of operations. ``c``: [m11, m12, m22, h, m1gr1, m2gl1, m2g * r2] of the plant."""
+    m11, m12, m22, h, m1gr1, m2gl1, m2gr2 = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
+    for r in range(X.shape[0]):
+        q1, q2, qd1, qd2 = X[r, 0], X[r, 1], X[r, 2], X[r, 3]
+        hc2 = h * np.cos(q2)
+        kin = 0.5 * ((m11 + 2.0 * hc2) * qd1 * qd1 + 2.0 * (m12 + hc2) * qd1 * qd2 + m22 * qd2 * qd2)
+        c1 = np.cos(q1)
+        pot = -m1gr1 * c1 - m2gl1 * c1 - m2gr2 * np.cos(q1 + q2)
+        if (kin + pot) - e_top > margin:
+            v = X[r, 2 + joint]
+            s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else (0.0 if v == 0.0 else v))  # np.sign, NaN kept
+            u[r] = -torque * s
+
+
+@njit(cache=True)
+def head_angles(X, ys, xs):
+    """The arguments of the balance head's two arctan2 (numpy's, :func:`policy.head_error_numpy`):
+    ys = [-sin q1, sin q2], xs = [-cos q1, cos q2], each [2, m]."""
+    for r in range(X.shape[0]):
+        ys[0, r] = -np.sin(X[r, 0])
+        xs[0, r] = -np.cos(X[r, 0])
+        ys[1, r] = np.sin(X[r, 1])
+        xs[1, r] = np.cos(X[r, 1])
+
+
+@njit(cache=True)
+def head_gate_exponent(e0, e1, X, inv_w, out):
+    """out[r] = -0.5 q with q = sum_i (e_i / sigma_i)^2 (``inv_w`` = exp(-log sigma)), summed i = 0..3."""
+    for r in range(X.shape[0]):
+        z0 = e0[r] * inv_w[0]
+        z1 = e1[r] * inv_w[1]
+        z2 = X[r, 2] * inv_w[2]
+        z3 = X[r, 3] * inv_w[3]
+        out[r] = -0.5 * (z0 * z0 + z1 * z1 + z2 * z2 + z3 * z3)
+
+
+@njit(cache=True)
+def head_blend(a, g, e0, e1, X, gain, u_max, out):
+    """out[r] = ((1 - g) a + g k.e) / u_max, the argument of the policy's tanh."""
+    for r in range(X.shape[0]):
+        lin = e0[r] * gain[0] + e1[r] * gain[1] + X[r, 2] * gain[2] + X[r, 3] * gain[3]
+        out[r] = ((1.0 - g[r]) * a[r] + g[r] * lin) / u_max

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from controllers.mcpilco.io import HEAD_KEYS
-from controllers.mcpilco.kernels import squared_distances, weighted_row_sums
+from controllers.mcpilco.kernels import head_angles, head_blend, head_gate_exponent, squared_distances, weighted_row_sums
 
 if TYPE_CHECKING:  # torch is imported where it is used, so the numpy deployment does not load it
     import torch
@@ -201,6 +201,8 @@ class NumpyPolicy:
         self.w = np.asarray(linear_weights, dtype=float)
         self.u_max = float(u_max)
         self.head = None if head is None else tuple(np.asarray(h, dtype=float).copy() for h in head)
+        self._w = np.ascontiguousarray(self.w)
+        self._inv_w = None if self.head is None else np.exp(-self.head[1])  # blend_head_numpy's exp(-log_width)
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray], u_max: float) -> NumpyPolicy:
@@ -214,10 +216,19 @@ class NumpyPolicy:
         d2 = np.empty((len(X), len(self.w)))
         squared_distances(X, self.inv_ls, np.ascontiguousarray(self.cs.T), d2)
         a = np.empty(len(X))
-        weighted_row_sums(np.exp(-d2), np.ascontiguousarray(self.w), a)
-        if self.head is not None:
-            a = blend_head_numpy(X, a, *self.head)
-        return self.u_max * np.tanh(a / self.u_max)
+        weighted_row_sums(np.exp(-d2), self._w, a)
+        if self.head is None:
+            return self.u_max * np.tanh(a / self.u_max)
+        # the head (blend_head_numpy's arithmetic): sin, cos and the sums compiled, arctan2 and exp numpy's
+        m = len(X)
+        ys, xs = np.empty((2, m)), np.empty((2, m))
+        head_angles(X, ys, xs)
+        e0, e1 = np.arctan2(ys[0], xs[0]), np.arctan2(ys[1], xs[1])
+        q = np.empty(m)
+        head_gate_exponent(e0, e1, X, self._inv_w, q)
+        arg = np.empty(m)
+        head_blend(a, np.exp(q), e0, e1, X, self.head[0], self.u_max, arg)
+        return self.u_max * np.tanh(arg)
 
     def call_numpy(self, X: np.ndarray) -> np.ndarray:
         """The array form of :meth:`__call__` (the reference for the compiled path)."""

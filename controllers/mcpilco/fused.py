@@ -1,0 +1,210 @@
+"""The MC-PILCO deployment in two compiled calls per step (issue 13: per-step cost near the arithmetic).
+
+:func:`controllers.mcpilco.deploy.build_composed` builds the deployment from general parts, a
+:class:`controllers.rate_limit.RateLimited` around a :class:`controllers.switching.SwitchingController` of the
+:class:`controllers.mcpilco.deploy.PolicyController` and the LQR; each layer costs a few numpy calls per step, about
+150 us a step in all for a batch of 180 runs, twice the plant's RK4. :class:`FusedDeployment` computes the same
+step with the same state arrays (the policy controller's counter and held commands, the switch flags and times,
+the rate limit's last torques and handover counters) in two compiled row loops:
+
+1. :func:`switch_and_tick`: per used row the switch (into the region, or back out of it, from the flags of the
+   previous step), the first switch time, the 50 Hz clock and, for the first-order hold, the previous command;
+2. the policy (:class:`controllers.mcpilco.policy.NumpyPolicy`, behind its energy brake, or the recovery policy
+   from its time on) on the rows that need a new command, in numpy as before (its exp and tanh stay numpy's);
+3. :func:`step_output`: the hold's output, the LQR's torque on the rows on the LQR, the rate limit.
+
+The arithmetic of every row is the composed form's, operation for operation (the same compiled helpers where
+those are compiled: :func:`controllers.lqr._quadratic_row`), so the torques agree bit for bit
+(``tests/test_mcpilco_fused.py`` runs both on disturbed v2, v3 and hw runs). Rows outside ``active`` (a v3 reset in
+progress) keep every piece of their state, as :mod:`scoring.v3_resets` asks of a ``masked`` controller; their
+outputs are not used.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from controllers.lqr import _quadratic_row
+from simulator.controller import BatchController
+
+
+@njit(cache=True)
+def switch_and_tick(X, use, has_lqr, on2, times, t, S, goal, rho, back_dist, back_level, count, hold, ramp,
+                    held, prev, new):
+    """Flags, switch times, clock: the composed ``SwitchingController.get_control_batch`` before its calls and
+    ``PolicyController``'s ``hold_tick`` (new = used, off the LQR and count % hold == 0; count += 1 there).
+    ``back_dist`` / ``back_level`` < 0: that switch back is off. Returns whether any row needs a new command."""
+    two_pi = 2.0 * np.pi
+    anynew = False
+    for r in range(X.shape[0]):
+        new[r] = False
+        if not use[r]:
+            continue
+        if has_lqr:
+            if not on2[r]:
+                e0 = np.mod(X[r, 0], two_pi) - goal[0]
+                e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - goal[1]
+                if _quadratic_row(S, e0, e1, X[r, 2] - goal[2], X[r, 3] - goal[3]) < rho:
+                    if np.isnan(times[r]):
+                        times[r] = t
+                    on2[r] = True
+            else:
+                back = False
+                if back_dist >= 0.0:
+                    back = abs(np.mod(X[r, 0], two_pi) - np.pi) > back_dist
+                if back_level >= 0.0:
+                    e0 = np.mod(X[r, 0], two_pi) - goal[0]
+                    e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - goal[1]
+                    inside = _quadratic_row(S, e0, e1, X[r, 2] - goal[2], X[r, 3] - goal[3]) < back_level
+                    back = back or not inside
+                if back:
+                    on2[r] = False
+            if on2[r]:
+                continue
+        if count[r] % hold == 0:
+            new[r] = True
+            anynew = True
+            if ramp:
+                prev[r] = held[r]
+        count[r] += 1
+    return anynew
+
+
+@njit(cache=True)
+def step_output(X, use, has_lqr, on2, held, prev, count, hold, ramp, joint, goal, K, S, cut, failure_value, tl,
+                has_rate, step, second_steps, last, on2_steps, out):
+    """Torques [n, 2]: the hold's command (``hold_output`` / ``ramp_output``) off the LQR, the LQR's
+    (``lqr._lqr_rows``) on it, then the rate limit (``rate_limit._limit_rows``; ``second_steps`` < 0: on every
+    step)."""
+    two_pi = 2.0 * np.pi
+    g0 = goal[0]
+    for r in range(X.shape[0]):
+        u0 = 0.0
+        u1 = 0.0
+        if has_lqr and on2[r]:
+            e0 = (np.mod(X[r, 0] + np.pi - g0, two_pi) - (np.pi - g0)) - goal[0]
+            e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - goal[1]
+            e2 = X[r, 2] - goal[2]
+            e3 = X[r, 3] - goal[3]
+            fail = _quadratic_row(S, e0, e1, e2, e3) > cut
+            for a in range(2):
+                u = -(K[a, 0] * e0 + K[a, 1] * e1 + K[a, 2] * e2 + K[a, 3] * e3)
+                if fail:
+                    u = failure_value
+                lo = -tl[a]
+                hi = tl[a]
+                if not np.isnan(u):
+                    u = u if u > lo else lo  # noqa: FURB136
+                    u = u if u < hi else hi  # noqa: FURB136
+                if a == 0:
+                    u0 = u
+                else:
+                    u1 = u
+        elif use[r]:
+            if ramp:
+                j = (count[r] - 1) % hold
+                a = (j + 1) / hold
+                v = (1.0 - a) * prev[r] + a * held[r]
+            else:
+                v = held[r]
+            if joint == 0:
+                u0 = v
+            else:
+                u1 = v
+        if not has_rate:
+            out[r, 0] = u0
+            out[r, 1] = u1
+            continue
+        free = False
+        if second_steps >= 0:
+            if use[r]:
+                on2_steps[r] = on2_steps[r] + 1 if on2[r] else 0
+            free = on2_steps[r] > second_steps
+        for j in range(2):
+            raw = u0 if j == 0 else u1
+            if use[r] and free:
+                last[r, j] = raw
+            elif use[r]:
+                d = raw - last[r, j]
+                if d > step:
+                    d = step
+                elif d < -step:
+                    d = -step
+                last[r, j] = last[r, j] + d
+            out[r, j] = last[r, j]
+
+
+class FusedDeployment(BatchController):
+    """The composed deployment's step in two compiled calls (see the module). ``first``: the
+    :class:`~controllers.mcpilco.deploy.PolicyController` whose policies and state arrays are used; ``second``: the
+    LQR (None with ``use_lqr: false``); ``rho``: the switch level; ``back_distance`` / ``back_level``: the switch
+    backs (None: off); ``rate_step`` / ``rate_second_steps``: the rate limit (None: none / on every step).
+    Attributes as the composed form's: ``active_second``, ``switch_times``, ``last``, ``on_second``."""
+
+    supports_active = True
+
+    def __init__(self, first: Any, second: Any = None, rho: float | None = None, back_distance: float | None = None,
+                 back_level: float | None = None, rate_step: float | None = None,
+                 rate_second_steps: int | None = None):
+        self.first, self.second = first, second
+        self.rho = None if rho is None else float(rho)
+        if second is not None and self.rho is None:
+            raise ValueError("a switch to the LQR needs its level rho")
+        self._back_dist = -1.0 if back_distance is None else float(back_distance)
+        self._back_level = -1.0 if back_level is None else float(back_level)
+        self.rate_step = None if rate_step is None else float(rate_step)
+        self.rate_second_steps = rate_second_steps
+        if self.rate_step is not None and not (self.rate_step > 0.0 and np.isfinite(self.rate_step)):
+            raise ValueError(f"rate limit must be a positive number of Nm per step, got {self.rate_step}")
+        if rate_second_steps is not None and (second is None or rate_second_steps < 0):
+            raise ValueError("rate_second_steps needs the LQR and must be >= 0")
+        if second is not None:
+            self._goal = np.ascontiguousarray(second.goal, dtype=float)
+            self._K = np.ascontiguousarray(second.K, dtype=float)
+            self._S = np.ascontiguousarray(second.S, dtype=float)
+            self._cut, self._fail = float(second.cost_to_go_cut), float(second.failure_value)
+            self._tl = np.ascontiguousarray(second.torque_limit, dtype=float)
+        else:
+            self._goal, self._K, self._S = np.zeros(4), np.zeros((2, 4)), np.zeros((4, 4))
+            self._cut, self._fail, self._tl = 0.0, 0.0, np.zeros(2)
+        self.reset_batch(1)
+
+    @property
+    def mode(self) -> str:
+        return self.first.mode
+
+    def reset_batch(self, n: int) -> None:
+        self.first.reset_batch(n)
+        self.active_second = np.zeros(n, dtype=bool)
+        self.switch_times = np.full(n, np.nan)
+        self.last = np.zeros((n, 2))
+        self.on_second = np.zeros(n, dtype=np.int64)
+        self._new = np.empty(n, dtype=bool)
+        self._all = np.ones(n, dtype=bool)
+
+    def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        X = np.ascontiguousarray(X, dtype=float)
+        n = len(X)
+        pc = self.first
+        if len(pc.count) != n or X.shape != (n, 4):
+            raise ValueError(f"batch of {n} runs but reset_batch was called for {len(pc.count)}")
+        use = self._all if active is None else np.ascontiguousarray(active, dtype=bool)
+        has_lqr = self.second is not None
+        ramp = pc.mode == "ramp"
+        new = self._new
+        t = float(t)
+        if switch_and_tick(X, use, has_lqr, self.active_second, self.switch_times, t, self._S, self._goal,
+                           self.rho if has_lqr else 0.0, self._back_dist, self._back_level, pc.count, pc.hold, ramp,
+                           pc.held, pc.prev, new):
+            fn = pc.later if pc.later is not None and t >= pc.later_from else pc.fn
+            pc.held[new] = fn(X[new])
+        out = np.empty((n, 2))
+        step_output(X, use, has_lqr, self.active_second, pc.held, pc.prev, pc.count, pc.hold, ramp,
+                    pc.active_joint, self._goal, self._K, self._S, self._cut, self._fail, self._tl,
+                    self.rate_step is not None, self.rate_step or 0.0,
+                    -1 if self.rate_second_steps is None else int(self.rate_second_steps), self.last,
+                    self.on_second, out)
+        return out

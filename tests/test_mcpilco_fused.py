@@ -1,0 +1,120 @@
+"""The MC-PILCO deployment's fused step (controllers/mcpilco/fused.py) against the same controller composed of its
+general parts (deploy.build_composed: RateLimited(SwitchingController(PolicyController, LQR))): the same torques and
+trajectories bit for bit on disturbed v2 runs of every shipped variant and of options the shipped ones do not
+combine, on v3 episodes (resets pause rows) and on the hw stage; and the compiled energy brake against its array
+form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controllers.mcpilco import deploy
+from controllers.mcpilco.deploy import EnergyBrake
+from controllers.mcpilco.fused import FusedDeployment
+from controllers.registry import controller_config
+from scoring.robustness import noise_rngs, run_definitions
+from simulator.simulate import SimConfig, simulate_batch
+from simulator.stage import load_stage
+
+VARIANTS = {"mcpilco": {}, "mcpilco_report": {"variant": "report"}, "mcpilco_global": {"variant": "global"}}
+
+
+def _config(name: str, robot: str, **changes) -> dict:
+    return {**VARIANTS[name], **controller_config(name, robot), **changes}
+
+
+def _sample(robot: str, every: int = 20):
+    stage = load_stage("v2")
+    params = stage.robot_parameters(robot)
+    runs = run_definitions(stage, params, 0)
+    runs = runs[::every] + runs[-8:]  # every sweep, the torque pulses' last profiles too
+    return stage, params, runs
+
+
+def _both(robot: str, cfg: dict, runs, stage, params):
+    out = []
+    for build in (deploy.build, deploy.build_composed):
+        ctrl = build(robot, params, cfg)
+        out.append(simulate_batch(ctrl, [r.params for r in runs], [r.disturbances for r in runs], noise_rngs(runs, 0),
+                                  config=SimConfig.from_stage(stage)))
+    return out
+
+
+CASES = [
+    ("pendubot", "mcpilco", {}),  # ramp hold, rate limit on the policy + 10 LQR steps, switch back, recovery + brake, head
+    ("acrobot", "mcpilco", {}),  # zoh, rate limit on the policy only, switch back by distance, recovery + brake, head
+    ("pendubot", "mcpilco", {"use_lqr": False}),  # the policy alone behind the rate limit
+    ("acrobot", "mcpilco", {"rate_limit_lqr_steps": None, "switch_back_rho_factor": 3.0}),  # both backs, limit always
+    ("pendubot", "mcpilco_report", {}),
+    ("acrobot", "mcpilco_global", {}),  # energy brake on the first policy, switch back by region
+]
+
+
+@pytest.mark.parametrize(("robot", "name", "changes"), CASES)
+def test_fused_step_equals_the_composed_controller_on_disturbed_v2_runs(robot, name, changes):
+    stage, params, runs = _sample(robot)
+    fused, composed = _both(robot, _config(name, robot, **changes), runs, stage, params)
+    assert isinstance(deploy.build(robot, params, _config(name, robot, **changes)), FusedDeployment)
+    assert fused.X.tobytes() == composed.X.tobytes()
+    assert fused.U_con.tobytes() == composed.U_con.tobytes()
+    assert fused.failure == composed.failure == [None] * len(runs)
+    # the sample exercises what it is meant to: runs on and off the LQR, and differing trajectories
+    assert len({row.tobytes() for row in fused.X[:, -1]}) > len(runs) // 2
+
+
+def test_fused_attributes_follow_the_composed_ones():
+    stage, params, runs = _sample("pendubot", every=60)
+    cfg = _config("mcpilco", "pendubot")
+    fused, composed = deploy.build("pendubot", params, cfg), deploy.build_composed("pendubot", params, cfg)
+    X = np.array([r.params.l1 for r in runs])[:, None] * 0.0 + np.array([[np.pi, 0.0, 0.0, 0.0]])
+    X[::2] = [0.1, 0.2, 0.0, 0.0]
+    for ctrl in (fused, composed):
+        ctrl.reset_batch(len(X))
+        for k in range(25):
+            ctrl.get_control_batch(0.002 * k, X + 0.001 * k)
+    assert np.array_equal(fused.active_second, composed.active_second)
+    assert np.array_equal(fused.switch_times, composed.switch_times, equal_nan=True)
+    assert np.array_equal(fused.last, composed.last) and np.array_equal(fused.on_second, composed.on_second)
+    assert fused.rho == composed.rho and fused.mode == "ramp" and fused.policy_meta == composed.policy_meta
+    with pytest.raises(ValueError, match="reset_batch"):
+        fused.get_control_batch(0.0, X[:3])
+
+
+def test_fused_step_equals_the_composed_controller_on_v3_episodes_with_resets():
+    from scoring.v3 import simulate_v3
+
+    stage = load_stage("v3")
+    params = stage.controller_parameters("pendubot")
+    cfg = _config("mcpilco_global", "pendubot")
+    runs = [simulate_v3(build("pendubot", params, cfg), "pendubot", stage, seeds=(5,), repetitions=2)
+            for build in (deploy.build, deploy.build_composed)]
+    a, b = (r.result for r in runs)
+    assert a.X.tobytes() == b.X.tobytes() and a.U.tobytes() == b.U.tobytes()
+    assert runs[0].intervals == runs[1].intervals and len(runs[0].intervals[0]) >= 10
+
+
+def test_fused_step_equals_the_composed_controller_on_the_hw_stage():
+    from controllers.mcpilco.deploy_hw import _config as hw_config
+    from scoring.hw import simulate_hw
+
+    stage = load_stage("hw")
+    params = stage.controller_parameters("acrobot")
+    cfg = hw_config("acrobot", controller_config("mcpilco_hw", "acrobot"))
+    runs = [simulate_hw(build("acrobot", params, cfg), "acrobot", stage, seed=3, n_experiments=4)
+            for build in (deploy.build, deploy.build_composed)]
+    assert runs[0].result.X.tobytes() == runs[1].result.X.tobytes()
+
+
+def test_compiled_energy_brake_equals_its_array_form():
+    params = load_stage("v2").robot_parameters("pendubot")
+    rng = np.random.default_rng(4)
+    X = rng.normal(0, 1, (4000, 4)) * [3.0, 3.0, 8.0, 8.0]
+    X[:50, 2] = 0.0  # sign(0) and sign(-0)
+    X[50:100, 2] = -0.0
+    X[100:200] = [np.pi, 0.0, 0.0, 0.0] + rng.normal(0, 1e-3, (100, 4))  # at the margin
+    for margin in (0.0, 0.1, 5.0):
+        brake = EnergyBrake(lambda S: np.tanh(S[:, 0]), params, 0, margin, 6.0)
+        got, want = brake(X), brake.call_numpy(X)
+        assert got.tobytes() == want.tobytes()
+        assert 0 < np.sum(np.abs(got) == 6.0) < len(X)
