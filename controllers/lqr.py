@@ -104,28 +104,40 @@ def _quadratic_rows(S, E, out):
         out[r] = _quadratic_row(S, E[r, 0], E[r, 1], E[r, 2], E[r, 3])
 
 
-@njit(cache=True)
-def _lqr_rows(X, goal, K, S, cut, failure_value, tl, out):
-    """:meth:`LQRController.get_control_batch` row by row, the same arithmetic as the array form
-    (:func:`wrap_to_goal`, :func:`gain_times`, :func:`quadratic_form`, numpy's clip)."""
+@njit(cache=True, inline="always")
+def _lqr_torques(x0, x1, x2, x3, goal, K, S, cut, failure_value, tl):
+    """The LQR's two torques for one state, the same arithmetic as the array form (:func:`wrap_to_goal`,
+    :func:`gain_times`, :func:`quadratic_form`, numpy's clip)."""
     two_pi = 2.0 * np.pi
     g0 = goal[0]
+    e0 = (np.mod(x0 + np.pi - g0, two_pi) - (np.pi - g0)) - goal[0]
+    e1 = (np.mod(x1 + np.pi, two_pi) - np.pi) - goal[1]
+    e2 = x2 - goal[2]
+    e3 = x3 - goal[3]
+    fail = _quadratic_row(S, e0, e1, e2, e3) > cut
+    u0 = 0.0
+    u1 = 0.0
+    for a in range(2):
+        u = -(K[a, 0] * e0 + K[a, 1] * e1 + K[a, 2] * e2 + K[a, 3] * e3)
+        if fail:
+            u = failure_value
+        lo = -tl[a]
+        hi = tl[a]
+        if not np.isnan(u):  # numpy's clip: max then min, NaN propagated (not max()/min(): signed zeros)
+            u = u if u > lo else lo  # noqa: FURB136
+            u = u if u < hi else hi  # noqa: FURB136
+        if a == 0:
+            u0 = u
+        else:
+            u1 = u
+    return u0, u1
+
+
+@njit(cache=True)
+def _lqr_rows(X, goal, K, S, cut, failure_value, tl, out):
+    """:meth:`LQRController.get_control_batch` row by row (:func:`_lqr_torques`)."""
     for r in range(X.shape[0]):
-        e0 = (np.mod(X[r, 0] + np.pi - g0, two_pi) - (np.pi - g0)) - goal[0]
-        e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - goal[1]
-        e2 = X[r, 2] - goal[2]
-        e3 = X[r, 3] - goal[3]
-        fail = _quadratic_row(S, e0, e1, e2, e3) > cut
-        for a in range(2):
-            u = -(K[a, 0] * e0 + K[a, 1] * e1 + K[a, 2] * e2 + K[a, 3] * e3)
-            if fail:
-                u = failure_value
-            lo = -tl[a]
-            hi = tl[a]
-            if not np.isnan(u):  # numpy's clip: max then min, NaN propagated (not max()/min(): signed zeros)
-                u = u if u > lo else lo  # noqa: FURB136
-                u = u if u < hi else hi  # noqa: FURB136
-            out[r, a] = u
+        out[r, 0], out[r, 1] = _lqr_torques(X[r, 0], X[r, 1], X[r, 2], X[r, 3], goal, K, S, cut, failure_value, tl)
 
 
 def gain_times(K: np.ndarray, E: np.ndarray) -> np.ndarray:

@@ -23,6 +23,17 @@ from numba import njit
 from controllers.base import BatchController, has_batch
 
 
+@njit(cache=True, inline="always")
+def limit_step(raw, last, step):
+    """The limited output: last + clip(raw - last, -step, step)."""
+    d = raw - last
+    if d > step:
+        d = step
+    elif d < -step:
+        d = -step
+    return last + d
+
+
 @njit(cache=True)
 def _limit_rows(raw, last, use, free, step, out):
     for r in range(raw.shape[0]):
@@ -30,12 +41,7 @@ def _limit_rows(raw, last, use, free, step, out):
             if use[r] and free[r]:
                 last[r, j] = raw[r, j]
             elif use[r]:
-                d = raw[r, j] - last[r, j]
-                if d > step:
-                    d = step
-                elif d < -step:
-                    d = -step
-                last[r, j] = last[r, j] + d
+                last[r, j] = limit_step(raw[r, j], last[r, j], step)
             out[r, j] = last[r, j]
 
 

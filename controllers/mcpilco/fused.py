@@ -27,7 +27,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from controllers.lqr import _quadratic_row
+from controllers.lqr import _lqr_torques, _quadratic_row
+from controllers.rate_limit import limit_step
 from simulator.controller import BatchController
 
 
@@ -79,30 +80,11 @@ def step_output(X, use, has_lqr, on2, held, prev, count, hold, ramp, joint, goal
     """Torques [n, 2]: the hold's command (``hold_output`` / ``ramp_output``) off the LQR, the LQR's
     (``lqr._lqr_rows``) on it, then the rate limit (``rate_limit._limit_rows``; ``second_steps`` < 0: on every
     step)."""
-    two_pi = 2.0 * np.pi
-    g0 = goal[0]
     for r in range(X.shape[0]):
         u0 = 0.0
         u1 = 0.0
         if has_lqr and on2[r]:
-            e0 = (np.mod(X[r, 0] + np.pi - g0, two_pi) - (np.pi - g0)) - goal[0]
-            e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - goal[1]
-            e2 = X[r, 2] - goal[2]
-            e3 = X[r, 3] - goal[3]
-            fail = _quadratic_row(S, e0, e1, e2, e3) > cut
-            for a in range(2):
-                u = -(K[a, 0] * e0 + K[a, 1] * e1 + K[a, 2] * e2 + K[a, 3] * e3)
-                if fail:
-                    u = failure_value
-                lo = -tl[a]
-                hi = tl[a]
-                if not np.isnan(u):
-                    u = u if u > lo else lo  # noqa: FURB136
-                    u = u if u < hi else hi  # noqa: FURB136
-                if a == 0:
-                    u0 = u
-                else:
-                    u1 = u
+            u0, u1 = _lqr_torques(X[r, 0], X[r, 1], X[r, 2], X[r, 3], goal, K, S, cut, failure_value, tl)
         elif use[r]:
             if ramp:
                 j = (count[r] - 1) % hold
@@ -128,12 +110,7 @@ def step_output(X, use, has_lqr, on2, held, prev, count, hold, ramp, joint, goal
             if use[r] and free:
                 last[r, j] = raw
             elif use[r]:
-                d = raw - last[r, j]
-                if d > step:
-                    d = step
-                elif d < -step:
-                    d = -step
-                last[r, j] = last[r, j] + d
+                last[r, j] = limit_step(raw, last[r, j], step)
             out[r, j] = last[r, j]
 
 
