@@ -12,10 +12,15 @@ dt, horizon, start and goal), and the scoring rules of its ``kind``:
 Every file is validated when it is loaded: a missing or unknown key, a value of the wrong type, a non-positive
 step, an unknown kind or integrator raise :class:`StageError` with one line naming the file and the key. A loaded
 stage carries the sha256 of its file's bytes (``Stage.sha256``) so results can name exactly what they ran.
+
+A file is parsed and validated once per process: a packaged stage by name, a user's file by its resolved path and
+the sha256 of its bytes (which are read again on every load, so an edited file is parsed again). Every loaded
+:class:`Stage` gets its own copy of the contents (``raw``): changing it cannot change what the next load returns.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import hashlib
@@ -420,7 +425,7 @@ def load_stage(name_or_path: str | Path = "v2") -> Stage:
         raise StageError(one_line(f"unknown stage '{name}' (valid: {', '.join(available_stages())}, "
                                   "or a path to a stage .yml file)"))
     raw, sha = _builtin(name)
-    return _build(raw, name, sha, f"{name}.yml")
+    return _build(copy.deepcopy(raw), name, sha, f"{name}.yml")
 
 
 def load_stage_of_kind(stage: Stage | str | Path, kind: str) -> Stage:
@@ -445,6 +450,18 @@ def _builtin(name: str) -> tuple[dict[str, Any], str]:
     return validate(_parse(data, f"{name}.yml", packaged=True), f"{name}.yml"), hashlib.sha256(data).hexdigest()
 
 
+#: the validated contents of the users' stage files loaded in this process, by (resolved path, sha256 of the bytes);
+#: at most _FILES_KEPT of them (the oldest goes first), each handed out as a copy
+_FILES: dict[tuple[str, str], dict[str, Any]] = {}
+_FILES_KEPT = 32
+
+
 def _load_bytes(data: bytes, source: str, where: str) -> Stage:
-    raw = validate(_parse(data, where), where)
-    return _build(raw, source, hashlib.sha256(data).hexdigest(), where)
+    sha = hashlib.sha256(data).hexdigest()
+    raw = _FILES.get((source, sha))
+    if raw is None:
+        raw = validate(_parse(data, where), where)  # an invalid file raises here: errors are never cached
+        while len(_FILES) >= _FILES_KEPT:
+            _FILES.pop(next(iter(_FILES)), None)
+        _FILES[(source, sha)] = raw
+    return _build(copy.deepcopy(raw), source, sha, where)

@@ -38,6 +38,37 @@ def test_a_copied_file_has_the_hash_of_its_own_bytes(tmp_path):
     assert st.source == str(path.resolve()) and st.raw == load_stage("v2").raw
 
 
+def test_a_file_is_parsed_once_until_its_bytes_change_and_each_load_gets_its_own_contents(tmp_path, monkeypatch):
+    import simulator.stage as stage_module
+
+    parsed = []
+    real = stage_module._parse
+    monkeypatch.setattr(stage_module, "_parse", lambda data, where, packaged=False: parsed.append(where) or
+                        real(data, where, packaged))
+    path = tmp_path / "mine.yml"
+    text = (ROOT / "simulator" / "stages" / "v2.yml").read_text(encoding="utf-8")
+    path.write_text(text, encoding="utf-8")
+    first = load_stage(path)
+    first.raw["robustness"]["model"]["n_values"] = 999  # a caller's change stays in its own Stage
+    second = load_stage(str(path))
+    assert len(parsed) == 1 and second.raw == load_stage("v2").raw and second.raw is not first.raw
+    path.write_text(text.replace("t_final: 10.0", "t_final: 8.0"), encoding="utf-8")  # same file, new bytes
+    edited_stage = load_stage(path)
+    assert len(parsed) == 2 and edited_stage.t_final == 8.0 and edited_stage.sha256 != second.sha256
+    (tmp_path / "other").mkdir()
+    moved = tmp_path / "other" / "mine.yml"  # the same bytes elsewhere: its own entry (source is the path)
+    moved.write_text(text, encoding="utf-8")
+    assert load_stage(moved).source == str(moved.resolve()) and len(parsed) == 3
+    path.write_text("kind: v2\n", encoding="utf-8")  # an invalid file fails on every load, never cached
+    for _ in range(2):
+        with pytest.raises(StageError, match="is missing"):
+            load_stage(path)
+    assert len(parsed) == 5
+    packaged = load_stage("v2")
+    packaged.raw["dt"] = 1.0
+    assert load_stage("v2").raw["dt"] == 0.002 and load_stage("v2").dt == 0.002
+
+
 def test_sections_of_another_kind_are_refused():
     with pytest.raises(StageError, match="kind v3.*no 'robustness' section"):
         _ = load_stage("v3").robustness
