@@ -26,8 +26,10 @@ import multiprocessing.connection
 import os
 import queue
 import signal
+import stat
 import sys
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -136,10 +138,36 @@ def seed_rows(rows: Sequence[dict[str, Any]], seed: int, n_seeds: int) -> list[d
     return sorted(own, key=lambda r: r["run"])
 
 
+#: sha256 of the files code_fingerprint read in this process, by (path, st_mtime_ns, st_size): a file is read again
+#: when its timestamp or size changes. One modified less than _SETTLED_NS before it was read is not kept (a rewrite
+#: of the same size can fall in the same tick of the file system's clock, and so keep the timestamp)
+_DIGESTS: dict[tuple[str, int, int], bytes] = {}
+_SETTLED_NS = 2_000_000_000
+
+
+def _file_digest(p: Path) -> bytes:
+    try:
+        st = p.stat()
+    except OSError:
+        return b"<missing>"
+    if not stat.S_ISREG(st.st_mode):
+        return b"<missing>"
+    key = (str(p), st.st_mtime_ns, st.st_size)
+    digest = _DIGESTS.get(key)
+    if digest is None:
+        try:
+            digest = hashlib.sha256(p.read_bytes()).digest()
+        except OSError:
+            return b"<missing>"
+        if time.time_ns() - st.st_mtime_ns > _SETTLED_NS:
+            _DIGESTS[key] = digest
+    return digest
+
+
 def _hash_files(h: Any, files: Sequence[Path]) -> None:
     for p in files:
         h.update(str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p).encode())
-        h.update(p.read_bytes() if p.is_file() else b"<missing>")
+        h.update(_file_digest(p))
 
 
 def code_fingerprint(extra_files: Sequence[Path] = ()) -> str:

@@ -4,6 +4,7 @@ verification of checkpoint chunks."""
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import pytest
 
@@ -93,6 +94,37 @@ def test_the_fingerprint_covers_seed_params_set_values_stage_and_data_files(tmp_
     object.__setattr__(other_stage, "raw", stage)
     others.append(fingerprint_hash(run_fingerprint("mcpilco", "pendubot", p, other_stage, 0)))
     assert len({base, with_data, changed, *others}) == 3 + len(others)
+
+
+def test_the_code_fingerprint_reads_a_file_again_only_when_it_changed(tmp_path, monkeypatch):
+    import os
+    import time
+
+    from scoring import runner
+
+    reads = []
+    real = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes", lambda self: reads.append(self) or real(self))
+    data = tmp_path / "policy.npz"
+    data.write_bytes(b"1")
+    old = time.time_ns() - 3600 * 10**9
+    os.utime(data, ns=(old, old))
+    first = runner.code_fingerprint([data])
+    assert data in reads
+    reads.clear()
+    assert runner.code_fingerprint([data]) == first and reads == []  # nothing read again: the code included
+    data.write_bytes(b"2")  # the same size, an hour later
+    os.utime(data, ns=(old + 3600 * 10**9, old + 3600 * 10**9))
+    second = runner.code_fingerprint([data])
+    assert second != first and reads == [data]
+    data.write_bytes(b"3")  # just now: not kept, so the next rewrite is seen even within one clock tick
+    third = runner.code_fingerprint([data])
+    tick = data.stat().st_mtime_ns
+    data.write_bytes(b"4")
+    os.utime(data, ns=(tick, tick))  # as a coarse file-system clock would leave it: same size, same timestamp
+    assert len({first, second, third, runner.code_fingerprint([data])}) == 4
+    data.unlink()
+    assert runner.code_fingerprint([data]) not in {first, second, third}
 
 
 def test_sub_scores_only_from_the_complete_run_set():
