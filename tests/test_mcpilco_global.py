@@ -112,13 +112,25 @@ def test_tiny_training_runs_end_to_end_and_the_controller_runs_on_v3(tmp_path):
     assert s["repetitions"] == 2 and s["n_failed"] == 0 and 0.0 <= s["score_mean"] <= 1.0
 
 
-def test_cli_stage_v3_rejects_v2_only_flags_and_bad_init(tmp_path):
+def train_in_process(capsys, argv: list[str]) -> tuple[int, str]:
+    """``python -m controllers.mcpilco.train ARGV`` as its ``main(argv)`` in this process: (exit status, stderr).
+    Any exception but the command's SystemExit (a traceback in the real command) fails the test."""
+    from controllers.mcpilco import train
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        train.main(argv)
+    return exit_info.value.code, capsys.readouterr().err
+
+
+def test_cli_stage_v3_rejects_v2_only_flags_and_bad_init(tmp_path, capsys, torch_globals):
+    """The real command once (its exit status and stderr), the second input through its main (each real command
+    here is a torch start-up of a few seconds)."""
     r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", "--stage", "v3",
                         "--variant", "report"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "--stage v3" in r.stderr and "Traceback" not in r.stderr
-    r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", "--stage", "v3",
-                        "--init", str(tmp_path / "missing.npz")], check=False, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 2 and r.stderr.startswith("error: --init") and "Traceback" not in r.stderr
+    code, err = train_in_process(capsys, ["--robot", "pendubot", "--stage", "v3", "--init", str(tmp_path / "missing.npz")])
+    assert code == 2 and err.startswith("error: --init") and "Traceback" not in err
 
 
 def test_switch_back_rho_factor_hands_back_to_the_policy():
@@ -303,9 +315,14 @@ def test_region_off_by_default_and_the_rollout_unchanged():
     assert torch.equal(out[0][0], out[1][0]) and all(torch.equal(a, b) for a, b in zip(out[0][1], out[1][1]))
 
 
-def test_cli_region_flags_are_checked():
-    for extra in (["--stage", "v2", "--region-factor", "8"], ["--stage", "v3", "--region-factor", "0"],
-                  ["--stage", "v3", "--region-softness", "0.1"]):
-        r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", *extra],
-                           check=False, capture_output=True, text=True, timeout=120)
-        assert r.returncode == 2 and "region" in r.stderr and "Traceback" not in r.stderr
+def test_cli_region_flags_are_checked(capsys, torch_globals):
+    """The real command for the first input, its main in this process for the others (as above)."""
+    for i, extra in enumerate((["--stage", "v2", "--region-factor", "8"], ["--stage", "v3", "--region-factor", "0"],
+                               ["--stage", "v3", "--region-softness", "0.1"])):
+        if i == 0:
+            r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", *extra],
+                               check=False, capture_output=True, text=True, timeout=120)
+            code, err = r.returncode, r.stderr
+        else:
+            code, err = train_in_process(capsys, ["--robot", "pendubot", *extra])
+        assert code == 2 and "region" in err and "Traceback" not in err

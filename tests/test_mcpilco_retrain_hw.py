@@ -126,14 +126,24 @@ def test_a_bad_init_is_a_one_line_error_with_exit_2(tmp_path, capsys, kind):
     assert not out.exists()  # nothing started
 
 
-def test_bad_input_through_the_command_line(tmp_path):
-    """The real command: a missing --init and a --u-max over the stage's limit exit 2 with one line."""
-    for extra in (["--init", str(tmp_path / "nowhere")], ["--init", "trained_policies/pendubot", "--u-max", "7"]):
-        proc = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", "--robot", "pendubot", "--stage",
-                               "hw", *extra, "--out", str(tmp_path / "out")], cwd=ROOT, capture_output=True, check=False,
-                              text=True, timeout=120)
-        assert proc.returncode == 2, proc.stderr
-        assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+def test_bad_input_through_the_command_line(tmp_path, capsys, monkeypatch):
+    """The real command: a missing --init exits 2 with one line; a --u-max over the stage's limit too, through the
+    command's main in this process (from the same folder; a real command is a torch start-up of a few seconds)."""
+    for i, extra in enumerate((["--init", str(tmp_path / "nowhere")],
+                               ["--init", "trained_policies/pendubot", "--u-max", "7"])):
+        argv = ["--robot", "pendubot", "--stage", "hw", *extra, "--out", str(tmp_path / "out")]
+        if i == 0:
+            proc = subprocess.run([sys.executable, "-m", "controllers.mcpilco.train", *argv], cwd=ROOT,
+                                  capture_output=True, check=False, text=True, timeout=120)
+            code, err = proc.returncode, proc.stderr
+        else:
+            monkeypatch.chdir(ROOT)
+            capsys.readouterr()
+            with pytest.raises(SystemExit) as exc:
+                train.main(argv)
+            code, err = exc.value.code, capsys.readouterr().err
+        assert code == 2, err
+        assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_init_forms_resolve_to_the_expected_policy():
