@@ -51,7 +51,7 @@ from simulator.common import HarnessError, write_atomic
 from simulator.controller import CONTROLLER_FAULTS, fault_text
 from simulator.parameters import ModelParameters
 from simulator.simulate import BatchResult, SimConfig, simulate_batch
-from simulator.stage import Stage, load_stage
+from simulator.stage import Stage, load_stage, stage_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 CHUNK_RUNS = 210  # stage v2: one chunk per 210-run sweep, one for the three small ones (chunks())
@@ -358,7 +358,10 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
     from controllers.registry import data_files, load_controller_spec
 
     try:
-        stage = load_stage(setup["stage"])
+        if "stage_raw" in setup:  # a user's stage file: the contents the harness validated (Benchmark._setup)
+            stage = stage_from_dict(setup["stage_raw"], setup["stage"], sha256=setup["stage_sha256"])
+        else:
+            stage = load_stage(setup["stage"])
         params = ModelParameters.from_dict(setup["params"])
         controller = load_controller_spec(setup["spec"], setup["robot"], params=params, stage=stage.name,
                                           overrides=setup["overrides"])
@@ -714,8 +717,10 @@ class Benchmark:
         setup = {"spec": spec, "robot": self.robot, "params": self.params.to_dict(), "stage": self.stage.source,
                  "seed": self.seeds[0] if len(self.seeds) == 1 else self.seeds, "overrides": self.overrides,
                  "runs": self.robustness_runs}
-        if self.dask is not None and not self.dask.local and Path(self.stage.source).suffix in (".yml", ".yaml"):
-            setup["stage_raw"] = self.stage.raw  # a remote worker need not see the harness's stage file
+        if (self.dask is None or not self.dask.local) and Path(self.stage.source).suffix in (".yml", ".yaml"):
+            # a remote worker need not see the harness's stage file; a pool worker need not parse it again (with
+            # the pure-Python YAML parser, each one), and runs the contents this process validated
+            setup["stage_raw"] = self.stage.raw
             setup["stage_sha256"] = self.stage.sha256
         return setup
 

@@ -5,6 +5,7 @@ is the bytes of the in-process ``--jobs 1`` run."""
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 import scoring
 from scoring import plots
@@ -73,9 +74,11 @@ def test_workers_import_no_torch_matplotlib_or_pandas_for_a_numpy_deployment(tmp
     assert ev.simulated == len(ev.rows) and not any(r["failure"] for r in ev.rows)
 
 
-def _serve(monkeypatch, tmp_path, runs_flag, tasks):
+def _serve(monkeypatch, tmp_path, runs_flag, tasks, contents=False):
     """Run a pool worker's main loop (scoring.runner._worker_main) in this process over a pipe with ``tasks``
-    queued, and record when it builds its run list: (after how many of its messages, how many tasks it had read)."""
+    queued, and record when it builds its run list: (after how many of its messages, how many tasks it had read).
+    ``contents``: the setup carries the stage file's contents (as Benchmark._setup sends them) and the file is
+    moved away before the worker starts."""
     import multiprocessing
     import signal
 
@@ -109,6 +112,9 @@ def _serve(monkeypatch, tmp_path, runs_flag, tasks):
     here.send(("stop",))
     setup = {"spec": "mcpilco", "robot": "pendubot", "params": params.to_dict(), "stage": stage, "seed": 0,
              "overrides": {}, "runs": runs_flag}
+    if contents:
+        setup |= {"stage_raw": load_stage(stage).raw, "stage_sha256": load_stage(stage).sha256}
+        Path(stage).rename(tmp_path / "moved.yml")
     old = signal.getsignal(signal.SIGINT)
     try:
         runner._worker_main(there, setup)
@@ -135,6 +141,29 @@ def test_a_worker_builds_its_run_list_once_ready_before_its_first_chunk(monkeypa
     ctrl = load_controller_spec("mcpilco", "pendubot", params=params, stage=stage.name)
     assert sent[-1][:2] == ("done", 7)
     assert sent[-1][2] == simulate_chunk(ctrl, [jobs[0], jobs[4]], stage)
+
+
+def test_a_pool_worker_runs_the_stage_contents_the_harness_validated_without_reading_the_file(monkeypatch, tmp_path):
+    """A user's stage file: the setup carries its contents (pool workers do not parse it again); the worker needs
+    no file and its chunk's rows equal those of a worker that read the file. A packaged stage goes by name."""
+    from scoring.runner import Benchmark
+    from simulator.stage import load_stage
+
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    read, _ = _serve(monkeypatch, tmp_path / "a", True, [("task", 7, "chunk", [0, 4])])
+    sent, builds = _serve(monkeypatch, tmp_path / "b", True, [("task", 7, "chunk", [0, 4])], contents=True)
+    assert [m[0] for m in sent] == ["ready", "done"] and builds == [(1, 0)]
+    assert not (tmp_path / "b" / "small_stage.yml").exists()
+    assert sent[-1] == read[-1]
+    stage = load_stage(str(small_stage_file(tmp_path)))
+    params = stage.robot_parameters("pendubot")
+    with Benchmark("mcpilco", "pendubot", params, stage, 0, 2) as bench:
+        setup = bench._setup()
+    assert setup["stage"] == stage.source and setup["stage_raw"] == stage.raw
+    assert setup["stage_sha256"] == stage.sha256
+    with Benchmark("mcpilco", "pendubot", params, load_stage("v2"), 0, 2) as bench:
+        assert bench._setup()["stage"] == "v2" and "stage_raw" not in bench._setup()
 
 
 def test_a_worker_for_the_nominal_run_only_builds_no_run_list(monkeypatch, tmp_path):
