@@ -164,22 +164,37 @@ def _file_digest(p: Path) -> bytes:
     return digest
 
 
-def _hash_files(h: Any, files: Sequence[Path]) -> None:
-    for p in files:
-        h.update(str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p).encode())
-        h.update(_file_digest(p))
+CODE_SUFFIXES = (".py", ".yml", ".csv", ".npz", ".json")
+
+
+def _code_files() -> list[tuple[str, Path]]:
+    """(name relative to ROOT, path) of every file with a CODE_SUFFIXES suffix under simulator/ and controllers/
+    (symbolic links to files included, to folders not followed, __pycache__ skipped), in the order of the sorted
+    paths."""
+    found = []
+    for folder in ("simulator", "controllers"):
+        for top, dirs, names in os.walk(ROOT / folder):
+            dirs[:] = [d for d in dirs if d != "__pycache__"]
+            rel = os.path.relpath(top, ROOT)
+            for name in names:
+                path = os.path.join(top, name)
+                if os.path.splitext(name)[1] in CODE_SUFFIXES and os.path.isfile(path):
+                    found.append((os.path.join(rel, name), Path(path)))
+    found.sort(key=lambda item: item[0].split(os.sep))
+    return found
 
 
 def code_fingerprint(extra_files: Sequence[Path] = ()) -> str:
     """sha256 over the code and data that determine results (simulator, controllers, scoring core) and
     ``extra_files`` (a user's controller file, the data files a controller declares)."""
     h = hashlib.sha256()
-    files = sorted(
-        p for folder in ("simulator", "controllers") for p in (ROOT / folder).rglob("*")
-        if p.is_file() and p.suffix in (".py", ".yml", ".csv", ".npz", ".json") and "__pycache__" not in p.parts
-    )
-    files += [ROOT / "scoring" / "robustness.py", ROOT / "scoring" / "performance.py"]
-    _hash_files(h, files + [Path(f) for f in extra_files])
+    files = _code_files() + [(f"scoring{os.sep}{name}", ROOT / "scoring" / name)
+                             for name in ("robustness.py", "performance.py")]
+    for p in map(Path, extra_files):
+        files.append((str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p), p))
+    for name, p in files:
+        h.update(name.encode())
+        h.update(_file_digest(p))
     return h.hexdigest()
 
 

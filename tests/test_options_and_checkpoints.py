@@ -127,6 +127,18 @@ def test_the_code_fingerprint_reads_a_file_again_only_when_it_changed(tmp_path, 
     assert runner.code_fingerprint([data]) not in {first, second, third}
 
 
+def test_the_code_fingerprint_covers_every_code_and_data_file_of_simulator_and_controllers():
+    from scoring import runner
+
+    expected = sorted(p for folder in ("simulator", "controllers") for p in (runner.ROOT / folder).rglob("*")
+                      if p.is_file() and p.suffix in (".py", ".yml", ".csv", ".npz", ".json")
+                      and "__pycache__" not in p.parts)
+    listed = runner._code_files()
+    assert [p for _, p in listed] == expected and len(expected) > 50
+    assert [name for name, _ in listed] == [str(p.relative_to(runner.ROOT)) for p in expected]
+    assert runner.ROOT / "controllers" / "registry.py" in expected
+
+
 def test_sub_scores_only_from_the_complete_run_set():
     from scoring.runner import check_complete
 
