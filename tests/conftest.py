@@ -21,16 +21,17 @@ from tests.conformance import conformance_path
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
-#: the longest tests (measured with --durations in a fresh clone with numba's cache filled first, 16 Dec, under
-#: load: 15-75 s each, most of them several processes), longest first, so that the two workers of ``pytest -n 2``
-#: end together instead of one of them finishing a long test alone at the end. Only the order changes; every test
-#: runs. (--dist loadgroup hands out the 5 tests of the dask_cluster group, ~110 s together, before any of these.)
+#: the longest tests (measured with --durations with numba's cache filled first, 21 Dec, two runs on an otherwise
+#: idle 2-core machine: 9-45 s each, most of them several processes), longest first, so that the two workers of
+#: ``pytest -n 2`` end together instead of one of them finishing a long test alone at the end. Only the order
+#: changes; every test runs. (--dist loadgroup hands out the 5 tests of the dask_cluster group, ~80 s together,
+#: before any of these.)
 LONGEST_FIRST = (
     "tests/test_api_readme.py::",
+    "tests/test_wheel.py::",
     "tests/test_properties.py::test_controller_outputs",
     "tests/test_cli_faults.py::test_ctrl_c_concurrent_runs_and_tampered_checkpoints",
     "tests/test_stage_cli.py::test_v3_registered_controller_writes_its_scores_and_plots",
-    "tests/test_wheel.py::",
     "tests/test_mcpilco_global.py::test_tiny_training_runs_end_to_end_and_the_controller_runs_on_v3",
     "tests/test_v3.py::",
     "tests/test_leaderboard_stages.py::test_v3_build_scores_every_registered_controller_and_reuses",
