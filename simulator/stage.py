@@ -451,7 +451,8 @@ def _builtin(name: str) -> tuple[dict[str, Any], str]:
 
 
 #: the validated contents of the users' stage files loaded in this process, by (resolved path, sha256 of the bytes);
-#: at most _FILES_KEPT of them (the oldest goes first), each handed out as a copy
+#: at most _FILES_KEPT of them (when full it starts over: one dict operation, safe beside other threads), each handed
+#: out as a copy
 _FILES: dict[tuple[str, str], dict[str, Any]] = {}
 _FILES_KEPT = 32
 
@@ -461,7 +462,7 @@ def _load_bytes(data: bytes, source: str, where: str) -> Stage:
     raw = _FILES.get((source, sha))
     if raw is None:
         raw = validate(_parse(data, where), where)  # an invalid file raises here: errors are never cached
-        while len(_FILES) >= _FILES_KEPT:
-            _FILES.pop(next(iter(_FILES)), None)
+        if len(_FILES) >= _FILES_KEPT:
+            _FILES.clear()
         _FILES[(source, sha)] = raw
     return _build(copy.deepcopy(raw), source, sha, where)

@@ -67,6 +67,12 @@ def test_a_file_is_parsed_once_until_its_bytes_change_and_each_load_gets_its_own
     packaged = load_stage("v2")
     packaged.raw["dt"] = 1.0
     assert load_stage("v2").raw["dt"] == 0.002 and load_stage("v2").dt == 0.002
+    monkeypatch.setattr(stage_module, "_FILES", {})  # bounded: a process loading many files keeps a few
+    monkeypatch.setattr(stage_module, "_FILES_KEPT", 3)
+    for i in range(7):
+        path.write_text(text + f"# copy {i}\n", encoding="utf-8")
+        assert load_stage(path).sha256 == hashlib.sha256(path.read_bytes()).hexdigest()
+        assert len(stage_module._FILES) <= 3
 
 
 def test_sections_of_another_kind_are_refused():
