@@ -26,8 +26,10 @@ import multiprocessing.connection
 import os
 import queue
 import signal
+import stat
 import sys
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -49,7 +51,7 @@ from simulator.common import HarnessError, write_atomic
 from simulator.controller import CONTROLLER_FAULTS, fault_text
 from simulator.parameters import ModelParameters
 from simulator.simulate import BatchResult, SimConfig, simulate_batch
-from simulator.stage import Stage, load_stage
+from simulator.stage import Stage, load_stage, stage_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 CHUNK_RUNS = 210  # stage v2: one chunk per 210-run sweep, one for the three small ones (chunks())
@@ -136,22 +138,63 @@ def seed_rows(rows: Sequence[dict[str, Any]], seed: int, n_seeds: int) -> list[d
     return sorted(own, key=lambda r: r["run"])
 
 
-def _hash_files(h: Any, files: Sequence[Path]) -> None:
-    for p in files:
-        h.update(str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p).encode())
-        h.update(p.read_bytes() if p.is_file() else b"<missing>")
+#: sha256 of the files code_fingerprint read in this process, by (path, st_mtime_ns, st_size): a file is read again
+#: when its timestamp or size changes. One modified less than _SETTLED_NS before it was read is not kept (a rewrite
+#: of the same size can fall in the same tick of the file system's clock, and so keep the timestamp)
+_DIGESTS: dict[tuple[str, int, int], bytes] = {}
+_SETTLED_NS = 2_000_000_000
+
+
+def _file_digest(p: Path) -> bytes:
+    try:
+        st = p.stat()
+    except OSError:
+        return b"<missing>"
+    if not stat.S_ISREG(st.st_mode):
+        return b"<missing>"
+    key = (str(p), st.st_mtime_ns, st.st_size)
+    digest = _DIGESTS.get(key)
+    if digest is None:
+        try:
+            digest = hashlib.sha256(p.read_bytes()).digest()
+        except OSError:
+            return b"<missing>"
+        if time.time_ns() - st.st_mtime_ns > _SETTLED_NS:
+            _DIGESTS[key] = digest
+    return digest
+
+
+CODE_SUFFIXES = (".py", ".yml", ".csv", ".npz", ".json")
+
+
+def _code_files() -> list[tuple[str, Path]]:
+    """(name relative to ROOT, path) of every file with a CODE_SUFFIXES suffix under simulator/ and controllers/
+    (symbolic links to files included, to folders not followed, __pycache__ skipped), in the order of the sorted
+    paths."""
+    found = []
+    for folder in ("simulator", "controllers"):
+        for top, dirs, names in os.walk(ROOT / folder):
+            dirs[:] = [d for d in dirs if d != "__pycache__"]
+            rel = os.path.relpath(top, ROOT)
+            for name in names:
+                path = os.path.join(top, name)
+                if os.path.splitext(name)[1] in CODE_SUFFIXES and os.path.isfile(path):
+                    found.append((os.path.join(rel, name), Path(path)))
+    found.sort(key=lambda item: item[0].split(os.sep))
+    return found
 
 
 def code_fingerprint(extra_files: Sequence[Path] = ()) -> str:
     """sha256 over the code and data that determine results (simulator, controllers, scoring core) and
     ``extra_files`` (a user's controller file, the data files a controller declares)."""
     h = hashlib.sha256()
-    files = sorted(
-        p for folder in ("simulator", "controllers") for p in (ROOT / folder).rglob("*")
-        if p.is_file() and p.suffix in (".py", ".yml", ".csv", ".npz", ".json") and "__pycache__" not in p.parts
-    )
-    files += [ROOT / "scoring" / "robustness.py", ROOT / "scoring" / "performance.py"]
-    _hash_files(h, files + [Path(f) for f in extra_files])
+    files = _code_files() + [(f"scoring{os.sep}{name}", ROOT / "scoring" / name)
+                             for name in ("robustness.py", "performance.py")]
+    for p in map(Path, extra_files):
+        files.append((str(p.relative_to(ROOT) if p.is_relative_to(ROOT) else p), p))
+    for name, p in files:
+        h.update(name.encode())
+        h.update(_file_digest(p))
     return h.hexdigest()
 
 
@@ -330,7 +373,10 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
     from controllers.registry import data_files, load_controller_spec
 
     try:
-        stage = load_stage(setup["stage"])
+        if "stage_raw" in setup:  # a user's stage file: the contents the harness validated (Benchmark._setup)
+            stage = stage_from_dict(setup["stage_raw"], setup["stage"], sha256=setup["stage_sha256"])
+        else:
+            stage = load_stage(setup["stage"])
         params = ModelParameters.from_dict(setup["params"])
         controller = load_controller_spec(setup["spec"], setup["robot"], params=params, stage=stage.name,
                                           overrides=setup["overrides"])
@@ -686,8 +732,10 @@ class Benchmark:
         setup = {"spec": spec, "robot": self.robot, "params": self.params.to_dict(), "stage": self.stage.source,
                  "seed": self.seeds[0] if len(self.seeds) == 1 else self.seeds, "overrides": self.overrides,
                  "runs": self.robustness_runs}
-        if self.dask is not None and not self.dask.local and Path(self.stage.source).suffix in (".yml", ".yaml"):
-            setup["stage_raw"] = self.stage.raw  # a remote worker need not see the harness's stage file
+        if (self.dask is None or not self.dask.local) and Path(self.stage.source).suffix in (".yml", ".yaml"):
+            # a remote worker need not see the harness's stage file; a pool worker need not parse it again (with
+            # the pure-Python YAML parser, each one), and runs the contents this process validated
+            setup["stage_raw"] = self.stage.raw
             setup["stage_sha256"] = self.stage.sha256
         return setup
 
