@@ -176,9 +176,14 @@ def _main(argv: Sequence[str] | None) -> None:
                         "(global_v3.yml region_rho_factor; default: off)")
     parser.add_argument("--region-softness", type=float, default=None,
                         help="--stage v3 with --region-factor: sigmoid mask width x the level (default 0: hard)")
+    parser.add_argument("--u-max", type=float, default=None,
+                        help="--stage v3: the policy's torque bound u_M [Nm] (global_v3.yml's u_max, 1.5, by default; "
+                        "at most the stage's 6 Nm); a warm start keeps its weights under the new bound")
     args = parser.parse_args(argv)
     if args.stage != "v3" and (args.region_factor is not None or args.region_softness is not None):
         parser.error("--region-factor and --region-softness are for --stage v3")
+    if args.u_max is not None and (args.stage != "v3" or not 0.0 < args.u_max <= 6.0):
+        parser.error(f"--u-max is for --stage v3 and must be in (0, 6] Nm, got {args.u_max}")
     if args.hold_mode != "zoh" and (args.stage != "v2" or args.variant != "robust"):
         parser.error("--hold-mode ramp is for the robust variant on stage v2")
     if args.horizon is not None and (args.stage != "v2" or args.variant != "robust"):
@@ -216,6 +221,8 @@ def _main(argv: Sequence[str] | None) -> None:
             if args.region_factor is None or not args.region_softness >= 0:
                 parser.error("--region-softness must be >= 0 and needs --region-factor")
             overrides["region_softness"] = args.region_softness
+        if args.u_max is not None:
+            overrides["u_max"] = args.u_max
 
         torch.set_num_threads(1)
         torch.set_flush_denormal(True)
