@@ -22,20 +22,21 @@ common:
   lqr_Q: null                  # the stabiliser's Q / R diagonals; null: controllers/lqr.yml's
   lqr_R: null
 # 21 Dec: continuations with a larger torque bound (train --stage v3 --u-max U, trained_policies/README.md "Global
-# variant", the table's u-max rows), chosen on v3 validation episodes: rule, written before the second grid: the
-# best rows of the first grids (10 episodes, root seed 90009009) re-run on 20 fresh episodes (validation seed 1,
-# root 90009010), the highest mean kept
+# variant", "A larger torque bound"), chosen on v3 validation episodes by a rule written before the second grid:
+# the best row of a run's first grid (10 episodes, root seed 90009009) is re-run on 20 fresh episodes (validation
+# seed 1, root 90009010) and replaces the deployment if its mean there is higher
 pendubot:
-  # u_M 3 from global/, then 6, then 6 again: trial 1 of the last at rho 12, back 3, brake 0.1: 0.472 on the 20
-  # fresh episodes against 0.446 / 0.444 for the next best rows (global_u6/val1.json, val_confirm.json; the runs
-  # before in global_runs/u3, u6); the deployed global/ policy: 0.368 on the first grid's episodes
+  # u_M 3 from global/, then 6 three times (global_runs/u3, u6, u6b, then global_u6/): trial 1 of the last at
+  # rho 12, back 5, brake 0.5: 0.484 on the 20 fresh episodes against 0.472 for u6b's trial 1 (rho 12, back 3,
+  # brake 0.1; deployed before it), 0.446 / 0.444 for u6 / u3; global/: 0.368 on the first grid's episodes
   policy: trained_policies/pendubot/global_u6/trials/trial_1.npz
   rho_factor: 12.0
-  switch_back_rho_factor: 3.0
+  switch_back_rho_factor: 5.0
+  brake_energy: 0.5
 acrobot:
-  # u_M 6 from global/: trial 2 (the run's own pick) at the settings below, 0.220 / 0.218 (10 / 20 episodes)
-  # against 0.203 / 0.177 for the global/ policy (a u_M 3 continuation: 0.213, not kept) (global_u6/*.json)
-  policy: trained_policies/acrobot/global_u6/policy.npz
+  # u_M 6 from global/ (global_runs/u6: 0.218 on the fresh episodes, against 0.177 for global/), then u_M 6 again
+  # (global_u6/): trial 1, 0.268; settings unchanged (a u_M 3 continuation: 0.213 on the first grid, not kept)
+  policy: trained_policies/acrobot/global_u6/trials/trial_1.npz
   rho_factor: 4.0
   switch_back_rho_factor: 2.0
   brake_energy: 0.5
