@@ -34,8 +34,9 @@ pendubot:
   switch_back_rho_factor: 5.0
   brake_energy: 0.5
 acrobot:
-  # u_M 6 from global/ (global_runs/u6: 0.218 on the fresh episodes, against 0.177 for global/), then u_M 6 again
-  # (global_u6/): trial 1, 0.268; settings unchanged (a u_M 3 continuation: 0.213 on the first grid, not kept)
+  # u_M 6 from global/ (global_runs/u6: 0.218 on the fresh episodes, against 0.177 for global/), then u_M 6 twice
+  # more (global_runs/u6b: trial 1, 0.268; global_u6/: trial 1, 0.276); settings unchanged (a u_M 3 continuation:
+  # 0.213 on the first grid, not kept). (A fourth pendubot u_M 6 run: 0.476 on the fresh episodes, not kept.)
   policy: trained_policies/acrobot/global_u6/trials/trial_1.npz
   rho_factor: 4.0
   switch_back_rho_factor: 2.0
