@@ -84,13 +84,19 @@ def _epsilon_rows(X, g, e, out):
         out[r] = d0 <= 0.0 and d1 <= 0.0 and d2 <= 0.0 and d3 <= 0.0  # max <= 0 (False with a NaN)
 
 
+@njit(cache=True, inline="always")
+def region_value(x0, x1, x2, x3, S, g):
+    """(y - g)^T S (y - g) of one state with y = wrap_top(x) (the left side of :func:`in_region`'s test)."""
+    two_pi = 2.0 * np.pi
+    e0 = np.mod(x0, two_pi) - g[0]
+    e1 = (np.mod(x1 + np.pi, two_pi) - np.pi) - g[1]
+    return _quadratic_row(S, e0, e1, x2 - g[2], x3 - g[3])
+
+
 @njit(cache=True)
 def _region_rows(X, S, g, rho, out):
-    two_pi = 2.0 * np.pi
     for r in range(X.shape[0]):
-        e0 = np.mod(X[r, 0], two_pi) - g[0]
-        e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - g[1]
-        out[r] = _quadratic_row(S, e0, e1, X[r, 2] - g[2], X[r, 3] - g[3]) < rho
+        out[r] = region_value(X[r, 0], X[r, 1], X[r, 2], X[r, 3], S, g) < rho
 
 
 class _PerRun(BatchController):

@@ -14,7 +14,8 @@ the rate limit's last torques and handover counters) in two compiled row loops:
 3. :func:`step_output`: the hold's output, the LQR's torque on the rows on the LQR, the rate limit.
 
 The arithmetic of every row is the composed form's, operation for operation (the same compiled helpers where
-those are compiled: :func:`controllers.lqr._quadratic_row`), so the torques agree bit for bit
+those are compiled: :func:`controllers.switching.region_value`, :func:`controllers.lqr._lqr_torques`,
+:func:`controllers.rate_limit.limit_step`), so the torques agree bit for bit
 (``tests/test_mcpilco_fused.py`` runs both on disturbed v2, v3 and hw runs). Rows outside ``active`` (a v3 reset in
 progress) keep every piece of their state, as :mod:`scoring.v3_resets` asks of a ``masked`` controller; their
 outputs are not used.
@@ -27,8 +28,9 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from controllers.lqr import _lqr_torques, _quadratic_row
+from controllers.lqr import _lqr_torques
 from controllers.rate_limit import limit_step
+from controllers.switching import region_value
 from simulator.controller import BatchController
 
 
@@ -46,9 +48,7 @@ def switch_and_tick(X, use, has_lqr, on2, times, t, S, goal, rho, back_dist, bac
             continue
         if has_lqr:
             if not on2[r]:
-                e0 = np.mod(X[r, 0], two_pi) - goal[0]
-                e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - goal[1]
-                if _quadratic_row(S, e0, e1, X[r, 2] - goal[2], X[r, 3] - goal[3]) < rho:
+                if region_value(X[r, 0], X[r, 1], X[r, 2], X[r, 3], S, goal) < rho:
                     if np.isnan(times[r]):
                         times[r] = t
                     on2[r] = True
@@ -57,10 +57,7 @@ def switch_and_tick(X, use, has_lqr, on2, times, t, S, goal, rho, back_dist, bac
                 if back_dist >= 0.0:
                     back = abs(np.mod(X[r, 0], two_pi) - np.pi) > back_dist
                 if back_level >= 0.0:
-                    e0 = np.mod(X[r, 0], two_pi) - goal[0]
-                    e1 = (np.mod(X[r, 1] + np.pi, two_pi) - np.pi) - goal[1]
-                    inside = _quadratic_row(S, e0, e1, X[r, 2] - goal[2], X[r, 3] - goal[3]) < back_level
-                    back = back or not inside
+                    back = back or not region_value(X[r, 0], X[r, 1], X[r, 2], X[r, 3], S, goal) < back_level
                 if back:
                     on2[r] = False
             if on2[r]:

@@ -198,10 +198,10 @@ class NumpyPolicy:
                  head: tuple[np.ndarray, np.ndarray] | None = None):
         self.inv_ls = np.exp(-np.asarray(log_lengthscales, dtype=float))
         self.cs = np.asarray(centers, dtype=float) * self.inv_ls  # [Nb, 6]
-        self.w = np.asarray(linear_weights, dtype=float)
+        self.w = np.ascontiguousarray(linear_weights, dtype=float)
         self.u_max = float(u_max)
         self.head = None if head is None else tuple(np.asarray(h, dtype=float).copy() for h in head)
-        self._w = np.ascontiguousarray(self.w)
+        self._csT = np.ascontiguousarray(self.cs.T)  # feature-major, as squared_distances reads it
         self._inv_w = None if self.head is None else np.exp(-self.head[1])  # blend_head_numpy's exp(-log_width)
 
     @classmethod
@@ -214,9 +214,9 @@ class NumpyPolicy:
         to :meth:`call_numpy` and row-independent (:mod:`controllers.mcpilco.kernels`)."""
         X = np.ascontiguousarray(np.atleast_2d(X), dtype=float)
         d2 = np.empty((len(X), len(self.w)))
-        squared_distances(X, self.inv_ls, np.ascontiguousarray(self.cs.T), d2)
+        squared_distances(X, self.inv_ls, self._csT, d2)
         a = np.empty(len(X))
-        weighted_row_sums(np.exp(-d2), self._w, a)
+        weighted_row_sums(np.exp(-d2), self.w, a)
         if self.head is None:
             return self.u_max * np.tanh(a / self.u_max)
         # the head (blend_head_numpy's arithmetic): sin, cos and the sums compiled, arctan2 and exp numpy's
