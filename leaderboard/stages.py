@@ -133,8 +133,10 @@ def _seeds_text(scores: dict) -> str:
 
 def v3_table(results: dict[str, dict], pub: dict[str, dict], t_final: float) -> tuple[tuple[str, ...], list]:
     """Ours (mean ± std over the runs) and the published rows, by mean score (descending)."""
+    from scoring.v3 import recovery_text
+
     header = ("Controller", f"Score (uptime / {t_final:g} s)", "Swing-ups per run", "Score range", "Runs",
-              "Passive-joint limit [Nm]", "Source")
+              "Passive-joint limit [Nm]", "Control segments (scoring.v3.recovery)", "Source")
     limit = float(published("v3").get("controller_passive_limit", 6.0))
     rows = []
     for name, s in results.items():
@@ -146,10 +148,10 @@ def v3_table(results: dict[str, dict], pub: dict[str, dict], t_final: float) -> 
             name, f"{p['score_mean']:.3f} ± {p['score_std']:.3f}",
             f"{p['swingups_mean']:.1f} ± {p.get('swingups_std', 0.0):.1f}",
             f"{p['score_min']:.3f}–{p['score_max']:.3f}", f"{n} ({_seeds_text(s)})",
-            f"{p['controller_passive_limit']:g}", note]))
+            f"{p['controller_passive_limit']:g}", recovery_text(p), note]))
     for name, p in pub.items():
         rows.append((float(p["score"]), [name + PUBLISHED_V3, f"{float(p['score']):.3f}", "", "", "1 (unseeded)",
-                                         f"{limit:g}", "published (ICRA 2025), one run"]))
+                                         f"{limit:g}", "", "published (ICRA 2025), one run"]))
     rows.sort(key=lambda r: -r[0])
     return header, [r[1] for r in rows]
 

@@ -134,6 +134,9 @@ def score_stage(args: argparse.Namespace, stage: Stage, out: Path) -> int:
               f"{part['score_std']:.3f} over {len(scores['seeds']) * part['repetitions']} runs "
               f"[{part['score_min']:.3f}, {part['score_max']:.3f}], swing-ups {part['swingups_mean']:.1f} per run, "
               f"controller passive-joint limit {part['controller_passive_limit']:g} Nm")
+        from scoring.v3 import recovery_text
+
+        print(f"  control segments: {recovery_text(part)}")
     else:
         print(f"stage {stage.name}: {part['successes']}/{part['n_experiments']} successful experiments, "
               f"best {part['best']:.3f}, mean {part['mean']:.3f}")

@@ -17,7 +17,7 @@ from simulator.stage import Stage
 
 SUMMARY_KEYS = {
     "v3": ("score_mean", "score_std", "score_min", "score_max", "uptime_mean", "swingups_mean", "swingups_std",
-           "n_failed", "controller_passive_limit", "repetitions"),
+           "n_failed", "controller_passive_limit", "repetitions", "recovery_median", "never_up_fraction", "hold_mean"),
     "hw": ("successes", "n_experiments", "best", "mean"),
 }
 

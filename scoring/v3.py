@@ -10,6 +10,12 @@ repetitions of all seeds are simulated as one batch through :func:`simulator.sim
 * uptime = sum(DT[up]) with DT = diff(T, prepend=0); **score = uptime / t_final**;
 * swing-ups: rising edges of "up" (a run that starts up counts one at t = 0) that come at least
   ``swingup_deadtime`` (1 s) after the previous counted one.
+
+Diagnostics (not part of the score; :func:`recovery`): the run's control segments are [0, first reset) and
+[end of each reset, start of the next reset or t_final). Per segment, the **recovery time** is the time from its start
+to its first "up" sample (none if it never gets up) and the **hold** is the fraction of its samples from that one on
+that are up. The summary gives the median recovery time over all segments that get up, the fraction of segments that
+never do, and the mean hold: a low score from slow swing-ups shows as a long recovery, one from falls as a low hold.
 """
 
 from __future__ import annotations
@@ -55,6 +61,47 @@ def score_run(T: np.ndarray, X: np.ndarray, params: ModelParameters, cfg: dict[s
     up = up_mask(X, params, float(cfg["height_fraction"]))
     up_s = uptime(T, up)
     return {"uptime": up_s, "score": up_s / t_final, "n_swingups": swingup_count(T, up, float(cfg["swingup_deadtime"]))}
+
+
+def recovery(T: np.ndarray, up: np.ndarray, intervals: Sequence[Sequence[float]]) -> list[dict[str, float | None]]:
+    """Per control segment of one run (module docstring): its ``start`` and ``end`` [s], ``recovery`` (s from the
+    start to the first up sample; None if never up) and ``hold`` (fraction up from that sample on; None if never)."""
+    starts = [0.0] + [float(iv[1]) for iv in intervals]
+    ends = [float(iv[0]) for iv in intervals] + [math.inf]
+    rows = []
+    for a, b in zip(starts, ends):
+        seg = np.flatnonzero((T >= a) & (T < b))
+        if len(seg) == 0:
+            continue
+        ups = np.flatnonzero(up[seg])
+        if len(ups) == 0:
+            rows.append({"start": a, "end": float(min(b, T[-1])), "recovery": None, "hold": None})
+            continue
+        rows.append({"start": a, "end": float(min(b, T[-1])), "recovery": float(T[seg[ups[0]]] - a),
+                     "hold": float(up[seg[ups[0]:]].mean())})
+    return rows
+
+
+def recovery_summary(segments: Sequence[dict[str, float | None]]) -> dict[str, float | None]:
+    """Median recovery time [s] over the segments that get up, the fraction that never do, and the mean hold of those
+    that get up (None where there is nothing to average)."""
+    rec = [s["recovery"] for s in segments if s["recovery"] is not None]
+    hold = [s["hold"] for s in segments if s["hold"] is not None]
+    n = len(segments)
+    return {"recovery_median": float(np.median(rec)) if rec else None,
+            "never_up_fraction": (n - len(rec)) / n if n else None,
+            "hold_mean": float(np.mean(hold)) if hold else None}
+
+
+def recovery_text(part: dict[str, Any]) -> str:
+    """One line for a v3 summary's recovery keys ("–" for a result written before they existed)."""
+    if part.get("recovery_median") is None and part.get("never_up_fraction") is None:
+        return "–"
+    med = part.get("recovery_median")
+    hold = part.get("hold_mean")
+    return (f"up after {'–' if med is None else f'{med:.2f} s'} (median), "
+            f"{100.0 * part['never_up_fraction']:.0f} % of segments never up, "
+            f"{'–' if hold is None else f'{100.0 * hold:.0f} %'} up once up")
 
 
 @dataclasses.dataclass
@@ -117,14 +164,17 @@ def simulate_v3(controller: Any, robot: str, stage: Stage | str = "v3", seeds: S
 def score_v3(run: V3Run) -> dict[str, Any]:
     """Per-run rows and the summary (mean and population std over all runs) of a simulated batch."""
     st, cfg = run.stage, run.stage.v3
-    rows = []
+    rows, segments = [], []
     for i in range(len(run.seeds)):
         T, X, _ = run.result.trajectory(i).rows()
         with np.errstate(invalid="ignore"):
             s = score_run(T, X, run.params, cfg, st.t_final)
+            up = up_mask(X, run.params, float(cfg["height_fraction"]))
         failure = run.result.failure[i]
         if failure:
             s = {"uptime": 0.0, "score": 0.0, "n_swingups": 0}
+        else:
+            segments += recovery(T, up, run.intervals[i])
         rows.append({"seed": run.seeds[i], "repetition": run.repetitions[i], **s,
                      "reset_times": [float(v) for v in run.schedules[i].times[:-1]],
                      "intervals": [list(iv) for iv in run.intervals[i]], "failure": failure or ""})
@@ -139,6 +189,7 @@ def score_v3(run: V3Run) -> dict[str, Any]:
         "swingups_mean": float(np.mean([r["n_swingups"] for r in rows])),
         "swingups_std": float(np.std([r["n_swingups"] for r in rows])),
         "n_failed": sum(1 for r in rows if r["failure"]),
+        **recovery_summary(segments),
         "runs": rows,
     }
 

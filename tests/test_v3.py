@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from controllers.registry import make_controller
-from scoring.v3 import evaluate_v3, score_v3, simulate_v3, swingup_count, uptime
+from scoring.v3 import evaluate_v3, recovery, recovery_summary, recovery_text, score_v3, simulate_v3, swingup_count, uptime
 from simulator import plant
 from simulator.integrators import rk4_step
 from simulator.stage import load_stage
@@ -160,12 +160,34 @@ def test_uptime_and_swingup_count():
     assert swingup_count(T, np.zeros(20, dtype=bool), 1.0) == 0
 
 
+def test_recovery_segments_on_a_hand_made_run():
+    T = 0.5 * np.arange(21)  # 0 .. 10 s
+    up = np.zeros(21, dtype=bool)
+    up[[2, 3, 4]] = True  # segment [0, 3): up at 1.0 s, then up, up, down -> hold 3 / 5
+    up[7] = True  # 3.5 s, inside the reset [3, 4): not in any segment
+    up[[12, 13, 15]] = True  # segment [4, 7): first up at 6.0 -> recovery 2.0, hold 2 / 2; 7.5 is in a reset
+    # segment [8, 10]: never up
+    intervals = [(3.0, 4.0, 0), (7.0, 8.0, 1)]
+    rows = recovery(T, up, intervals)
+    assert [(r["start"], r["end"]) for r in rows] == [(0.0, 3.0), (4.0, 7.0), (8.0, 10.0)]
+    assert rows[0]["recovery"] == 1.0 and rows[0]["hold"] == pytest.approx(3 / 4)  # samples 1.0 .. 2.5
+    assert rows[1]["recovery"] == 2.0 and rows[1]["hold"] == 1.0
+    assert rows[2]["recovery"] is None and rows[2]["hold"] is None
+    s = recovery_summary(rows)
+    assert s == {"recovery_median": 1.5, "never_up_fraction": pytest.approx(1 / 3), "hold_mean": pytest.approx(7 / 8)}
+    assert recovery_text(s) == "up after 1.50 s (median), 33 % of segments never up, 88 % up once up"
+    none = recovery_summary(recovery(T, np.zeros(21, dtype=bool), intervals))
+    assert none == {"recovery_median": None, "never_up_fraction": 1.0, "hold_mean": None}
+    assert recovery_text({}) == "–"
+
+
 def test_evaluate_v3_scores_and_writes_its_plots(tmp_path):
     s = evaluate_v3("tvlqr", "acrobot", seeds=(0,), repetitions=2, out=tmp_path)
     assert s["stage"] == "v3" and s["stage_sha256"] == STAGE.sha256 and s["controller_passive_limit"] == 0.0
     assert len(s["runs"]) == 2 and 0.0 <= s["score_mean"] <= 1.0
     assert s["score_mean"] == pytest.approx(np.mean([r["score"] for r in s["runs"]]))
     assert all(r["score"] == pytest.approx(r["uptime"] / 60.0) for r in s["runs"])
+    assert 0.0 < s["recovery_median"] < 4.0 and 0.0 <= s["never_up_fraction"] < 1.0 and 0.0 < s["hold_mean"] <= 1.0
     for name in ("v3_runs.csv", "trajectory.csv", "v3_timeseries.png", "v3_uptime.png", "swingup.gif"):
         assert (tmp_path / name).stat().st_size > 0, name
 
