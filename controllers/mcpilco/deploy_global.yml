@@ -29,9 +29,12 @@ pendubot:
   # u_M 3 from global/, then 6 three times (global_runs/u3, u6, u6b, then global_u6/): trial 1 of the last at
   # rho 12, back 5, brake 0.5: 0.484 on the 20 fresh episodes against 0.472 for u6b's trial 1 (rho 12, back 3,
   # brake 0.1; deployed before it), 0.446 / 0.444 for u6 / u3; global/: 0.368 on the first grid's episodes
-  policy: trained_policies/pendubot/global_u6/trials/trial_1.npz
-  rho_factor: 12.0
-  switch_back_rho_factor: 5.0
+  # Then (second session of 21 Dec) a chain of 19 continuations from it (global_chain/u6e ... u6w, each from the
+  # one before; the runs after u6w and 4 side branches are not shipped): u6w's trial 1 at rho 8, back 3, brake 0.5:
+  # 0.573 on the fresh episodes, the highest of the 24 runs (trained_policies/README.md)
+  policy: trained_policies/pendubot/global_chain/u6w/trials/trial_1.npz
+  rho_factor: 8.0
+  switch_back_rho_factor: 3.0
   brake_energy: 0.5
 acrobot:
   # u_M 6 from global/ (global_runs/u6: 0.218 on the fresh episodes, against 0.177 for global/), then u_M 6 twice
