@@ -41,9 +41,10 @@ acrobot:
   # more (global_runs/u6b: trial 1, 0.268; global_u6/: trial 1, 0.276; a u_M 3 continuation: 0.213 on the first
   # grid, not kept). Then (second session of 21 Dec) a wider settings grid on global_u6/ (0.289 at rho 16, back 2,
   # R 1) and a chain of continuations (global_chain/u6d, u6e, u6f, ...): u6f's trial 1 at rho 8, back 2, brake
-  # 0.5: 0.321 on the fresh episodes; the runs after it validated lower (trained_policies/README.md)
+  # 0.5: 0.321 on the fresh episodes; the runs after it validated lower (trained_policies/README.md); then a
+  # settings grid on it (global_chain/u6f/validation_v3_wide*.json): rho 12, back 2, brake 0.5: 0.328
   policy: trained_policies/acrobot/global_chain/u6f/trials/trial_1.npz
-  rho_factor: 8.0
+  rho_factor: 12.0
   switch_back_rho_factor: 2.0
   brake_energy: 0.5
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
