@@ -58,7 +58,11 @@ def swingup_count(T: np.ndarray, up: np.ndarray, deadtime: float) -> int:
 
 def score_run(T: np.ndarray, X: np.ndarray, params: ModelParameters, cfg: dict[str, Any], t_final: float) -> dict:
     """Uptime [s], score (uptime / t_final) and swing-up count of one run's rows T [N], X [N, 4]."""
-    up = up_mask(X, params, float(cfg["height_fraction"]))
+    return score_up(T, up_mask(X, params, float(cfg["height_fraction"])), cfg, t_final)
+
+
+def score_up(T: np.ndarray, up: np.ndarray, cfg: dict[str, Any], t_final: float) -> dict:
+    """:func:`score_run` from the run's "up" mask [N]."""
     up_s = uptime(T, up)
     return {"uptime": up_s, "score": up_s / t_final, "n_swingups": swingup_count(T, up, float(cfg["swingup_deadtime"]))}
 
@@ -68,17 +72,18 @@ def recovery(T: np.ndarray, up: np.ndarray, intervals: Sequence[Sequence[float]]
     start to the first up sample; None if never up) and ``hold`` (fraction up from that sample on; None if never)."""
     starts = [0.0] + [float(iv[1]) for iv in intervals]
     ends = [float(iv[0]) for iv in intervals] + [math.inf]
+    first = np.searchsorted(T, starts, side="left")  # T is sorted: segment k is T[first[k]:stop[k]]
+    stop = np.searchsorted(T, ends, side="left")
     rows = []
-    for a, b in zip(starts, ends):
-        seg = np.flatnonzero((T >= a) & (T < b))
-        if len(seg) == 0:
+    for a, b, i, j in zip(starts, ends, first, stop):
+        if i >= j:
             continue
-        ups = np.flatnonzero(up[seg])
-        if len(ups) == 0:
-            rows.append({"start": a, "end": float(min(b, T[-1])), "recovery": None, "hold": None})
-            continue
-        rows.append({"start": a, "end": float(min(b, T[-1])), "recovery": float(T[seg[ups[0]]] - a),
-                     "hold": float(up[seg[ups[0]:]].mean())})
+        ups = np.flatnonzero(up[i:j])
+        row = {"start": a, "end": float(min(b, T[-1])), "recovery": None, "hold": None}
+        if len(ups):
+            k = i + ups[0]
+            row.update(recovery=float(T[k] - a), hold=float(up[k:j].mean()))
+        rows.append(row)
     return rows
 
 
@@ -168,8 +173,8 @@ def score_v3(run: V3Run) -> dict[str, Any]:
     for i in range(len(run.seeds)):
         T, X, _ = run.result.trajectory(i).rows()
         with np.errstate(invalid="ignore"):
-            s = score_run(T, X, run.params, cfg, st.t_final)
             up = up_mask(X, run.params, float(cfg["height_fraction"]))
+        s = score_up(T, up, cfg, st.t_final)
         failure = run.result.failure[i]
         if failure:
             s = {"uptime": 0.0, "score": 0.0, "n_swingups": 0}
