@@ -3,8 +3,13 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# the kernels compiled ahead of time (simulator/jit.py): rebuilt when a kernel module changes; without it (no C
+# compiler, say) every kernel compiles with numba's JIT, with the same results and about 1 s more start-up
+AOT := $(VENV)/.aot
+KERNEL_SOURCES := simulator/jit.py scoring/aot.py simulator/kernels.py controllers/lqr.py controllers/switching.py \
+	controllers/rate_limit.py controllers/mcpilco/kernels.py controllers/mcpilco/fused.py
 
-.PHONY: run test lint bench clean browser
+.PHONY: run test lint bench clean browser aot
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -13,7 +18,13 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
-run: $(STAMP)
+$(AOT): $(STAMP) $(KERNEL_SOURCES)
+	$(PY) -m scoring.aot build || echo "note: kernels not compiled ahead of time; numba's JIT compiles them"
+	touch $(AOT)
+
+aot: $(AOT)
+
+run: $(AOT)
 	$(PY) -m scoring.run --controller mcpilco --robot pendubot --out results/pendubot/mcpilco
 
 # the leaderboard's browser test needs Debian's chromium; installed here when missing and apt is usable (root)
@@ -26,14 +37,14 @@ browser:
 # tests of one @pytest.mark.xdist_group on one worker (a module's shared fixture is then set up once)
 # and tests/conftest.py fills numba's cache (tests/numba_warm.py) before the workers start
 TEST_WORKERS ?= 2
-test: $(STAMP) browser
+test: $(AOT) browser
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
 
-lint: $(STAMP)
+lint: $(AOT)
 	$(PY) -m ruff check .
 
-bench: $(STAMP)
+bench: $(AOT)
 	$(PY) benchmarks/bench_simulator.py
 
 clean:
-	rm -rf $(VENV) results
+	rm -rf $(VENV) results simulator/_aot

@@ -21,12 +21,12 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numba import njit
 from scipy.linalg import solve, solve_continuous_are
 
 from controllers.base import BatchController
 from simulator import plant
 from simulator.errors import HarnessError
+from simulator.jit import njit
 from simulator.parameters import ModelParameters
 
 GOAL = (np.pi, 0.0, 0.0, 0.0)

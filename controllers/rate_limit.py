@@ -18,9 +18,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from controllers.base import BatchController, has_batch
+from simulator.jit import njit
 
 
 @njit(cache=True, inline="always")

@@ -27,10 +27,10 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from controllers.base import BatchController, has_batch
 from controllers.lqr import _quadratic_row
+from simulator.jit import njit
 
 Condition = Callable[[float, np.ndarray], np.ndarray]
 

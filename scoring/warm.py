@@ -11,7 +11,7 @@ import dataclasses
 from typing import Any
 
 
-def sample_runs(stage: Any) -> list[Any]:
+def sample_runs(stage: Any, robot: str = "pendubot") -> list[Any]:
     """Runs of every sweep of stage ``stage`` (the friction runs of the model sweep included) from a copy of it with
     two levels per sweep, one repetition and one perturbation profile: the kinds of the benchmark's runs for a few
     percent of the cost of its whole run list (which the server would otherwise build once more than the workers)."""
@@ -26,7 +26,7 @@ def sample_runs(stage: Any) -> list[Any]:
         rob[key]["n"] = 2
     rob["perturbation"]["n_profiles"] = 1
     small = dataclasses.replace(stage, raw=raw)
-    return run_definitions(small, stage.robot_parameters("pendubot"), 0)
+    return run_definitions(small, stage.robot_parameters(robot), 0)
 
 
 def warm_kernels() -> None:

@@ -21,9 +21,9 @@ into the run-major (n, steps, d) layout of :class:`~simulator.simulate.BatchResu
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from simulator import plant
+from simulator.jit import njit
 
 #: rows of the packed per-run plant array (the :class:`simulator.plant.PlantConstants` the dynamics use)
 C_ROWS = ("m11", "m12", "m22", "h", "g1", "g2", "b1", "b2", "cf1", "cf2", "act1", "act2")
@@ -162,12 +162,18 @@ class CoulombRK4:
         self.K = np.empty((4,) + x.shape)
         self.y = np.ascontiguousarray(100.0 * x[:, 2:])
         self.atan = np.empty_like(self.y)
+        self._stage = None
 
     def __call__(self, x: np.ndarray, u: np.ndarray, C: np.ndarray, dt: float, X: np.ndarray, k: int) -> None:
         xs, K, y, atan = self.xs, self.K, self.y, self.atan  # xs == x and y == 100 x[:, 2:] between steps
+        stage = self._stage
+        if stage is None:  # the caller passes the same buffers every step (simulate._run_compiled)
+            from simulator.jit import specialise
+
+            stage = self._stage = specialise(rk4_stage, 0, x, xs, u, C, dt, atan, K, y, X, k)
         for s in range(4):
             np.arctan(y, out=atan)
-            rk4_stage(s, x, xs, u, C, dt, atan, K, y, X, k)
+            stage(s, x, xs, u, C, dt, atan, K, y, X, k)
 
 
 @njit(cache=True)

@@ -289,6 +289,7 @@ def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_o
     run-major records touch one memory page per run and step, and batches of a few hundred runs thrash the TLB);
     results are bit-identical to the numpy engine."""
     from simulator import kernels
+    from simulator.jit import specialise
 
     n = driver.n
     dt = config.dt
@@ -325,8 +326,11 @@ def _run_compiled(driver, c, tl, meas_sigma, u_sigma, resp_k, delay, delay_vel_o
     x[:] = np.asarray(config.x0, dtype=float)[None, :]
     X[0] = x
     u_last = np.zeros((n, 2))
-    rk4 = kernels.CoulombRK4(x) if coulomb else kernels.rk4_frictionless
-    measure, applied = kernels.measure, kernels.applied_torque
+    rk4 = kernels.CoulombRK4(x) if coulomb else specialise(kernels.rk4_frictionless, x, u_last, C, dt, X, 1)
+    # every step passes the same buffers, a new (n, 4) / (n, 2) float array and Python ints: the types of step 0
+    measure = specialise(kernels.measure, 0, x, X, delay, vel_only, any_delay, any_meas, meas_sigma, Zm, Xm, x)
+    applied = specialise(kernels.applied_torque, 0, u_last, Uc, u_last, resp_k, any_unoise, u_sigma, Zu, tl,
+                         has_pulses, P, 0, U)
     for k in range(N):
         t = float(T[k])
         xm = np.empty((n, 4))

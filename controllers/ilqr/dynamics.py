@@ -18,9 +18,9 @@ stage-averaged approximation); dF/du is 0 where the clip saturates (strictly out
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from simulator import plant
+from simulator.jit import njit
 from simulator.parameters import ModelParameters
 
 #: names of the entries of the packed plant vector ``c``

@@ -33,10 +33,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from controllers.base import BatchController
 from controllers.ilqr import dynamics, trajopt
+from simulator.jit import njit
 from simulator.parameters import ModelParameters
 
 

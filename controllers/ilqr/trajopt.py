@@ -36,9 +36,9 @@ from typing import Any
 
 import numpy as np
 import yaml
-from numba import njit
 
 from controllers.ilqr import dynamics
+from simulator.jit import njit
 from simulator.parameters import ModelParameters
 
 #: iteration outcomes (``status``)

@@ -26,12 +26,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from controllers.lqr import _lqr_torques
 from controllers.rate_limit import limit_step
 from controllers.switching import region_value
 from simulator.controller import BatchController
+from simulator.jit import njit, specialise
 
 
 @njit(cache=True)
@@ -158,6 +158,7 @@ class FusedDeployment(BatchController):
         self.on_second = np.zeros(n, dtype=np.int64)
         self._new = np.empty(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)
+        self._kernels: tuple[Any, Any] | None = None  # the kernels for this batch's argument types
 
     def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         X = np.ascontiguousarray(X, dtype=float)
@@ -170,15 +171,22 @@ class FusedDeployment(BatchController):
         ramp = pc.mode == "ramp"
         new = self._new
         t = float(t)
-        if switch_and_tick(X, use, has_lqr, self.active_second, self.switch_times, t, self._S, self._goal,
-                           self.rho if has_lqr else 0.0, self._back_dist, self._back_level, pc.count, pc.hold, ramp,
-                           pc.held, pc.prev, new):
-            fn = pc.later if pc.later is not None and t >= pc.later_from else pc.fn
-            pc.held[new] = fn(X[new])
+        if use.ndim != 1 or len(use) != n:
+            raise ValueError(f"active mask of shape {use.shape} for a batch of {n} runs")
+        sw_args = (X, use, has_lqr, self.active_second, self.switch_times, t, self._S, self._goal,
+                   self.rho if has_lqr else 0.0, self._back_dist, self._back_level, pc.count, int(pc.hold), ramp,
+                   pc.held, pc.prev, new)
         out = np.empty((n, 2))
-        step_output(X, use, has_lqr, self.active_second, pc.held, pc.prev, pc.count, pc.hold, ramp,
-                    pc.active_joint, self._goal, self._K, self._S, self._cut, self._fail, self._tl,
+        out_args = (X, use, has_lqr, self.active_second, pc.held, pc.prev, pc.count, int(pc.hold), ramp,
+                    int(pc.active_joint), self._goal, self._K, self._S, self._cut, self._fail, self._tl,
                     self.rate_step is not None, self.rate_step or 0.0,
                     -1 if self.rate_second_steps is None else int(self.rate_second_steps), self.last,
                     self.on_second, out)
+        if self._kernels is None:  # every call of the batch has these types (X, use: C-contiguous, made above)
+            self._kernels = (specialise(switch_and_tick, *sw_args), specialise(step_output, *out_args))
+        sw, so = self._kernels
+        if sw(*sw_args):
+            fn = pc.later if pc.later is not None and t >= pc.later_from else pc.fn
+            pc.held[new] = fn(X[new])
+        so(*out_args)
         return out

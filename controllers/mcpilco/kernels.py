@@ -13,7 +13,8 @@ library's in the last bit for some arguments.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from simulator.jit import njit
 
 
 @njit(cache=True)

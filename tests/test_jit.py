@@ -1,0 +1,165 @@
+"""The kernels ahead of time (simulator.jit): the same bits as numba's JIT on every kind of benchmark run, no numba
+in a process that only needs them, a stale or missing module never used, and a call the module cannot take
+answered by the JIT."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scoring.aot import AOT_CONTROLLERS
+from simulator import jit
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# a child process: every kind of stage-v2 run (nominal and the robustness sweeps' kinds, scoring.warm.sample_runs)
+# of the AOT controllers on both robots, full length; prints the digests of the records and which path ran
+CHILD = r"""
+import hashlib, json, sys
+import numpy as np
+from controllers.registry import make_controller
+from scoring.runner import nominal_run
+from scoring.robustness import noise_rngs
+from scoring.warm import sample_runs
+from simulator import jit
+from simulator.simulate import SimConfig, simulate_batch
+from simulator.stage import load_stage
+
+stage = load_stage("v2")
+out = {}
+for robot in ("pendubot", "acrobot"):
+    params = stage.robot_parameters(robot)
+    runs = sample_runs(stage, robot)
+    for name in sys.argv[1].split(","):
+        ctrl = make_controller(name, robot, params)
+        res = simulate_batch(ctrl, [r.params for r in runs], [r.disturbances for r in runs], noise_rngs(runs, 0),
+                             config=SimConfig.from_stage(stage))
+        nom = nominal_run(ctrl, params, stage)
+        h = hashlib.sha256()
+        for a in (res.X, res.U, res.X_meas, res.U_con, nom.X, nom.U):
+            h.update(np.ascontiguousarray(a).tobytes())
+        out[f"{robot}/{name}"] = h.hexdigest()
+print(json.dumps({"digests": out, "aot": jit.aot_active(), "numba": "numba" in sys.modules}))
+"""
+
+
+def _child(names: str, **env: str) -> dict:
+    e = dict(os.environ, PYTHONPATH=str(ROOT), **env)
+    proc = subprocess.run(check=False, args=[sys.executable, "-c", CHILD, names], cwd=ROOT, env=e, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def aot_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The built AOT module's folder (make builds it); built into a temporary folder where it is missing."""
+    if jit.aot_path() is not None:
+        return jit.AOT_DIR
+    folder = tmp_path_factory.mktemp("aot")
+    proc = subprocess.run(check=False, args=[sys.executable, "-m", "simulator.jit", "build"], cwd=ROOT, capture_output=True, text=True,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT), DPBENCH_AOT_DIR=str(folder)), timeout=900)
+    if proc.returncode != 0:
+        pytest.skip(f"numba.pycc cannot build the AOT module here: {proc.stderr.strip().splitlines()[-1:]}")
+    return folder
+
+
+@pytest.mark.xdist_group("jit")
+def test_aot_and_jit_give_the_same_bits_on_every_kind_of_run(aot_dir):
+    names = ",".join(AOT_CONTROLLERS)
+    aot = _child(names, DPBENCH_AOT_DIR=str(aot_dir))
+    ref = _child(names, DPBENCH_AOT_DIR=str(aot_dir), DPBENCH_JIT="1")
+    assert aot["aot"] and not aot["numba"], "the AOT module was not used, or numba was imported beside it"
+    assert not ref["aot"] and ref["numba"]
+    assert aot["digests"] == ref["digests"]
+    assert len(aot["digests"]) == 2 * len(AOT_CONTROLLERS)
+
+
+@pytest.mark.xdist_group("jit")
+def test_a_benchmark_process_with_the_module_never_imports_numba(aot_dir, tmp_path):
+    code = ("import sys, runpy; sys.argv = ['scoring.run'] + sys.argv[1:]\n"
+            "try:\n    runpy.run_module('scoring.run', run_name='__main__')\n"
+            "except SystemExit as e:\n    assert not e.code, e.code\n"
+            "print('NUMBA', 'numba' in sys.modules)")
+    proc = subprocess.run(check=False, args=[sys.executable, "-c", code, "--controller", "mcpilco", "--robot", "acrobot", "--jobs", "1",
+                           "--no-plots", "--out", str(tmp_path / "out")], cwd=ROOT, capture_output=True,
+                          text=True, env=dict(os.environ, PYTHONPATH=str(ROOT), DPBENCH_AOT_DIR=str(aot_dir)),
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "NUMBA False" in proc.stdout
+
+
+def test_a_module_built_from_other_sources_is_not_loaded(aot_dir, tmp_path, monkeypatch):
+    built = jit.aot_path() if aot_dir == jit.AOT_DIR else next(aot_dir.glob("_dpbench_kernels_*"))
+    stem = built.name.split(".")[0]
+    shutil.copy(built, tmp_path / built.name.replace(stem, "_dpbench_kernels_0123456789abcdef"))
+    monkeypatch.setattr(jit, "AOT_DIR", tmp_path)
+    monkeypatch.setattr(jit, "_STATE", {"jit": False, "aot": None, "aot_loaded": False})
+    assert jit.aot_path() is None  # the current sources' hash names another file
+    assert jit._load_aot() is None and not jit.aot_active()
+
+
+def test_the_module_name_changes_with_any_kernel_source_and_numba(tmp_path, monkeypatch):
+    name = jit.aot_name()
+    original = jit._source
+    for module in jit.AOT_MODULES:
+        src = tmp_path / (module + ".py")
+        src.write_text(original(module).read_text() + "\n# changed\n")
+        with monkeypatch.context() as m:
+            m.setattr(jit, "_source", lambda mod, module=module, src=src: src if mod == module else original(mod))
+            assert jit.aot_name() != name, module
+    assert jit.aot_name() == name
+    monkeypatch.setattr(jit, "_numba_version", lambda: "0.0.0")
+    assert jit.aot_name() != name
+
+
+@pytest.mark.xdist_group("jit")
+def test_a_call_the_module_cannot_take_goes_to_the_jit(aot_dir):
+    """runs_first is compiled for float64 records; float32 ones (a signature the module lacks) still work, through
+    numba, and agree with the float64 call on the same values."""
+    code = r"""
+import json, sys
+import numpy as np
+from simulator import kernels, jit
+a = np.arange(2 * 3 * 4, dtype=np.float64).reshape(2, 3, 4)
+first = kernels.runs_first(a)
+used_aot = jit.aot_active() and "numba" not in sys.modules
+b = kernels.runs_first(a.astype(np.float32))
+print(json.dumps({"aot_first": used_aot, "numba_after": "numba" in sys.modules,
+                  "same": bool(np.array_equal(first, b) and np.array_equal(first, a.transpose(1, 0, 2)))}))
+"""
+    proc = subprocess.run(check=False, args=[sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=600,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT), DPBENCH_AOT_DIR=str(aot_dir)))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out == {"aot_first": True, "numba_after": True, "same": True}
+
+
+def test_jit_all_puts_dispatchers_in_place_of_the_kernels():
+    """In this (test) process: after the switch every kernel module's globals hold numba dispatchers, so kernels
+    that call kernels compile, and Kernel objects still held elsewhere call the same dispatcher."""
+    from controllers.mcpilco import fused
+    from simulator import kernels
+
+    held = jit._KERNELS[0]
+    jit.jit_all()
+    import numba
+
+    for module in (kernels, fused):
+        for name, value in vars(module).items():
+            assert not isinstance(value, jit.Kernel), f"{module.__name__}.{name} is still a Kernel"
+    assert isinstance(kernels.measure, numba.core.dispatcher.Dispatcher)
+    assert held.dispatcher() is held._call
+    x = np.array([[0.1, -0.2, 0.3, 0.4]])
+    out = np.empty((1, 4))
+    Xm = np.empty((1, 1, 4))
+    kernels.measure(0, x, np.zeros((1, 1, 4)), np.zeros(1, np.int64), np.zeros(1, np.bool_), False, False,
+                    np.zeros((1, 4)), np.zeros((1, 1, 4)), Xm, out)
+    assert np.array_equal(out, x)
