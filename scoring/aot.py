@@ -20,7 +20,7 @@ from simulator import jit
 from simulator.jit import AOT_MODULES, ROOT
 
 #: the registered controllers whose benchmark runs are recorded for the AOT module's signatures
-AOT_CONTROLLERS = ("mcpilco", "mcpilco_report", "mcpilco_global", "mcpilco_hw")
+AOT_CONTROLLERS = ("mcpilco", "mcpilco_report", "mcpilco_global", "mcpilco_hw", "lqr", "tvlqr", "ilqr_riccati")
 
 
 def import_kernel_modules() -> None:

@@ -8,9 +8,10 @@ kernel is first called:
   compiles the same Python source of the kernels on the benchmark's path into one extension module,
   ``simulator/_aot/_dpbench_kernels_<hash>.*.so``, with the signatures those kernels are called with
   (recorded by running every kind of benchmark run, :func:`scoring.aot.record_signatures`). The hash covers
-  the kernels' source files, this file, the numba and Python versions: a module built from other sources is
-  never loaded. A process whose kernels all come from the module never imports numba (about 0.4 s), loads no
-  cached machine code (about 0.5 s) and skips numba's teardown at exit (about 0.3 s);
+  the kernels' source files, this file, the build recipe (scoring/aot.py), the numba and Python versions: a
+  module built from other sources is never loaded. A process whose kernels all come from the module never
+  imports numba (about 0.4 s), loads no cached machine code (about 0.5 s) and skips numba's teardown at exit
+  (about 0.3 s);
 * **JIT**, numba's ``njit(cache=True, ...)`` with the decorator's options, for every kernel when the module is
   missing or stale, when ``DPBENCH_JIT=1``, or when a kernel is called with a signature the module does not
   have. The first such call imports numba, makes the dispatchers of all kernels and puts them in place of the
@@ -19,7 +20,7 @@ kernel is first called:
 Both give the same bits: the same source, compiled by the same numba and LLVM without fast-math (no
 reassociation, no fused multiply-add), so only the instruction selection may differ, never a floating-point
 result. The AOT module is compiled for a generic x86-64 CPU, so a build runs on any machine of the architecture;
-``tests/test_jit.py`` compares the two on every kind of benchmark run.
+``tests/test_jit.py`` compares the two on every kind of benchmark run of the controllers it is built for.
 """
 
 from __future__ import annotations
@@ -60,12 +61,14 @@ def _numba_version() -> str:
 
 
 def aot_hash() -> str:
-    """The hash in the AOT module's name: the kernels' sources, this file, numba's and Python's versions."""
+    """The hash in the AOT module's name: the kernels' sources, this file, the build recipe, numba's and Python's
+    versions."""
     h = hashlib.sha256()
     for module in AOT_MODULES:
         h.update(module.encode())
         h.update(_source(module).read_bytes())
     h.update(Path(__file__).read_bytes())
+    h.update((ROOT / "scoring" / "aot.py").read_bytes())  # the build recipe (which runs give the signatures)
     h.update(f"{_numba_version()} {sys.version_info[:3]} {sys.platform}".encode())
     return h.hexdigest()[:16]
 
