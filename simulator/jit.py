@@ -118,6 +118,7 @@ def aot_active() -> bool:
 #: the argument types an AOT signature may have, by code: C-contiguous writeable aligned arrays ("f8:2" = float64,
 #: 2 dimensions; "i8", "b1" likewise), int64 "i", float64 "f", bool "b" scalars
 _DTYPES = {"f8": "float64", "i8": "int64", "b1": "bool"}
+_FLAGS = 0x1 | 0x100 | 0x400  # numpy's NPY_ARRAY_C_CONTIGUOUS | NPY_ARRAY_ALIGNED | NPY_ARRAY_WRITEABLE
 
 
 def _checker(codes: list[str]) -> Callable[..., bool]:
@@ -138,8 +139,10 @@ def _checker(codes: list[str]) -> Callable[..., bool]:
         else:
             dt, ndim = code.split(":")
             env["D_" + dt] = np.dtype(_DTYPES[dt])
-            tests.append(f"(type({name}) is nd and {name}.dtype is D_{dt} and {name}.ndim == {int(ndim)} and "
-                         f"{name}.flags.c_contiguous and {name}.flags.writeable and {name}.flags.aligned)")
+            # a dtype of the same kind made by unpickling is equal to the canonical one, not the same object
+            tests.append(f"(type({name}) is nd and ({name}.dtype is D_{dt} or {name}.dtype == D_{dt}) and "
+                         f"{name}.ndim == {int(ndim)} and "
+                         f"({name}.flags.num & {_FLAGS}) == {_FLAGS})")
     src = f"def fits(*args):\n    if len(args) != {len(codes)}:\n        return False\n"
     src += f"    {', '.join(names)}{',' if len(names) == 1 else ''} = args\n" if names else ""
     src += f"    return {' and '.join(tests) or 'True'}\n"
@@ -218,15 +221,25 @@ class Kernel:
         call = self._call or self._resolve()
         return call(*args)
 
+    def __reduce__(self) -> tuple[Any, tuple[str, str]]:
+        return _kernel_by_name, (self.__module__, self.__name__)  # pickled by name, as functions are
+
     def __repr__(self) -> str:
         return f"<kernel {self.__module__}.{self.__qualname__}>"
+
+
+def _kernel_by_name(module: str, name: str) -> Any:
+    import importlib
+
+    return getattr(importlib.import_module(module), name)
 
 
 def specialise(kernel: Any, *args: Any) -> Callable[..., Any]:
     """``kernel`` for a caller whose every call has arguments of the types of ``args`` (C-contiguous arrays of the
     same dtypes and dimensions, scalars of the same kinds; typically the same buffers every step): the AOT
     module's function for that signature, called without the per-call check, when the module has it; otherwise
-    the kernel itself (checked calls, or numba's dispatcher, which checks in C)."""
+    the kernel itself (checked calls, or numba's dispatcher, which checks in C). The AOT function cannot be
+    pickled or deep-copied into another process's module: an object keeping it drops it from its state."""
     if not isinstance(kernel, Kernel):
         return kernel  # numba's dispatcher (the JIT is on)
     if kernel._call is None:

@@ -163,3 +163,55 @@ def test_jit_all_puts_dispatchers_in_place_of_the_kernels():
     kernels.measure(0, x, np.zeros((1, 1, 4)), np.zeros(1, np.int64), np.zeros(1, np.bool_), False, False,
                     np.zeros((1, 4)), np.zeros((1, 1, 4)), Xm, out)
     assert np.array_equal(out, x)
+
+
+PICKLE_CHILD = r"""
+import copy, json, pickle, sys
+import cloudpickle
+import numpy as np
+from controllers.registry import make_controller
+from simulator import jit, kernels
+from simulator.stage import load_stage
+
+same = [pickle.loads(pickle.dumps(kernels.measure)) is kernels.measure,
+        cloudpickle.loads(cloudpickle.dumps(kernels.measure)) is kernels.measure]
+params = load_stage("v2").robot_parameters("pendubot")
+c = make_controller("mcpilco", "pendubot", params)
+c.reset_batch(3)
+X = np.array([[0.1, 0.0, 0.0, 0.0], [3.1, 0.05, 0.1, 0.0], [1.0, -0.5, 2.0, 1.0]])
+c.get_control_batch(0.0, X)
+aot_chosen = all(type(f).__name__ != "Kernel" for f in c._kernels) and jit.aot_active()
+copies = [pickle.loads(pickle.dumps(c)), cloudpickle.loads(cloudpickle.dumps(c)), copy.deepcopy(c)]
+for k in range(1, 60):
+    u = c.get_control_batch(k * 0.002, X)
+    same += [bool(np.array_equal(o.get_control_batch(k * 0.002, X), u)) for o in copies]
+print(json.dumps({"aot": aot_chosen, "numba": "numba" in sys.modules, "same": all(same)}))
+"""
+
+
+@pytest.mark.xdist_group("jit")
+def test_kernels_and_a_used_deployment_pickle_and_copy(aot_dir):
+    """Kernel objects pickle by name; a used fused MC-PILCO deployment (its AOT functions chosen) pickles, copies
+    and then steps to the same torques as the original (Dask and the per-run copies of a plain wrapper need it)."""
+    proc = subprocess.run(check=False, args=[sys.executable, "-c", PICKLE_CHILD], cwd=ROOT, capture_output=True,
+                          text=True, timeout=600,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT), DPBENCH_AOT_DIR=str(aot_dir)))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads(proc.stdout.strip().splitlines()[-1]) == {"aot": True, "numba": False, "same": True}
+
+
+def test_the_argument_check_takes_exactly_the_compiled_types():
+    import pickle
+
+    fits = jit._checker(["f8:2", "i8:1", "b1:1", "i", "f", "b"])
+    a, i, m = np.zeros((3, 4)), np.zeros(3, np.int64), np.zeros(3, bool)
+    assert fits(a, i, m, 1, 0.5, True)
+    assert fits(pickle.loads(pickle.dumps(a)), i, m, np.int64(1), np.float64(0.5), np.bool_(False))  # unpickled dtype
+    ro = a.copy()
+    ro.flags.writeable = False
+    bad = [(a.astype(np.float32), i, m, 1, 0.5, True), (a[:, ::2], i, m, 1, 0.5, True), (ro, i, m, 1, 0.5, True),
+           (a.astype(">f8"), i, m, 1, 0.5, True), (a[None], i, m, 1, 0.5, True), (a, i.astype(np.int32), m, 1, 0.5, True),
+           (a, i, m.astype(np.int8), 1, 0.5, True), (a, i, m, True, 0.5, True), (a, i, m, 1.0, 0.5, True),
+           (a, i, m, 1, 1, True), (a, i, m, 1, 0.5, 1), (a, i, m, 1, 0.5), (a.tolist(), i, m, 1, 0.5, True)]
+    for args in bad:
+        assert not fits(*args)

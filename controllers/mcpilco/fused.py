@@ -150,6 +150,11 @@ class FusedDeployment(BatchController):
     def mode(self) -> str:
         return self.first.mode
 
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_kernels"] = None  # the AOT functions are this process's (chosen again on the next call)
+        return state
+
     def reset_batch(self, n: int) -> None:
         self.first.reset_batch(n)
         self.active_second = np.zeros(n, dtype=bool)
