@@ -64,7 +64,7 @@ def test_fused_step_equals_the_composed_controller_on_disturbed_v2_runs(robot, n
 
 
 def test_fused_attributes_follow_the_composed_ones():
-    stage, params, runs = _sample("pendubot", every=60)
+    _stage, params, runs = _sample("pendubot", every=60)
     cfg = _config("mcpilco", "pendubot")
     fused, composed = deploy.build("pendubot", params, cfg), deploy.build_composed("pendubot", params, cfg)
     X = np.array([r.params.l1 for r in runs])[:, None] * 0.0 + np.array([[np.pi, 0.0, 0.0, 0.0]])

@@ -9,7 +9,16 @@ import numpy as np
 import pytest
 
 from controllers.registry import make_controller
-from scoring.v3 import evaluate_v3, recovery, recovery_summary, recovery_text, score_v3, simulate_v3, swingup_count, uptime
+from scoring.v3 import (
+    evaluate_v3,
+    recovery,
+    recovery_summary,
+    recovery_text,
+    score_v3,
+    simulate_v3,
+    swingup_count,
+    uptime,
+)
 from simulator import plant
 from simulator.integrators import rk4_step
 from simulator.stage import load_stage

@@ -27,7 +27,13 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from controllers.mcpilco.io import HEAD_KEYS
-from controllers.mcpilco.kernels import head_angles, head_blend, head_gate_exponent, squared_distances, weighted_row_sums
+from controllers.mcpilco.kernels import (
+    head_angles,
+    head_blend,
+    head_gate_exponent,
+    squared_distances,
+    weighted_row_sums,
+)
 
 if TYPE_CHECKING:  # torch is imported where it is used, so the numpy deployment does not load it
     import torch
