@@ -5,7 +5,10 @@ nominal run and every kind of its robustness runs (:func:`scoring.warm.sample_ru
 registered controllers of :data:`AOT_CONTROLLERS` on both robots, recorded from numba's JIT in this process; each
 is compiled by ``numba.pycc`` from the kernel's own Python source, for a generic CPU of the architecture. Only
 signatures whose arguments :func:`simulator.jit._checker` can check (C-contiguous writeable arrays of float64,
-int64 or bool; int, float and bool scalars) are compiled; a call with any other goes to numba's JIT.
+int64 or bool; int, float and bool scalars) are compiled; a call with any other goes to numba's JIT. A kernel that
+only other kernels call has a signature of its own when numba compiled it in this process (a cold cache) and none
+when it came from numba's cache, so such kernels are exported or not (16 or 15 signatures): harmless either way,
+as the kernels that call them carry their own compiled copy.
 """
 
 from __future__ import annotations
