@@ -17,11 +17,14 @@ K and S are computed from the configuration (``lqr.yml``) when the controller is
 
 from __future__ import annotations
 
+import hashlib
+import os
+import tempfile
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import solve, solve_continuous_are
 
 from controllers.base import BatchController
 from simulator import plant
@@ -61,11 +64,69 @@ def lqr_gains(
     if np.any(np.linalg.eigvalsh(0.5 * (Rm + Rm.T)) <= 0.0):
         raise LQRConfigError("R must be positive definite")
     A, B = plant.linear_matrices(np.asarray(goal, dtype=float), np.zeros(2), params)
+    K, S = _care_solution(A, B, Qm, Rm)
+    E = np.linalg.eigvals(A - B @ K)
+    return K, S, E
+
+
+def cache_dir() -> Path | None:
+    """Where :func:`_care_solution` keeps its results: ``$DPBENCH_CACHE_DIR`` (``off``: nowhere), else
+    ``$XDG_CACHE_HOME/dpbench`` or ``~/.cache/dpbench``."""
+    env = os.environ.get("DPBENCH_CACHE_DIR")
+    if env == "off":
+        return None
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "dpbench"
+
+
+def _versions() -> bytes:
+    from importlib import metadata
+
+    out = [np.__version__]
+    try:
+        out.append(metadata.version("scipy"))
+    except metadata.PackageNotFoundError:
+        out.append("none")
+    return " ".join(out).encode()
+
+
+def _care_solution(A: np.ndarray, B: np.ndarray, Qm: np.ndarray, Rm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, S) of the CARE: scipy's ``solve_continuous_are`` (S symmetrised) and ``solve(R, B^T S)``. A solution is
+    kept in :func:`cache_dir` (an npz of the inputs and the results, named by a hash of the inputs and of numpy's
+    and scipy's versions) and read back, bit for bit, by a later process with the same inputs, which then need not
+    import scipy (about 0.2 s of every benchmark process). A file whose inputs differ, or that cannot be read, is
+    ignored and written anew."""
+    inputs = {"A": A, "B": B, "Q": Qm, "R": Rm}
+    h = hashlib.sha256(_versions())
+    for name, m in inputs.items():
+        m = np.ascontiguousarray(m, dtype=float)
+        h.update(f"{name}{m.shape}".encode())
+        h.update(m.tobytes())
+    folder = cache_dir()
+    path = None if folder is None else folder / f"care_{h.hexdigest()[:32]}.npz"
+    if path is not None:
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if all(np.array_equal(z[k], v) for k, v in inputs.items()):
+                    return z["K"].copy(), z["S"].copy()
+        except (OSError, ValueError, KeyError, EOFError):
+            pass
+    from scipy.linalg import solve, solve_continuous_are
+
     S = solve_continuous_are(A, B, Qm, Rm)
     S = 0.5 * (S + S.T)
     K = solve(Rm, B.T @ S, assume_a="sym")
-    E = np.linalg.eigvals(A - B @ K)
-    return K, S, E
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".care_", suffix=".npz")
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, K=K, S=S, **inputs)
+            os.replace(tmp, path)
+        except OSError:  # a read-only home: solved again next time
+            pass
+    return K, S
 
 
 def wrap_to_goal(X: np.ndarray, goal: Sequence[float] = GOAL) -> np.ndarray:

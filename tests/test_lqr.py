@@ -1,6 +1,7 @@
 """LQR stabiliser (baselines.md D.2) and its region of attraction (controllers/roa.py)."""
 
 import time
+from pathlib import Path
 
 import control
 import numpy as np
@@ -137,3 +138,53 @@ def test_roa_states_inside_converge_and_outside_do_not(robot):
     # three times larger: a sizeable fraction of the boundary fails (the estimate is not needlessly small)
     far = roa.shell_states(lqr.S, lqr.goal, d, [3.0 * rho])
     assert roa.converges(lqr, p, far, t_sim=5.0, dt=0.002, converge_tol=1e-3).mean() < 0.9
+
+
+def test_care_solutions_are_kept_and_read_back_bit_for_bit(tmp_path, monkeypatch):
+    """lqr_gains keeps scipy's CARE solution in the cache folder; a later process with the same inputs reads it
+    back (the same bits as scipy's, no scipy import); a file with other inputs or a broken one is solved anew."""
+    import os
+    import subprocess
+    import sys
+
+    from controllers import lqr
+
+    monkeypatch.setenv("DPBENCH_CACHE_DIR", str(tmp_path))
+    p = STAGE.robot_parameters("pendubot")
+    Q, R = np.diag([10.0, 10.0, 0.1, 0.1]), np.diag([0.11, 0.11])
+    K, S, E = lqr_gains(p, Q, R)
+    files = list(tmp_path.glob("care_*.npz"))
+    assert len(files) == 1
+    code = ("import sys, numpy as np\nfrom controllers.lqr import lqr_gains\nfrom simulator.stage import load_stage\n"
+            "K, S, E = lqr_gains(load_stage('v2').robot_parameters('pendubot'), np.diag([10.0, 10.0, 0.1, 0.1]), "
+            "np.diag([0.11, 0.11]))\nsys.stdout.buffer.write(K.tobytes() + S.tobytes() + E.tobytes())\n"
+            "sys.stderr.write(str('scipy' in sys.modules))")
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, cwd=root, timeout=300,
+                          env=dict(os.environ, PYTHONPATH=str(root), DPBENCH_CACHE_DIR=str(tmp_path)))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout == K.tobytes() + S.tobytes() + E.tobytes()
+    assert proc.stderr.decode().strip().endswith("False")  # read from the cache: no scipy
+    from scipy.linalg import solve, solve_continuous_are
+
+    A, B = plant.linear_matrices(np.asarray(lqr.GOAL), np.zeros(2), p)
+    S0 = solve_continuous_are(A, B, Q, R)
+    S0 = 0.5 * (S0 + S0.T)
+    assert np.array_equal(S, S0) and np.array_equal(K, solve(R, B.T @ S0, assume_a="sym"))
+    # the same file name holding other inputs, then a broken file: ignored, solved and written anew
+    with np.load(files[0]) as z:
+        other = {k: z[k] for k in z.files}
+    other["A"] = other["A"] + 1.0
+    other["K"] = other["K"] * 0.0
+    np.savez(files[0], **other)
+    K2, S2, _ = lqr_gains(p, Q, R)
+    assert np.array_equal(K2, K) and np.array_equal(S2, S)
+    files[0].write_bytes(b"not an npz")
+    K3, _, _ = lqr_gains(p, Q, R)
+    assert np.array_equal(K3, K)
+    with np.load(files[0]) as z:
+        assert np.array_equal(z["K"], K)
+    monkeypatch.setenv("DPBENCH_CACHE_DIR", "off")
+    files[0].unlink()
+    lqr_gains(p, Q, R)
+    assert not list(tmp_path.glob("care_*.npz"))
