@@ -390,10 +390,9 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                        overrides=overrides, controller=obj, progress_bar=progress, scheduler=scheduler,
                        in_memory=obj is not None, robustness=criteria != "performance", **extra) as bench:
             bench.prepare()  # pooled: the workers start loading the controller
+            # pooled, the plotting libraries (matplotlib, pandas: 0.65 s) load once the workers have their tasks
+            # (in _plot_nominal, or for the first sweep figure): loaded before, they held back the tasks as long
             draw = out_path is not None and plots
-            if draw and bench.pooled:  # the plotting libraries load here while the workers start
-                import scoring.animation
-                import scoring.plots  # noqa: F401
             fp_hash = fingerprint_hash(bench.fingerprint())
             if bench.pooled and criteria != "performance":
                 import tqdm  # noqa: F401 - the robustness progress bar's module, loaded while the workers start
