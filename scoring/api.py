@@ -298,7 +298,7 @@ class Evaluation:
             spread = None
             if len(self.seeds) > 1:
                 spread = {k: (self.min[k], self.max[k]) for k in ROB_KEYS}
-            plot_robustness(self.runs, self.robustness, self.params, out, self.success_fraction, spread=spread,
+            plot_robustness(self.rows, self.robustness, self.params, out, self.success_fraction, spread=spread,
                             n_seeds=len(self.seeds), skip=tuple(skip))
         if nominal_plots:
             self.plot_nominal(out)
@@ -332,10 +332,7 @@ class _EarlyFigures:
     def __call__(self, done: Mapping[int, list[dict[str, Any]]]) -> None:
         from collections import Counter
 
-        import pandas as pd
-
         from scoring.plots import CRITERION_FIGURES, plot_criterion
-        from scoring.robustness import RUN_COLUMNS
 
         rows = [row for k in sorted(done) for row in done[k]]
         have = Counter(r["criterion"] for r in rows)
@@ -344,9 +341,8 @@ class _EarlyFigures:
         ready = [c for c in CRITERION_FIGURES if c not in self.drawn and 0 < have[c] == self.expected[c]]
         if not ready:
             return
-        frame = pd.DataFrame(rows, columns=list(RUN_COLUMNS))
         for c in ready:
-            if plot_criterion(frame, c, self.params, self.out, self.success_fraction) is None:
+            if plot_criterion(rows, c, self.params, self.out, self.success_fraction) is None:
                 return  # the cost normaliser needs all runs: drawn at the end
             self.drawn.add(c)
 

@@ -3,8 +3,8 @@
 Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas (no pyplot, no display, no global
 state), small and at 100 dpi, and written atomically. Every function returns the path(s) it wrote.
 
-The robustness plots read the per-run table of the sweeps, a pandas DataFrame with one row per simulation and the
-columns ``criterion`` (model, measurement_noise, u_noise, u_responsiveness, delay, perturbation), ``parameter``
+The robustness plots read the per-run table of the sweeps, one row per simulation (a pandas DataFrame, or the
+rows as dicts, as the harness has them: then pandas is not imported), with the columns ``criterion`` (model, measurement_noise, u_noise, u_responsiveness, delay, perturbation), ``parameter``
 (model: Ir, m1r1, I1, b1, cf1, m2r2, m2, I2, b2, cf2; otherwise sigma, k, delay, profile), ``value``,
 ``repetition``, ``success`` (bool) and ``cost`` (free cost, C.2; NaN for a diverged run). "rel. cost" is the cost
 divided by the median cost at the first (smallest) measurement-noise level; when that median is missing, zero
@@ -14,11 +14,12 @@ or not finite, the median of all finite positive costs is used instead, and 1 wh
 from __future__ import annotations
 
 import io
+import math
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -67,13 +68,54 @@ def nominal_value(params: ModelParameters, name: str) -> float:
     return float(getattr(params, name))
 
 
-def noise_normaliser(runs: pd.DataFrame) -> float | None:
+#: a table of runs: a pandas DataFrame, a sequence of row dicts, or the columns made by :func:`_columns`
+Runs = Any
+_COLUMNS_KEY = "__columns__"
+
+
+def _number(v: Any) -> float:
+    """pandas' ``to_numeric(errors="coerce")`` of one cell: a float, NaN for what is not a number."""
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _columns(runs: Runs) -> dict[str, np.ndarray]:
+    """The columns the figures read, as arrays: criterion and parameter (objects), value and cost (float; cost
+    coerced, NaN where it is not a number), success (bool)."""
+    if isinstance(runs, dict) and _COLUMNS_KEY in runs:
+        return runs
+    if hasattr(runs, "columns"):  # a DataFrame
+
+        def get(c: str) -> np.ndarray:
+            return runs[c].to_numpy()
+    else:
+        rows = list(runs)
+
+        def get(c: str) -> np.ndarray:
+            out = np.empty(len(rows), dtype=object)
+            out[:] = [r.get(c) for r in rows]
+            return out
+
+    cost = get("cost")
+    try:
+        cost = np.asarray(cost, dtype=float)
+    except (TypeError, ValueError):
+        cost = np.array([_number(v) for v in cost], dtype=float)
+    return {_COLUMNS_KEY: True, "criterion": np.asarray(get("criterion"), dtype=object),
+            "parameter": np.asarray(get("parameter"), dtype=object), "value": np.asarray(get("value"), dtype=float),
+            "success": np.asarray(get("success")).astype(bool), "cost": cost}
+
+
+def noise_normaliser(runs: Runs) -> float | None:
     """Median free cost at the first measurement-noise level (it needs the measurement-noise runs only), or None
     when that is missing, zero or not finite."""
-    cost = pd.to_numeric(runs["cost"], errors="coerce").to_numpy(float)
-    mn = (runs["criterion"] == "measurement_noise").to_numpy() & np.isfinite(cost)
+    cols = _columns(runs)
+    cost = cols["cost"]
+    mn = (cols["criterion"] == "measurement_noise") & np.isfinite(cost)
     if mn.any():
-        values = runs["value"].to_numpy(float)
+        values = cols["value"]
         first = mn & (values == values[mn].min())
         norm = float(np.median(cost[first]))
         if np.isfinite(norm) and norm > 0.0:
@@ -81,22 +123,26 @@ def noise_normaliser(runs: pd.DataFrame) -> float | None:
     return None
 
 
-def cost_normaliser(runs: pd.DataFrame) -> float:
+def cost_normaliser(runs: Runs) -> float:
     """Median free cost at the first measurement-noise level, with the fallbacks of the module docstring."""
     norm = noise_normaliser(runs)
     if norm is not None:
         return norm
-    cost = pd.to_numeric(runs["cost"], errors="coerce").to_numpy(float)
+    cost = _columns(runs)["cost"]
     positive = cost[np.isfinite(cost) & (cost > 0.0)]
     return float(np.median(positive)) if len(positive) else 1.0
 
 
-def _relative(runs: pd.DataFrame, norm: float) -> pd.DataFrame:
-    out = runs[["criterion", "parameter", "value", "success"]].copy()
-    rel = pd.to_numeric(runs["cost"], errors="coerce").to_numpy(float) / norm
-    out["rel"] = np.where(np.isfinite(rel), rel, np.nan)
-    out["success"] = out["success"].astype(bool)
-    return out
+def _relative(runs: Runs, norm: float) -> dict[str, np.ndarray]:
+    cols = _columns(runs)
+    rel = cols["cost"] / norm
+    return cols | {"rel": np.where(np.isfinite(rel), rel, np.nan)}
+
+
+def _nanmedian(a: np.ndarray) -> float:
+    """pandas' median of a group (NaN skipped; NaN when nothing is left)."""
+    a = a[~np.isnan(a)]
+    return float(np.median(a)) if len(a) else math.nan
 
 
 def _ylim(values: np.ndarray, factor: float) -> tuple[float, float]:
@@ -131,33 +177,37 @@ def _panel(ax, x: np.ndarray, y: np.ndarray, ok: np.ndarray, style: str, factor:
     ax.set_ylabel("rel. cost")
 
 
-def _model_figure(rel: pd.DataFrame, params: ModelParameters, path: Path) -> Path:
+def _model_figure(rel: dict[str, np.ndarray], params: ModelParameters, path: Path) -> Path:
     fig = _figure(8.0, 10.0)
     axes = fig.subplots(5, 2, squeeze=False)
     fig.suptitle("Model Robustness")
-    model = rel[rel["criterion"] == "model"]
+    model = rel["criterion"] == "model"
     for i, name in enumerate(MODEL_PARAMETERS):
         ax = axes[i % 5][i // 5]
-        rows = model[model["parameter"] == name].sort_values("value", kind="stable")
-        x = rows["value"].to_numpy(float)
-        _panel(ax, x, rows["rel"].to_numpy(float), rows["success"].to_numpy(bool), "o", 1.1)
+        pick = np.flatnonzero(model & (rel["parameter"] == name))
+        pick = pick[np.argsort(rel["value"][pick], kind="stable")]
+        x = rel["value"][pick]
+        _panel(ax, x, rel["rel"][pick], rel["success"][pick], "o", 1.1)
         ax.axvline(nominal_value(params, name), color="grey", linestyle="--")
         ax.set_xlabel(name, labelpad=1)
     fig.subplots_adjust(left=0.08, right=0.98, bottom=0.05, top=0.94, wspace=0.25, hspace=0.5)
     return _save(fig, path)
 
 
-def _sweep_figure(rel: pd.DataFrame, criterion: str, out_dir: Path, success_fraction: float) -> Path:
+def _sweep_figure(rel: dict[str, np.ndarray], criterion: str, out_dir: Path, success_fraction: float) -> Path:
     file, title, subtitle, xlabel = SWEEP_PLOTS[criterion]
-    rows = rel[rel["criterion"] == criterion]
-    levels = rows.groupby("value", sort=True).agg(rel=("rel", "median"), ok=("success", "mean"))
+    pick = rel["criterion"] == criterion
+    # per level (sorted): the median relative cost (NaN skipped) and the fraction of successes
+    x, group = np.unique(rel["value"][pick], return_inverse=True)
+    costs, oks = rel["rel"][pick], rel["success"][pick].astype(float)
+    med = np.array([_nanmedian(costs[group == g]) for g in range(len(x))], dtype=float)
+    ok = np.array([oks[group == g].mean() for g in range(len(x))], dtype=float)
     fig = _figure(6.0, 4.0)
     ax = fig.subplots()
     fig.suptitle(title)
     if subtitle is not None:
         ax.set_title(subtitle)
-    x = levels.index.to_numpy(float)
-    _panel(ax, x, levels["rel"].to_numpy(float), levels["ok"].to_numpy(float) > success_fraction, "o-", 1.0)
+    _panel(ax, x, med, ok > success_fraction, "o-", 1.0)
     ax.set_xlabel(xlabel)
     fig.subplots_adjust(left=0.11, right=0.97, bottom=0.13, top=0.84 if subtitle else 0.88)
     return _save(fig, out_dir / file)
@@ -192,7 +242,7 @@ def plot_scores(scores: dict[str, float], path: str | Path,
 CRITERION_FIGURES = ("model", *SWEEP_PLOTS)
 
 
-def _criterion_figure(rel: pd.DataFrame, criterion: str, params: ModelParameters, out_dir: Path,
+def _criterion_figure(rel: dict[str, np.ndarray], criterion: str, params: ModelParameters, out_dir: Path,
                       success_fraction: float) -> Path:
     if criterion == "model":
         return _model_figure(rel, params, out_dir / "model_robustness.png")
@@ -200,7 +250,7 @@ def _criterion_figure(rel: pd.DataFrame, criterion: str, params: ModelParameters
 
 
 def plot_robustness(
-    runs: pd.DataFrame,
+    runs: Runs,
     scores: dict[str, float],
     params: ModelParameters,
     out_dir: str | Path,
@@ -214,6 +264,7 @@ def plot_robustness(
     a noise level is green when more than ``success_fraction`` of its repetitions succeed. ``skip``: criteria
     whose figure :func:`plot_criterion` has drawn already."""
     out_dir = Path(out_dir)
+    runs = _columns(runs)
     rel = _relative(runs, cost_normaliser(runs))
     paths = [_criterion_figure(rel, c, params, out_dir, success_fraction) for c in CRITERION_FIGURES
              if c not in skip]
@@ -221,12 +272,13 @@ def plot_robustness(
     return paths
 
 
-def plot_criterion(runs: pd.DataFrame, criterion: str, params: ModelParameters, out_dir: str | Path,
+def plot_criterion(runs: Runs, criterion: str, params: ModelParameters, out_dir: str | Path,
                    success_fraction: float = 0.5) -> Path | None:
     """The figure of one criterion (:data:`CRITERION_FIGURES`) from part of the runs, drawn while the others are
     computed: ``runs`` must hold all runs of that criterion and of the measurement-noise sweep, in run order. The
     same file as :func:`plot_robustness` draws from all runs; None (nothing drawn) when the cost normaliser
     needs the other runs too (:func:`cost_normaliser`'s fallbacks)."""
+    runs = _columns(runs)
     norm = noise_normaliser(runs)
     if norm is None:
         return None
