@@ -12,7 +12,7 @@ import io
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 from simulator.parameters import ModelParameters
 from simulator.trajectory import Trajectory, read_trajectory_csv, write_atomic
@@ -67,11 +67,12 @@ def animate_swingup(
 
     lw = max(2, size // 64)
     rj = max(3, size // 48)
+    font = ImageFont.load_default()  # once, not decoded again for every frame's text
     base = Image.new("P", (size, size), BACKGROUND)
     base.putpalette(PALETTE + [0, 0, 0] * (256 - len(PALETTE) // 3))
     draw = ImageDraw.Draw(base)
     _dashed_line(draw, y_line, size, max(4, size // 40), GUIDE)
-    draw.text((size - 4, y_line + 4), f"h = {height_fraction * reach:.2f} m", fill=GUIDE, anchor="rt")
+    draw.text((size - 4, y_line + 4), f"h = {height_fraction * reach:.2f} m", fill=GUIDE, anchor="rt", font=font)
     draw.rectangle([c - 2 * rj, c - rj // 2, c + 2 * rj, c + rj // 2], fill=INK)
 
     frames = []
@@ -84,9 +85,9 @@ def animate_swingup(
         d.ellipse([c - rj, c - rj, c + rj, c + rj], fill=INK)
         d.ellipse([ex - rj, ey - rj, ex + rj, ey + rj], fill=INK)
         d.ellipse([px - rj, py - rj, px + rj, py + rj], fill=UP if is_up[k] else DOWN)
-        d.text((6, 6), f"t = {T[idx[k]]:5.2f} s", fill=INK)
+        d.text((6, 6), f"t = {T[idx[k]]:5.2f} s", fill=INK, font=font)
         if shade is not None and idx[k] < len(shade) and shade[idx[k]]:
-            d.text((6, 20), shade_label, fill=DOWN)
+            d.text((6, 20), shade_label, fill=DOWN, font=font)
         frames.append(im)
     buf = io.BytesIO()
     frames[0].save(
