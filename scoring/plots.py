@@ -4,7 +4,8 @@ Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas (no p
 state), small and at 100 dpi, and written atomically. Every function returns the path(s) it wrote.
 
 The robustness plots read the per-run table of the sweeps, one row per simulation (a pandas DataFrame, or the
-rows as dicts, as the harness has them: then pandas is not imported), with the columns ``criterion`` (model, measurement_noise, u_noise, u_responsiveness, delay, perturbation), ``parameter``
+rows as dicts, as the harness has them: then pandas is not imported), with the columns ``criterion`` (model,
+measurement_noise, u_noise, u_responsiveness, delay, perturbation), ``parameter``
 (model: Ir, m1r1, I1, b1, cf1, m2r2, m2, I2, b2, cf2; otherwise sigma, k, delay, profile), ``value``,
 ``repetition``, ``success`` (bool) and ``cost`` (free cost, C.2; NaN for a diverged run). "rel. cost" is the cost
 divided by the median cost at the first (smallest) measurement-noise level; when that median is missing, zero
