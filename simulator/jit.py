@@ -222,7 +222,7 @@ class Kernel:
         return call(*args)
 
     def __reduce__(self) -> tuple[Any, tuple[str, str]]:
-        return _kernel_by_name, (self.__module__, self.__name__)  # pickled by name, as functions are
+        return _kernel_by_name, (self.__module__, self.__name__)  # sent to other processes by name, as functions are
 
     def __repr__(self) -> str:
         return f"<kernel {self.__module__}.{self.__qualname__}>"
@@ -238,8 +238,8 @@ def specialise(kernel: Any, *args: Any) -> Callable[..., Any]:
     """``kernel`` for a caller whose every call has arguments of the types of ``args`` (C-contiguous arrays of the
     same dtypes and dimensions, scalars of the same kinds; typically the same buffers every step): the AOT
     module's function for that signature, called without the per-call check, when the module has it; otherwise
-    the kernel itself (checked calls, or numba's dispatcher, which checks in C). The AOT function cannot be
-    pickled or deep-copied into another process's module: an object keeping it drops it from its state."""
+    the kernel itself (checked calls, or numba's dispatcher, which checks in C). The AOT function cannot travel
+    to another process or be deep-copied: an object keeping it drops it from its state."""
     if not isinstance(kernel, Kernel):
         return kernel  # numba's dispatcher (the JIT is on)
     if kernel._call is None:

@@ -165,35 +165,49 @@ def test_jit_all_puts_dispatchers_in_place_of_the_kernels():
     assert np.array_equal(out, x)
 
 
-PICKLE_CHILD = r"""
-import copy, json, pickle, sys
-import cloudpickle
+def _steps(controller, X, n):
+    """Runs in a spawned process: ``controller`` arrives through multiprocessing's own transport (as on Dask)."""
+    return [controller.get_control_batch(k * 0.002, X) for k in range(1, n)]
+
+
+def _call(kernel, a):
+    return kernel(a)
+
+
+TRANSPORT_CHILD = r"""
+import copy, json, sys
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 from controllers.registry import make_controller
 from simulator import jit, kernels
 from simulator.stage import load_stage
+from tests.test_jit import _call, _steps
 
-same = [pickle.loads(pickle.dumps(kernels.measure)) is kernels.measure,
-        cloudpickle.loads(cloudpickle.dumps(kernels.measure)) is kernels.measure]
 params = load_stage("v2").robot_parameters("pendubot")
 c = make_controller("mcpilco", "pendubot", params)
 c.reset_batch(3)
 X = np.array([[0.1, 0.0, 0.0, 0.0], [3.1, 0.05, 0.1, 0.0], [1.0, -0.5, 2.0, 1.0]])
 c.get_control_batch(0.0, X)
 aot_chosen = all(type(f).__name__ != "Kernel" for f in c._kernels) and jit.aot_active()
-copies = [pickle.loads(pickle.dumps(c)), cloudpickle.loads(cloudpickle.dumps(c)), copy.deepcopy(c)]
-for k in range(1, 60):
-    u = c.get_control_batch(k * 0.002, X)
-    same += [bool(np.array_equal(o.get_control_batch(k * 0.002, X), u)) for o in copies]
-print(json.dumps({"aot": aot_chosen, "numba": "numba" in sys.modules, "same": all(same)}))
+a = np.arange(24.0).reshape(2, 3, 4)
+with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as pool:
+    remote = pool.submit(_steps, c, X, 60).result()
+    kernel_remote = pool.submit(_call, kernels.runs_first, a).result()
+copied = _steps(copy.deepcopy(c), X, 60)
+local = _steps(c, X, 60)
+same = [bool(np.array_equal(u, v)) for u, v in zip(local, remote)] + [bool(np.array_equal(u, v)) for u, v in zip(local, copied)]
+same.append(bool(np.array_equal(kernel_remote, kernels.runs_first(a))))
+print(json.dumps({"aot": aot_chosen, "numba": "numba" in sys.modules, "same": all(same) and len(same) == 119}))
 """
 
 
 @pytest.mark.xdist_group("jit")
-def test_kernels_and_a_used_deployment_pickle_and_copy(aot_dir):
-    """Kernel objects pickle by name; a used fused MC-PILCO deployment (its AOT functions chosen) pickles, copies
-    and then steps to the same torques as the original (Dask and the per-run copies of a plain wrapper need it)."""
-    proc = subprocess.run(check=False, args=[sys.executable, "-c", PICKLE_CHILD], cwd=ROOT, capture_output=True,
+def test_kernels_and_a_used_deployment_travel_to_another_process_and_copy(aot_dir):
+    """A Kernel travels to a spawned process by name; a used fused MC-PILCO deployment (its AOT functions chosen)
+    travels there through multiprocessing's transport (as to a Dask worker) and deep-copies, and both step to the
+    same torques as the original."""
+    proc = subprocess.run(check=False, args=[sys.executable, "-c", TRANSPORT_CHILD], cwd=ROOT, capture_output=True,
                           text=True, timeout=600,
                           env=dict(os.environ, PYTHONPATH=str(ROOT), DPBENCH_AOT_DIR=str(aot_dir)))
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -201,12 +215,13 @@ def test_kernels_and_a_used_deployment_pickle_and_copy(aot_dir):
 
 
 def test_the_argument_check_takes_exactly_the_compiled_types():
-    import pickle
-
     fits = jit._checker(["f8:2", "i8:1", "b1:1", "i", "f", "b"])
     a, i, m = np.zeros((3, 4)), np.zeros(3, np.int64), np.zeros(3, bool)
     assert fits(a, i, m, 1, 0.5, True)
-    assert fits(pickle.loads(pickle.dumps(a)), i, m, np.int64(1), np.float64(0.5), np.bool_(False))  # unpickled dtype
+    # an equal dtype that is not the canonical object (as arrays rebuilt from bytes carry)
+    same_kind = a.view(np.dtype(np.float64).newbyteorder("="))
+    assert same_kind.dtype is not a.dtype
+    assert fits(same_kind, i, m, np.int64(1), np.float64(0.5), np.bool_(False))
     ro = a.copy()
     ro.flags.writeable = False
     bad = [(a.astype(np.float32), i, m, 1, 0.5, True), (a[:, ::2], i, m, 1, 0.5, True), (ro, i, m, 1, 0.5, True),
