@@ -58,7 +58,7 @@ def record_signatures() -> dict[str, list[Any]]:
 
 
 def build(verbose: bool = True) -> Path:
-    """Compile the AOT module for the current sources into :data:`simulator.jit.jit.AOT_DIR`; returns its path."""
+    """Compile the AOT module for the current sources into :data:`simulator.jit.AOT_DIR`; returns its path."""
     from numba.pycc import CC
 
     sigs = record_signatures()
