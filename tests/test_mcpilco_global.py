@@ -326,6 +326,8 @@ def test_cli_region_flags_are_checked(capsys, torch_globals):
         else:
             code, err = train_in_process(capsys, ["--robot", "pendubot", *extra])
         assert code == 2 and "region" in err and "Traceback" not in err
-    for extra in (["--stage", "v2", "--u-max", "3"], ["--stage", "v3", "--u-max", "0"], ["--stage", "v3", "--u-max", "6.5"]):
+    for extra in (["--stage", "v2", "--variant", "report", "--u-max", "3"], ["--stage", "v2", "--u-max", "7"],
+                  ["--stage", "v3", "--u-max", "0"], ["--stage", "v3", "--u-max", "6.5"]):
         code, err = train_in_process(capsys, ["--robot", "pendubot", *extra])
-        assert code == 2 and "--u-max is for --stage v3 and must be in (0, 6] Nm" in err and "Traceback" not in err
+        assert code == 2 and "Traceback" not in err
+        assert "--u-max is for --stage v3 or the robust variant on v2 and must be in (0, 6] Nm" in err

@@ -159,6 +159,32 @@ def test_score_cost_terms_value_and_gradient():
     assert float(score_cost(x, xn, u, up, ua, {}, Ts, active=0).detach()) == 0.0
 
 
+def test_top_velocity_term_value_and_gradient():
+    """top_velocity k: added to the saturated cost it is the saturated cost of the state with k |q'|^2 in the
+    distance; value and gradient against the closed form on a hand-made state near the top."""
+    import math
+
+    from controllers.mcpilco.particles import saturated_cost
+
+    k, lc, Ts = 0.02, 3.0, 0.02
+    x = torch.zeros(1, 4, dtype=torch.float64)
+    xn = torch.tensor([[3.0, 0.2, 4.0, -3.0]], dtype=torch.float64, requires_grad=True)
+    z = torch.zeros(1, dtype=torch.float64)
+    c = score_cost(x, xn, z, z, z, {"top_velocity": k}, Ts, active=0, lc=lc)
+    d2 = (3.0 - math.pi) ** 2 + 0.04
+    v2 = 16.0 + 9.0
+    assert float(c.detach()) == pytest.approx(math.exp(-d2 / lc) - math.exp(-(d2 + k * v2) / lc), rel=1e-12)
+    total = (saturated_cost(xn, lc) + c).sum()
+    assert float(total.detach()) == pytest.approx(1.0 - math.exp(-(d2 + k * v2) / lc), rel=1e-12)
+    total.backward()
+    e = math.exp(-(d2 + k * v2) / lc) / lc  # d/dy of 1 - exp(-y / lc)
+    assert xn.grad[0].tolist() == pytest.approx([e * 2 * (3.0 - math.pi), e * 2 * 0.2, e * k * 8.0, e * k * -6.0],
+                                                rel=1e-10)
+    # far from the top the term vanishes: speed costs only near the upright
+    far = torch.tensor([[0.0, 0.0, 4.0, -3.0]], dtype=torch.float64)
+    assert float(score_cost(x, far, z, z, z, {"top_velocity": k}, Ts, active=0, lc=lc)) < 0.03
+
+
 def test_policy_optimisation_never_runs_the_simulator(monkeypatch):
     import simulator.simulate as sim
 

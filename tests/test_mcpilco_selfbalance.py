@@ -37,6 +37,15 @@ def test_horizon_option_sets_only_the_particle_horizon(monkeypatch, tmp_path, to
     assert a == b
 
 
+def test_u_max_option_sets_only_the_torque_bound_of_the_robust_variant(monkeypatch, tmp_path, torch_globals):
+    base = _config_of(["--robot", "acrobot"], monkeypatch, tmp_path)
+    cfg = _config_of(["--robot", "acrobot", "--u-max", "3"], monkeypatch, tmp_path)
+    assert base.u_max == 1.5 and cfg.u_max == 3.0 and cfg.to_dict()["u_max"] == 3.0
+    a, b = base.to_dict(), cfg.to_dict()
+    a.pop("u_max"), b.pop("u_max")
+    assert a == b
+
+
 @pytest.mark.parametrize("extra", [["--horizon", "1"], ["--horizon", "x"], ["--variant", "report", "--horizon", "150"],
                                    ["--stage", "v3", "--horizon", "150"]])
 def test_horizon_option_rejects_bad_values_with_status_2(extra, capsys):

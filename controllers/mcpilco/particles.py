@@ -69,14 +69,17 @@ def saturated_cost(x: torch.Tensor, lc: float) -> torch.Tensor:
 
 def score_cost(
     x: torch.Tensor, xn: torch.Tensor, u_cmd: torch.Tensor, u_cmd_prev: torch.Tensor, u_app: torch.Tensor,
-    weights: dict[str, float], Ts: float, active: int,
+    weights: dict[str, float], Ts: float, active: int, lc: float = 3.0,
 ) -> torch.Tensor:
     """The score-following terms of one particle step [N] (RealAI criteria, benchmark.md C.7, per 50 Hz step):
 
-    velocity  w_v Ts (q1'^2 + q2'^2) of the new state      (velocity cost, Q = I)
-    torque    w_t Ts u_app^2                               (torque cost; u_app = mean applied torque of the step)
-    change    w_c (u_cmd - u_cmd_prev)^2                   (smoothness; commanded torques, u_cmd_prev = 0 at t = 0)
-    energy    w_e |(q_a(t+Ts) - q_a(t)) u_app|             (energy; q_a = the actuated joint's angle)
+    velocity      w_v Ts (q1'^2 + q2'^2) of the new state  (velocity cost, Q = I)
+    torque        w_t Ts u_app^2                           (torque cost; u_app = mean applied torque of the step)
+    change        w_c (u_cmd - u_cmd_prev)^2               (smoothness; commanded torques, u_cmd_prev = 0 at t = 0)
+    energy        w_e |(q_a(t+Ts) - q_a(t)) u_app|         (energy; q_a = the actuated joint's angle)
+    top_velocity  exp(-d^2 / lc) - exp(-(d^2 + k |q'|^2) / lc), k = w_tv, d^2 = (|q1| - pi)^2 + q2^2 of the new
+                  state: added to the saturated cost it gives 1 - exp(-(d^2 + k |q'|^2) / lc), the saturated cost
+                  of the state with its velocities, so only near the top does speed cost (arrive slowly)
 
     Terms with weight 0 are left out."""
     out = torch.zeros_like(u_app)
@@ -89,6 +92,10 @@ def score_cost(
         out = out + w["torque_change"] * (u_cmd - u_cmd_prev) ** 2
     if w.get("energy", 0.0):
         out = out + w["energy"] * torch.abs((xn[:, active] - x[:, active]) * u_app)
+    if w.get("top_velocity", 0.0):
+        d2 = (torch.abs(xn[:, 0]) - math.pi) ** 2 + xn[:, 1] ** 2
+        v2 = xn[:, 2] ** 2 + xn[:, 3] ** 2
+        out = out + torch.exp(-d2 / lc) - torch.exp(-(d2 + w["top_velocity"] * v2) / lc)
     return out
 
 
@@ -155,7 +162,7 @@ def make_robust_step(model: SpeedIntegrationModel, u_max: float, lc: float, weig
         xn = model.step(x, ua, eps, gpt if gpt else None, c)
         cost = saturated_cost(xn, lc)
         if any(weights.values()):
-            cost = cost + score_cost(x, xn, u, u_prev, ua, weights, Ts, active)
+            cost = cost + score_cost(x, xn, u, u_prev, ua, weights, Ts, active, lc)
         return xn, ul, u, cost.mean()
 
     fn = torch.compile(step, dynamic=False) if compile else step

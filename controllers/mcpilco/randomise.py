@@ -36,7 +36,7 @@ from simulator.parameters import ModelParameters
 FAMILIES = ("params", "velocity_noise", "torque_noise", "responsiveness", "delay", "pulses")
 REL_KEYS = ("m1r1", "I1", "m2r2", "m2", "I2")
 ABS_KEYS = ("Ir", "b1", "cf1", "b2", "cf2")
-COST_TERMS = ("velocity", "torque", "torque_change", "energy")
+COST_TERMS = ("velocity", "torque", "torque_change", "energy", "top_velocity")
 SUBSTEPS = 10  # simulator steps of 2 ms per particle step of 20 ms
 
 

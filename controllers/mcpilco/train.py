@@ -177,13 +177,15 @@ def _main(argv: Sequence[str] | None) -> None:
     parser.add_argument("--region-softness", type=float, default=None,
                         help="--stage v3 with --region-factor: sigmoid mask width x the level (default 0: hard)")
     parser.add_argument("--u-max", type=float, default=None,
-                        help="--stage v3: the policy's torque bound u_M [Nm] (global_v3.yml's u_max, 1.5, by default; "
-                        "at most the stage's 6 Nm); a warm start keeps its weights under the new bound")
+                        help="--stage v3 or the robust variant on v2: the policy's torque bound u_M [Nm] (global_v3.yml's / "
+                        "train.yml's u_max, 1.5, by default; at most the stage's 6 Nm); a warm start keeps its weights "
+                        "under the new bound")
     args = parser.parse_args(argv)
     if args.stage != "v3" and (args.region_factor is not None or args.region_softness is not None):
         parser.error("--region-factor and --region-softness are for --stage v3")
-    if args.u_max is not None and (args.stage != "v3" or not 0.0 < args.u_max <= 6.0):
-        parser.error(f"--u-max is for --stage v3 and must be in (0, 6] Nm, got {args.u_max}")
+    if args.u_max is not None and (args.stage == "hw" or (args.stage == "v2" and args.variant != "robust")
+                                   or not 0.0 < args.u_max <= 6.0):
+        parser.error(f"--u-max is for --stage v3 or the robust variant on v2 and must be in (0, 6] Nm, got {args.u_max}")
     if args.hold_mode != "zoh" and (args.stage != "v2" or args.variant != "robust"):
         parser.error("--hold-mode ramp is for the robust variant on stage v2")
     if args.horizon is not None and (args.stage != "v2" or args.variant != "robust"):
@@ -265,6 +267,8 @@ def _main(argv: Sequence[str] | None) -> None:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, hold_mode=args.hold_mode))
     if args.horizon is not None:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, horizon=args.horizon))
+    if args.u_max is not None:
+        cfg = dataclasses.replace(cfg, u_max=args.u_max)
     if head_cfg is not None:  # the head file may also set the number of trials and steps per trial
         cfg = dataclasses.replace(cfg, balance_head=head_cfg)
         if head_cfg["n_trials"] is not None:
