@@ -50,10 +50,10 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "tvlqr": ("controllers/tvlqr.py", "controllers/tvlqr.yml", "controllers/riccati.py", "controllers/ilqr"),
     "ilqr_riccati": ("controllers/riccati.py", "controllers/riccati.yml", "controllers/ilqr"),
     "ilqr_mpc": ("controllers/ilqr",),
-    "mcpilco": ("controllers/mcpilco", "trained_policies"),
-    "mcpilco_report": ("controllers/mcpilco", "trained_policies"),
-    "mcpilco_hw": ("controllers/mcpilco", "trained_policies"),
-    "mcpilco_global": ("controllers/mcpilco", "trained_policies"),
+    "mcpilco": ("controllers/mcpilco", "controllers/rate_limit.py", "controllers/velocity_estimate.py", "trained_policies"),
+    "mcpilco_report": ("controllers/mcpilco", "controllers/rate_limit.py", "controllers/velocity_estimate.py", "trained_policies"),
+    "mcpilco_hw": ("controllers/mcpilco", "controllers/rate_limit.py", "controllers/velocity_estimate.py", "trained_policies"),
+    "mcpilco_global": ("controllers/mcpilco", "controllers/rate_limit.py", "controllers/velocity_estimate.py", "trained_policies"),
 }
 #: the published baselines the report compares against (shown next to a user's controller)
 BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco", "mcpilco_report")

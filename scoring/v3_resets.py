@@ -75,6 +75,7 @@ def _pause_kind(controller: Any) -> str | None:
     from controllers.riccati import RiccatiController
     from controllers.switching import SwitchingController
     from controllers.tvlqr import TVLQRController
+    from controllers.velocity_estimate import VelocityFromPositions
 
     kind = type(controller)
     if kind in (LQRController, ZeroController, LinearFeedback, OpenLoopController, RiccatiController,
@@ -82,8 +83,8 @@ def _pause_kind(controller: Any) -> str | None:
         return "stateless"
     if kind in (PolicyController, FusedDeployment):  # FusedDeployment: every piece of its state is per row
         return "masked"
-    if kind is RateLimited and _pause_kind(controller.inner):
-        return "masked"
+    if kind in (RateLimited, VelocityFromPositions) and _pause_kind(controller.inner):
+        return "masked"  # VelocityFromPositions: a paused row's quotient starts again (its positions jump)
     if kind is SwitchingController and _pause_kind(controller.first) and _pause_kind(controller.second):
         return "switch"
     return None

@@ -68,3 +68,47 @@ def test_list_prints_every_registered_controller_and_help_names_the_choices():
     text = " ".join(helped.stdout.split())
     assert "--robot ROBOT one of: pendubot, acrobot" in text
     assert "--stage STAGE one of: v2, v3, hw, or a stage .yml file" in text
+
+
+def test_every_project_module_a_controller_runs_on_is_a_fingerprinted_input():
+    """The leaderboard reuses a stored result while its inputs (leaderboard.build.COMMON + the registry's
+    input_files) are unchanged, so every module of the project that building and stepping a registered controller
+    imports must be among them (a child process per controller: its imports, not this session's)."""
+    import json
+    import subprocess
+    import sys
+
+    from controllers.registry import CONTROLLERS, input_files
+    from leaderboard.build import COMMON
+
+    code = """
+import json, sys
+import numpy as np
+before = set(sys.modules)
+from controllers.registry import make_controller
+from simulator.simulate import simulate_batch, SimConfig
+from simulator.stage import load_stage
+import dataclasses
+stage = load_stage("v2")
+params = stage.robot_parameters("acrobot")
+ctrl = make_controller(sys.argv[1], "acrobot", params=params)
+from simulator.disturbances import Disturbances
+simulate_batch(ctrl, [params], [Disturbances()], [None], config=dataclasses.replace(SimConfig.from_stage(stage), t_final=0.1))
+print(json.dumps(sorted(getattr(m, "__file__", None) or "" for k, m in sys.modules.items() if k not in before)))
+"""
+    gaps = {}
+    for name in CONTROLLERS:
+        if name == "ilqr_mpc":  # numba's JIT compile of the MPC takes minutes on a cold cache; its inputs: controllers/ilqr
+            continue
+        out = subprocess.run([sys.executable, "-c", code, name], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                             check=False)
+        assert out.returncode == 0, out.stderr[-2000:]
+        files = [Path(f).resolve() for f in json.loads(out.stdout.strip().splitlines()[-1]) if f]
+        ours = [f.relative_to(ROOT).as_posix() for f in files if f.is_relative_to(ROOT) and ".venv" not in f.parts]
+        covered = COMMON + input_files(name)
+        missing = [f for f in ours if f.startswith(("controllers/", "simulator/", "scoring/"))
+                   and not f.endswith("__init__.py") and not f.startswith("simulator/_aot/")  # built from the sources
+                   and not any(f == c or f.startswith(c.rstrip("/") + "/") for c in covered)]
+        if missing:
+            gaps[name] = missing
+    assert not gaps

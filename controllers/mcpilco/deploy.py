@@ -20,6 +20,8 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
   controller behind the torque rate limit ``rate_limit`` (:mod:`controllers.rate_limit`; null: none). ``lqr_Q`` /
   ``lqr_R`` (null: ``lqr.yml``'s) give the deployment its own stabiliser, with its own computed ROA (cached in
   ``controllers/data/roa_<robot>_<S hash>.json`` by ``python -m controllers.roa --robot R --R ...``).
+  ``velocity_from_positions`` (null: off) feeds the whole controller velocities from the measured positions'
+  difference quotient, blended with the measured velocities by this weight (:mod:`controllers.velocity_estimate`).
 """
 
 from __future__ import annotations
@@ -197,7 +199,11 @@ def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[
     first = PolicyController(fn, active, int(config.get("hold_steps", 10)), mode, later, later_from)
     step = config.get("rate_limit")
     lqr_steps = config.get("rate_limit_lqr_steps")
+    blend = config.get("velocity_from_positions")
+    if blend is not None and not 0.0 <= float(blend) <= 1.0:
+        raise HarnessError(f"velocity_from_positions must be in [0, 1] (the measured velocity's weight), got {blend}")
     parts: dict[str, Any] = {"first": first, "lqr": None, "rho": None, "back": None, "back_rho": None, "meta": meta,
+                             "velocity_blend": None if blend is None else float(blend),
                              "rate": None if step is None else float(step),
                              "lqr_steps": None if lqr_steps is None else int(lqr_steps)}
     if not config.get("use_lqr", True):
@@ -231,7 +237,7 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     back_level = None if p["back_rho"] is None else p["back_rho"] * p["rho"]
     ctrl = FusedDeployment(p["first"], p["lqr"], p["rho"], p["back"], back_level, p["rate"], p["lqr_steps"])
     ctrl.policy_meta = p["meta"]
-    return ctrl
+    return _velocity_estimate(ctrl, p["velocity_blend"])
 
 
 def build_composed(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
@@ -243,7 +249,7 @@ def build_composed(robot: str, params: ModelParameters, config: dict[str, Any]) 
     p = _parts(robot, params, config)
     first, lqr, rho = p["first"], p["lqr"], p["rho"]
     if lqr is None:
-        return _rate_limited(first, p["rate"], None)
+        return _velocity_estimate(_rate_limited(first, p["rate"], None), p["velocity_blend"])
     to_first = None
     back, back_rho = p["back"], p["back_rho"]
     if back is not None or back_rho is not None:
@@ -260,7 +266,16 @@ def build_composed(robot: str, params: ModelParameters, config: dict[str, Any]) 
     ctrl = SwitchingController(first, lqr, in_region(lqr.S, rho, lqr.goal), to_first)
     ctrl.policy_meta = p["meta"]
     ctrl.rho = rho
-    return _rate_limited(ctrl, p["rate"], p["lqr_steps"])
+    return _velocity_estimate(_rate_limited(ctrl, p["rate"], p["lqr_steps"]), p["velocity_blend"])
+
+
+def _velocity_estimate(ctrl: Any, blend: float | None) -> Any:
+    """``ctrl`` fed with velocities from the positions (:mod:`controllers.velocity_estimate`; None: as measured)."""
+    if blend is None:
+        return ctrl
+    from controllers.velocity_estimate import VelocityFromPositions
+
+    return VelocityFromPositions(ctrl, blend)
 
 
 def _rate_limited(ctrl: Any, step: float | None, lqr_steps: int | None) -> Any:

@@ -142,7 +142,8 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
 
 
 OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance",
-               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_R", "hold_mode")
+               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_R", "hold_mode",
+               "velocity_from_positions")
 
 
 def _values(text: str, cast: type) -> list[Any]:
@@ -186,6 +187,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--hold-modes", default="none",
                         help="hold_mode values to try: zoh, ramp (first-order hold) or 'none' (the policy json's, zoh "
                         "if it names none), comma-separated")
+    parser.add_argument("--velocity-blends", default="none",
+                        help="velocity_from_positions values to try: the measured velocity's weight in the velocities "
+                        "fed to the controller, the rest from the positions' difference quotient ('none': as "
+                        "measured), comma-separated")
     parser.add_argument("--no-lqr-too", action="store_true",
                         help="also try use_lqr: false (with --recovery-policy: over the recovery grid, too)")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
@@ -206,9 +211,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             brakes = _values(args.recovery_brakes, float)
             lqr_rs = _values(args.lqr_Rs, float)
             modes = _values(args.hold_modes, str)
+            blends = _values(args.velocity_blends, float)
         except ValueError:
             raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs / "
-                               "--back-rho-factors / --recovery-afters / --recovery-brakes / --lqr-Rs must be "
+                               "--back-rho-factors / --recovery-afters / --recovery-brakes / --lqr-Rs / --velocity-blends must be "
                                "comma-separated numbers") from None
         if any(a is not None for a in afters) and args.recovery_policy is None:
             raise HarnessError("--recovery-afters needs --recovery-policy")
@@ -216,6 +222,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise HarnessError("--lqr-Rs must be positive (or 'none')")
         if any(a is not None and a < 0 for a in afters):
             raise HarnessError("--recovery-afters must be >= 0 (or 'none')")
+        if any(b is not None and not 0.0 <= b <= 1.0 for b in blends):
+            raise HarnessError("--velocity-blends must be in [0, 1] (or 'none')")
         if any(r is not None and not r > 0 for r in rates):
             raise HarnessError("--rate-limits must be positive (or 'none')")
         if any(s is not None and s < 0 for s in lqr_steps):
@@ -239,15 +247,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         # the hold mode varies fastest: the rows of a grid without --hold-modes keep their order
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
                     "switch_back_distance": b, "switch_back_rho_factor": br, **rec,
-                    "lqr_R": None if lr is None else [lr, lr], "hold_mode": m}
-                   for r, h, q, s, b, br, rec, lr, m in itertools.product(rhos, holds, rates, lqr_steps, backs,
-                                                                         back_rhos, recoveries, lqr_rs, modes)
+                    "lqr_R": None if lr is None else [lr, lr], "hold_mode": m, "velocity_from_positions": vb}
+                   for r, h, q, s, b, br, rec, lr, m, vb in itertools.product(rhos, holds, rates, lqr_steps, backs,
+                                                                             back_rhos, recoveries, lqr_rs, modes, blends)
                    if q is not None or s is None]
         if args.no_lqr_too:
             # with --recovery-policy the policy-only rows run the recovery grid too (without: the deployed recovery)
-            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m, **rec}
-                        for h, q, m, rec in itertools.product(holds, rates, modes,
-                                                              recoveries if recovery is not None else [{}])]
+            options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m, **rec,
+                         "velocity_from_positions": vb}
+                        for h, q, m, rec, vb in itertools.product(holds, rates, modes,
+                                                                  recoveries if recovery is not None else [{}], blends)]
         table = []
         for opt in options:
             cfg = {**base, **opt}

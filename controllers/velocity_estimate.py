@@ -1,0 +1,87 @@
+"""Velocities from the measured positions, around any batch controller: the wrapped controller sees
+
+    v_hat_k = a v_meas_k + (1 - a) dq_k,   dq_k = (3 q_k - 4 q_k-1 + q_k-2) / (2 h)
+
+in place of the measured velocities, per run and joint. Here ``a`` = ``blend`` is the weight of the measured
+velocity, and dq is the three-point backward difference quotient of the measured positions for steps of equal
+length h. It has no lag and is exact on quadratics; a run's second call, with one previous position, uses
+(q_k - q_k-1) / h.
+
+The benchmark's measurement noise acts on the velocities only (stage v2: ``measurement_noise.mode: vel``; the
+positions are as measured), so the quotient carries none of it. The delay family delays positions and velocities
+alike, and the quotient of delayed positions is the delayed velocity. Where positions are noisy too, the quotient
+amplifies their noise by about 2.5 / h; then ``blend`` near 1 (or no wrapper) is the choice. Like the other
+deployment options it is chosen on validation runs, never on scoring results.
+
+A run's first call, and its first call after a call on which it was not ``active`` (a v3 reset), pass the measured
+velocities on unchanged: there is no previous position of the same motion. Attributes the wrapper does not have
+are read from the wrapped controller (``switch_times``, ``rho``, ...).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from controllers.base import BatchController, has_batch
+
+
+class VelocityFromPositions(BatchController):
+    """``inner`` fed with velocities from the positions' difference quotient, blended with the measured
+    velocities by ``blend`` in [0, 1] (0: the quotient alone)."""
+
+    supports_active = True
+
+    order = 2  # the difference quotient's order (1: two points, a lag of half a step; 2: three points, no lag)
+
+    def __init__(self, inner: Any, blend: float = 0.0):
+        if not has_batch(inner):
+            raise TypeError("VelocityFromPositions needs a batch controller")
+        blend = float(blend)
+        if not 0.0 <= blend <= 1.0:
+            raise ValueError(f"blend must be in [0, 1], got {blend}")
+        self.inner = inner
+        self.blend = blend
+        self.reset_batch(1)
+
+    def __getattr__(self, name: str) -> Any:  # only called for attributes the wrapper lacks
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def reset_batch(self, n: int) -> None:
+        self.inner.reset_batch(n)
+        self.q_prev = np.zeros((n, 2))
+        self.q_prev2 = np.zeros((n, 2))
+        self.n_prev = np.zeros(n, dtype=np.int64)  # previous positions of the same motion held (0, 1, 2)
+        self.t_prev: float | None = None
+        self.t_prev2: float | None = None
+
+    def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
+        X = np.ascontiguousarray(X, dtype=float)
+        n = len(X)
+        if n != len(self.n_prev) or X.shape != (n, 4):
+            raise ValueError(f"batch of {n} runs but reset_batch was called for {len(self.n_prev)}")
+        use = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        if use.shape != (n,):
+            raise ValueError(f"active mask of shape {use.shape} for a batch of {n} runs")
+        t = float(t)
+        Xh = X.copy()
+        if self.t_prev is not None and t > self.t_prev:
+            two = self.order == 2 and self.t_prev2 is not None
+            one = (self.n_prev == 1) & use if two else (self.n_prev >= 1) & use
+            h = t - self.t_prev
+            fd = (X[one, :2] - self.q_prev[one]) / h
+            Xh[one, 2:] = self.blend * X[one, 2:] + (1.0 - self.blend) * fd
+            if two:  # three points, for steps of equal length: (3 q_k - 4 q_k-1 + q_k-2) / (2 h)
+                rows = (self.n_prev >= 2) & use
+                fd = (3.0 * X[rows, :2] - 4.0 * self.q_prev[rows] + self.q_prev2[rows]) / (2.0 * h)
+                Xh[rows, 2:] = self.blend * X[rows, 2:] + (1.0 - self.blend) * fd
+        self.q_prev2[use] = self.q_prev[use]
+        self.q_prev[use] = X[use, :2]
+        self.n_prev = np.where(use, np.minimum(self.n_prev + 1, 2), 0)
+        self.t_prev2, self.t_prev = self.t_prev, t
+        if active is not None and getattr(self.inner, "supports_active", False):
+            return self.inner.get_control_batch(t, Xh, active=use)
+        return self.inner.get_control_batch(t, Xh)
