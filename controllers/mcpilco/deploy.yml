@@ -22,6 +22,8 @@ common:
   recovery_after: null         # s: from then on new policy actions come from recovery_policy (null with a policy: 0)
   recovery_brake_energy: null  # J: energy brake (deploy.EnergyBrake) on the recovery policy; null: none
   brake_torque: null           # Nm of the brakes; null: the policy's u_max
+  velocity_from_positions: null # the measured velocity's weight a in a v_meas + (1 - a) dq/dt (the positions'
+                               # difference quotient, controllers/velocity_estimate.py) fed to policy and LQR; null: off
   lqr_Q: null                  # the stabiliser's Q / R diagonals; null: controllers/lqr.yml's (its ROA: controllers/roa.py)
   lqr_R: null
 # Per robot, chosen on the validation runs (python -m controllers.mcpilco.validate, n 100, n-perf 100; the json
@@ -58,6 +60,12 @@ pendubot:
   # (the plain global policy 0.737, trials 1 / 2: 0.723 / 0.727) and 0.201 policy-only (plain 0.062, trials 1 / 2:
   # 0.138 / 0.029) (balance/validation_round5.json)
   recovery_policy: trained_policies/pendubot/balance/trials/trial_0.npz
+  # sixth round: velocities from the positions (velocity_from_positions 0: the three-point quotient alone; the
+  # rule, written before the grids: an option changes only where a candidate validates more than one standard error,
+  # about 0.016, above the deployed one): 0.755 against 0.732 (none; blend 0.2 / 0.5: 0.749 / 0.747; the measurement-
+  # noise family 0.79 -> 1.00); rho 2, 4, 8 x R 0.33, 1.1 with it: the deployed rho 4, R 1.1 stays best
+  # (ablation_cost/validation_round6_{1,2}.json)
+  velocity_from_positions: 0.0
 acrobot:
   # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
@@ -86,6 +94,11 @@ acrobot:
   # plain global policy 0.558, trials 1 / 2: 0.549 / 0.550) and 0.120 policy-only (plain 0.097, trials 1 / 2: 0.015
   # / 0.016) (balance/validation_round5.json); it does not balance the acrobot by itself
   recovery_policy: trained_policies/acrobot/balance/policy.npz
+  # sixth round (the pendubot's rule): velocities from the positions, 0.592 against 0.547 (none; blend 0.2 / 0.5:
+  # 0.562 / 0.559; the two-point quotient, checked once with the class's order set to 1: 0.583; the measurement-noise
+  # family 0.39 -> 1.00); rho 6, 8, 12 x R 1.1, 2.0 with it: R 1.1 at rho 8 0.5923 against the deployed 0.5919,
+  # within one standard error, so rho 8, R 2.0 stay (robust/validation_trial_4_round6_{1,2}.json)
+  velocity_from_positions: 0.0
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
@@ -103,5 +116,6 @@ types:                       # the type of every option, null defaults included 
   recovery_after: float
   recovery_brake_energy: float
   brake_torque: float
+  velocity_from_positions: float
   lqr_Q: floats
   lqr_R: floats
