@@ -14,7 +14,9 @@ amplifies their noise by about 2.5 / h; then ``blend`` near 1 (or no wrapper) is
 deployment options it is chosen on validation runs, never on scoring results.
 
 A run's first call, and its first call after a call on which it was not ``active`` (a v3 reset), pass the measured
-velocities on unchanged: there is no previous position of the same motion. Attributes the wrapper does not have
+velocities on unchanged: there is no previous position of the same motion. So does the first call after a gap in
+the calls (more than 1.5 times the step before it: a caller that pauses the controller without ``active``, as a
+per-run loop does during a v3 reset); the three-point quotient needs two equal steps. Attributes the wrapper does not have
 are read from the wrapped controller (``switch_times``, ``rho``, ...).
 """
 
@@ -68,10 +70,13 @@ class VelocityFromPositions(BatchController):
             raise ValueError(f"active mask of shape {use.shape} for a batch of {n} runs")
         t = float(t)
         Xh = X.copy()
+        if self.t_prev is not None and self.t_prev2 is not None and t - self.t_prev > 1.5 * (self.t_prev - self.t_prev2):
+            self.n_prev[:] = 0  # a gap in the calls (a caller that pauses the controller): every row starts again
         if self.t_prev is not None and t > self.t_prev:
-            two = self.order == 2 and self.t_prev2 is not None
-            one = (self.n_prev == 1) & use if two else (self.n_prev >= 1) & use
             h = t - self.t_prev
+            two = (self.order == 2 and self.t_prev2 is not None
+                   and abs(h - (self.t_prev - self.t_prev2)) <= 1e-6 * h)  # three points need equal steps
+            one = (self.n_prev == 1) & use if two else (self.n_prev >= 1) & use
             fd = (X[one, :2] - self.q_prev[one]) / h
             Xh[one, 2:] = self.blend * X[one, 2:] + (1.0 - self.blend) * fd
             if two:  # three points, for steps of equal length: (3 q_k - 4 q_k-1 + q_k-2) / (2 h)

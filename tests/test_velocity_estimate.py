@@ -135,3 +135,16 @@ def test_deployment_with_blend_one_is_the_deployment_without_it(robot):
                              config=dataclasses.replace(SimConfig.from_stage(stage), t_final=3.0))
         out.append(res)
     assert out[0].X.tobytes() == out[1].X.tobytes() and out[0].U_con.tobytes() == out[1].U_con.tobytes()
+
+
+def test_a_gap_in_the_calls_starts_every_row_again():
+    """A per-run loop that pauses the controller (a v3 reset without ``active``) calls it after a gap: the first
+    call after it passes the measured velocities, the next uses two points, then three (as a paused row does)."""
+    h = 0.002
+    times = [0.0, h, 2 * h, 2 * h + 0.2, 3 * h + 0.2, 4 * h + 0.2]
+    seen = run(VelocityFromPositions(Recorder(), 0.0), times)
+    np.testing.assert_allclose(seen[2][:, 2:], quadratic(times[2])[1], rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(seen[3], quadratic(times[3])[0])
+    q3, q4 = quadratic(times[3])[0][:, :2], quadratic(times[4])[0][:, :2]
+    np.testing.assert_allclose(seen[4][:, 2:], (q4 - q3) / h, rtol=1e-9)
+    np.testing.assert_allclose(seen[5][:, 2:], quadratic(times[5])[1], rtol=1e-8, atol=1e-8)
