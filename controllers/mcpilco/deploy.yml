@@ -99,6 +99,10 @@ acrobot:
   # family 0.39 -> 1.00); rho 6, 8, 12 x R 1.1, 2.0 with it: R 1.1 at rho 8 0.5923 against the deployed 0.5919,
   # within one standard error, so rho 8, R 2.0 stay (robust/validation_trial_4_round6_{1,2}.json)
   velocity_from_positions: 0.0
+  # then the handover limit again (rate 0.3, 0.5 x LQR steps 0, 5, 10, 25): 0.3 on the first 5 LQR steps, 0.609
+  # against 0.592 (every limited handover 0.606-0.609: the smoother catch lifts the performance runs 0.344 -> 0.369;
+  # robust/validation_trial_4_round6_3.json; the pendubot's grid kept its 0.2 x 10, ablation_cost/validation_round6_3.json)
+  rate_limit_lqr_steps: 5
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
