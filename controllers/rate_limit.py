@@ -45,7 +45,16 @@ def _limit_rows(raw, last, use, free, step, out):
             out[r, j] = last[r, j]
 
 
-class RateLimited(BatchController):
+class Forwarding:
+    """A wrapper's mixin: the attributes the wrapper lacks are read from the wrapped controller ``self.inner``."""
+
+    def __getattr__(self, name: str) -> Any:  # only called for attributes the wrapper lacks
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+
+class RateLimited(Forwarding, BatchController):
     """``inner``'s torques with |u_k - u_{k-1}| <= ``step`` Nm per call (per run and joint).
 
     ``second_steps`` (for a :class:`controllers.switching.SwitchingController`): None, the limit acts on every
@@ -70,11 +79,6 @@ class RateLimited(BatchController):
         self.step = step
         self.second_steps = None if second_steps is None else int(second_steps)
         self.reset_batch(1)
-
-    def __getattr__(self, name: str) -> Any:  # only called for attributes the wrapper lacks
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
 
     def reset_batch(self, n: int) -> None:
         self.inner.reset_batch(n)

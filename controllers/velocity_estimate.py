@@ -27,9 +27,10 @@ from typing import Any
 import numpy as np
 
 from controllers.base import BatchController, has_batch
+from controllers.rate_limit import Forwarding
 
 
-class VelocityFromPositions(BatchController):
+class VelocityFromPositions(Forwarding, BatchController):
     """``inner`` fed with velocities from the positions' difference quotient, blended with the measured
     velocities by ``blend`` in [0, 1] (0: the quotient alone)."""
 
@@ -46,11 +47,6 @@ class VelocityFromPositions(BatchController):
         self.inner = inner
         self.blend = blend
         self.reset_batch(1)
-
-    def __getattr__(self, name: str) -> Any:  # only called for attributes the wrapper lacks
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
 
     def reset_batch(self, n: int) -> None:
         self.inner.reset_batch(n)

@@ -46,6 +46,7 @@ CASES = [
     ("acrobot", "mcpilco", {}),  # zoh, rate limit on the policy only, switch back by distance, recovery + brake, head
     ("pendubot", "mcpilco", {"use_lqr": False}),  # the policy alone behind the rate limit
     ("acrobot", "mcpilco", {"rate_limit_lqr_steps": None, "switch_back_rho_factor": 3.0}),  # both backs, limit always
+    ("acrobot", "mcpilco", {"velocity_from_positions": None}),  # the measured velocities
     ("pendubot", "mcpilco_report", {}),
     ("acrobot", "mcpilco_global", {}),  # energy brake on the first policy, switch back by region
 ]
@@ -55,7 +56,8 @@ CASES = [
 def test_fused_step_equals_the_composed_controller_on_disturbed_v2_runs(robot, name, changes):
     stage, params, runs = _sample(robot)
     fused, composed = _both(robot, _config(name, robot, **changes), runs, stage, params)
-    assert isinstance(deploy.build(robot, params, _config(name, robot, **changes)), FusedDeployment)
+    built = deploy.build(robot, params, _config(name, robot, **changes))
+    assert isinstance(getattr(built, "inner", built), FusedDeployment)  # inside the velocity estimate's wrapper
     assert fused.X.tobytes() == composed.X.tobytes()
     assert fused.U_con.tobytes() == composed.U_con.tobytes()
     assert fused.failure == composed.failure == [None] * len(runs)

@@ -78,18 +78,22 @@ def test_the_deployment_without_a_limit_is_the_plain_switching_controller():
     from controllers.mcpilco import deploy
     from controllers.mcpilco.fused import FusedDeployment
     from controllers.registry import controller_config
+    from controllers.velocity_estimate import VelocityFromPositions
     from simulator.stage import load_stage
 
-    plain = make_controller("mcpilco", "pendubot", overrides={"rate_limit": None})
+    RAW = {"velocity_from_positions": None}  # the measured velocities: the controller inside the estimate's wrapper
+    shipped = make_controller("mcpilco", "pendubot")
+    assert type(shipped) is VelocityFromPositions and type(shipped.inner) is FusedDeployment
+    plain = make_controller("mcpilco", "pendubot", overrides={"rate_limit": None, **RAW})
     assert type(plain) is FusedDeployment and plain.rate_step is None
-    limited = make_controller("mcpilco", "pendubot", overrides={"rate_limit": 0.1, "rate_limit_lqr_steps": 5})
+    limited = make_controller("mcpilco", "pendubot", overrides={"rate_limit": 0.1, "rate_limit_lqr_steps": 5, **RAW})
     assert type(limited) is FusedDeployment and limited.rate_step == 0.1 and limited.rate_second_steps == 5
     assert limited.rho == plain.rho and limited.switch_times.shape == (1,)
     alone = make_controller("mcpilco", "pendubot", overrides={"rate_limit": 0.1, "rate_limit_lqr_steps": 5,
-                                                               "use_lqr": False})
+                                                               "use_lqr": False, **RAW})
     assert type(alone) is FusedDeployment and alone.second is None and alone.rate_second_steps is None
     # the composed form (deploy.build_composed, the fused step's reference) is built of the general parts
-    params, cfg = load_stage("v2").robot_parameters("pendubot"), controller_config("mcpilco", "pendubot")
+    params, cfg = load_stage("v2").robot_parameters("pendubot"), {**controller_config("mcpilco", "pendubot"), **RAW}
     assert type(deploy.build_composed("pendubot", params, {**cfg, "rate_limit": None})) is SwitchingController
     composed = deploy.build_composed("pendubot", params, {**cfg, "rate_limit": 0.1, "rate_limit_lqr_steps": 5})
     assert type(composed) is RateLimited and composed.second_steps == 5 and composed.rho == plain.rho
