@@ -55,6 +55,15 @@ class VelocityFromPositions(Forwarding, BatchController):
         self.n_prev = np.zeros(n, dtype=np.int64)  # previous positions of the same motion held (0, 1, 2)
         self.t_prev: float | None = None
         self.t_prev2: float | None = None
+        self._all_two = False  # every row has two previous positions (the fast path's condition)
+
+    def _blended(self, measured: np.ndarray, fd: np.ndarray) -> np.ndarray:
+        """blend * measured + (1 - blend) * fd (the quotient itself for blend 0)."""
+        return fd if self.blend == 0.0 else self.blend * measured + (1.0 - self.blend) * fd
+
+    def _blend_into(self, measured: np.ndarray, fd: np.ndarray) -> None:
+        """``measured`` (a view of the columns) := :meth:`_blended`."""
+        measured[...] = self._blended(measured, fd)
 
     def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         X = np.ascontiguousarray(X, dtype=float)
@@ -66,6 +75,20 @@ class VelocityFromPositions(Forwarding, BatchController):
             raise ValueError(f"active mask of shape {use.shape} for a batch of {n} runs")
         t = float(t)
         Xh = X.copy()
+        if (active is None and self._all_two and t > self.t_prev
+                and abs((t - self.t_prev) - (self.t_prev - self.t_prev2)) <= 1e-6 * (t - self.t_prev)):
+            # the usual step (every row with two previous positions, equal steps, no mask): the three-point quotient
+            # of the general path below, the same expressions on whole columns
+            h = t - self.t_prev
+            q = Xh[:, :2]
+            fd = 3.0 * q
+            fd -= 4.0 * self.q_prev
+            fd += self.q_prev2
+            fd /= 2.0 * h
+            self._blend_into(Xh[:, 2:], fd)
+            self.q_prev2, self.q_prev = self.q_prev, q.copy()
+            self.t_prev2, self.t_prev = self.t_prev, t
+            return self.inner.get_control_batch(t, Xh)
         if self.t_prev is not None and self.t_prev2 is not None and t - self.t_prev > 1.5 * (self.t_prev - self.t_prev2):
             self.n_prev[:] = 0  # a gap in the calls (a caller that pauses the controller): every row starts again
         if self.t_prev is not None and t > self.t_prev:
@@ -74,14 +97,18 @@ class VelocityFromPositions(Forwarding, BatchController):
                    and abs(h - (self.t_prev - self.t_prev2)) <= 1e-6 * h)  # three points need equal steps
             one = (self.n_prev == 1) & use if two else (self.n_prev >= 1) & use
             fd = (X[one, :2] - self.q_prev[one]) / h
-            Xh[one, 2:] = self.blend * X[one, 2:] + (1.0 - self.blend) * fd
+            Xh[one, 2:] = self._blended(X[one, 2:], fd)
             if two:  # three points, for steps of equal length: (3 q_k - 4 q_k-1 + q_k-2) / (2 h)
                 rows = (self.n_prev >= 2) & use
-                fd = (3.0 * X[rows, :2] - 4.0 * self.q_prev[rows] + self.q_prev2[rows]) / (2.0 * h)
-                Xh[rows, 2:] = self.blend * X[rows, 2:] + (1.0 - self.blend) * fd
+                fd = 3.0 * X[rows, :2]
+                fd -= 4.0 * self.q_prev[rows]
+                fd += self.q_prev2[rows]
+                fd /= 2.0 * h
+                Xh[rows, 2:] = self._blended(X[rows, 2:], fd)
         self.q_prev2[use] = self.q_prev[use]
         self.q_prev[use] = X[use, :2]
         self.n_prev = np.where(use, np.minimum(self.n_prev + 1, 2), 0)
+        self._all_two = bool((self.n_prev == 2).all()) and self.order == 2
         self.t_prev2, self.t_prev = self.t_prev, t
         if active is not None and getattr(self.inner, "supports_active", False):
             return self.inner.get_control_batch(t, Xh, active=use)

@@ -148,3 +148,12 @@ def test_a_gap_in_the_calls_starts_every_row_again():
     q3, q4 = quadratic(times[3])[0][:, :2], quadratic(times[4])[0][:, :2]
     np.testing.assert_allclose(seen[4][:, 2:], (q4 - q3) / h, rtol=1e-9)
     np.testing.assert_allclose(seen[5][:, 2:], quadratic(times[5])[1], rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.parametrize("blend", [0.0, 0.3])
+def test_the_unmasked_fast_path_gives_the_bits_of_the_general_path(blend):
+    h = 0.002
+    times = [h * k for k in range(8)]
+    fast = run(VelocityFromPositions(Recorder(), blend), times)
+    general = run(VelocityFromPositions(Recorder(), blend), times, [np.ones(3, dtype=bool)] * len(times))
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(fast, general))
