@@ -10,7 +10,9 @@ runs (``python -m controllers.mcpilco.validate --rate-limits``), never on scorin
 
 The wrapper honours ``active`` (the rows an enclosing switch or the v3 reset wrapper uses): the other rows keep
 their last output, as a paused run keeps its state. Attributes it does not have are read from the wrapped
-controller (``switch_times``, ``rho``, ...).
+controller (``switch_times``, ``rho``, ...; the :class:`Forwarding` mixin, shared with
+:mod:`controllers.velocity_estimate`). The compiled usual step of that module's wrapper, :func:`quotient_rows`,
+lives here too, among the kernels compiled ahead of time (``simulator.jit.AOT_MODULES``).
 """
 
 from __future__ import annotations
@@ -43,6 +45,24 @@ def _limit_rows(raw, last, use, free, step, out):
             elif use[r]:
                 last[r, j] = limit_step(raw[r, j], last[r, j], step)
             out[r, j] = last[r, j]
+
+
+@njit(cache=True)
+def quotient_rows(X, q1, q2, two_h, blend, Xh):
+    """The usual step of :class:`controllers.velocity_estimate.VelocityFromPositions` (every row with two
+    previous positions q1, q2, equal steps): Xh = X with the velocities blend v + (1 - blend) dq,
+    dq = ((3 q - 4 q1) + q2) / two_h (the numpy path's operations, in its order); then q2 := q1, q1 := q."""
+    for r in range(X.shape[0]):
+        for j in range(2):
+            q = X[r, j]
+            fd = (3.0 * q - 4.0 * q1[r, j] + q2[r, j]) / two_h
+            Xh[r, j] = q
+            if blend == 0.0:
+                Xh[r, 2 + j] = fd
+            else:
+                Xh[r, 2 + j] = blend * X[r, 2 + j] + (1.0 - blend) * fd
+            q2[r, j] = q1[r, j]
+            q1[r, j] = q
 
 
 class Forwarding:

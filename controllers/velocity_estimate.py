@@ -17,7 +17,9 @@ A run's first call, and its first call after a call on which it was not ``active
 velocities on unchanged: there is no previous position of the same motion. So does the first call after a gap in
 the calls (more than 1.5 times the step before it: a caller that pauses the controller without ``active``, as a
 per-run loop does during a v3 reset); the three-point quotient needs two equal steps. Attributes the wrapper does not have
-are read from the wrapped controller (``switch_times``, ``rho``, ...).
+are read from the wrapped controller (``switch_times``, ``rho``, ...). The usual step (no mask, every row with two
+previous positions) is one compiled call that writes into a buffer of the wrapper, reused every step: the wrapped
+controller reads its input and keeps no reference to it (as every controller of the project does).
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from controllers.base import BatchController, has_batch
-from controllers.rate_limit import Forwarding
+from controllers.rate_limit import Forwarding, quotient_rows
+from simulator.jit import specialise
 
 
 class VelocityFromPositions(Forwarding, BatchController):
@@ -56,14 +59,17 @@ class VelocityFromPositions(Forwarding, BatchController):
         self.t_prev: float | None = None
         self.t_prev2: float | None = None
         self._all_two = False  # every row has two previous positions (the fast path's condition)
+        self._out = np.empty((n, 4))  # the fast path's output buffer (the controller's input)
+        self._kernel: Any = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_kernel"] = None  # the AOT function is this process's (chosen again on the next batch)
+        return state
 
     def _blended(self, measured: np.ndarray, fd: np.ndarray) -> np.ndarray:
         """blend * measured + (1 - blend) * fd (the quotient itself for blend 0)."""
         return fd if self.blend == 0.0 else self.blend * measured + (1.0 - self.blend) * fd
-
-    def _blend_into(self, measured: np.ndarray, fd: np.ndarray) -> None:
-        """``measured`` (a view of the columns) := :meth:`_blended`."""
-        measured[...] = self._blended(measured, fd)
 
     def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         X = np.ascontiguousarray(X, dtype=float)
@@ -74,21 +80,18 @@ class VelocityFromPositions(Forwarding, BatchController):
         if use.shape != (n,):
             raise ValueError(f"active mask of shape {use.shape} for a batch of {n} runs")
         t = float(t)
-        Xh = X.copy()
         if (active is None and self._all_two and t > self.t_prev
                 and abs((t - self.t_prev) - (self.t_prev - self.t_prev2)) <= 1e-6 * (t - self.t_prev)):
-            # the usual step (every row with two previous positions, equal steps, no mask): the three-point quotient
-            # of the general path below, the same expressions on whole columns
-            h = t - self.t_prev
-            q = Xh[:, :2]
-            fd = 3.0 * q
-            fd -= 4.0 * self.q_prev
-            fd += self.q_prev2
-            fd /= 2.0 * h
-            self._blend_into(Xh[:, 2:], fd)
-            self.q_prev2, self.q_prev = self.q_prev, q.copy()
+            # the usual step (every row with two previous positions, equal steps, no mask): one compiled call with
+            # the general path's operations (controllers.rate_limit.quotient_rows)
+            Xh = self._out
+            args = (X, self.q_prev, self.q_prev2, 2.0 * (t - self.t_prev), self.blend, Xh)
+            if self._kernel is None:  # the same buffers every step of the batch: checked once
+                self._kernel = specialise(quotient_rows, *args)
+            self._kernel(*args)
             self.t_prev2, self.t_prev = self.t_prev, t
             return self.inner.get_control_batch(t, Xh)
+        Xh = X.copy()
         if self.t_prev is not None and self.t_prev2 is not None and t - self.t_prev > 1.5 * (self.t_prev - self.t_prev2):
             self.n_prev[:] = 0  # a gap in the calls (a caller that pauses the controller): every row starts again
         if self.t_prev is not None and t > self.t_prev:
