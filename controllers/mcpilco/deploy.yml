@@ -61,8 +61,8 @@ pendubot:
   # 0.138 / 0.029) (balance/validation_round5.json)
   recovery_policy: trained_policies/pendubot/balance/trials/trial_0.npz
   # sixth round: velocities from the positions (velocity_from_positions 0: the three-point quotient alone; the
-  # rule, written before the grids: an option changes only where a candidate validates more than one standard error,
-  # about 0.016, above the deployed one): 0.755 against 0.732 (none; blend 0.2 / 0.5: 0.749 / 0.747; the measurement-
+  # rule, written down after the blend and rho x R grids but before the handover grid below: an option changes only
+  # where a candidate validates more than one standard error, about 0.016, above the deployed one): 0.755 against 0.732 (none; blend 0.2 / 0.5: 0.749 / 0.747; the measurement-
   # noise family 0.79 -> 1.00); rho 2, 4, 8 x R 0.33, 1.1 with it: the deployed rho 4, R 1.1 stays best
   # (ablation_cost/validation_round6_{1,2}.json)
   velocity_from_positions: 0.0
