@@ -11,8 +11,8 @@ runs (``python -m controllers.mcpilco.validate --rate-limits``), never on scorin
 The wrapper honours ``active`` (the rows an enclosing switch or the v3 reset wrapper uses): the other rows keep
 their last output, as a paused run keeps its state. Attributes it does not have are read from the wrapped
 controller (``switch_times``, ``rho``, ...; the :class:`Forwarding` mixin, shared with
-:mod:`controllers.velocity_estimate`). The compiled usual step of that module's wrapper, :func:`quotient_rows`,
-lives here too, among the kernels compiled ahead of time (``simulator.jit.AOT_MODULES``).
+:mod:`controllers.velocity_estimate`). The compiled step of that module's wrapper, :func:`quotient_rows`, lives
+here too, among the kernels compiled ahead of time (``simulator.jit.AOT_MODULES``).
 """
 
 from __future__ import annotations
@@ -48,21 +48,33 @@ def _limit_rows(raw, last, use, free, step, out):
 
 
 @njit(cache=True)
-def quotient_rows(X, q1, q2, two_h, blend, Xh):
-    """The usual step of :class:`controllers.velocity_estimate.VelocityFromPositions` (every row with two
-    previous positions q1, q2, equal steps): Xh = X with the velocities blend v + (1 - blend) dq,
-    dq = ((3 q - 4 q1) + q2) / two_h (the numpy path's operations, in its order); then q2 := q1, q1 := q."""
+def quotient_rows(X, use, q1, q2, n_prev, h, two, blend, Xh):
+    """The step of :class:`controllers.velocity_estimate.VelocityFromPositions`: Xh = X, and for each row in
+    ``use`` with previous positions (``n_prev`` of them, q1 the last, q2 the one before) and a step h > 0, the
+    velocities blend v + (1 - blend) dq with dq = ((3 q - 4 q1) + q2) / (2 h) (``two``: equal steps, two previous
+    positions) or (q - q1) / h; then q2 := q1, q1 := q and n_prev += 1 (at most 2) for the rows in ``use``, n_prev
+    := 0 for the others (their motion starts again)."""
     for r in range(X.shape[0]):
+        for c in range(4):
+            Xh[r, c] = X[r, c]
+        if not use[r]:
+            n_prev[r] = 0
+            continue
+        k = n_prev[r]
         for j in range(2):
             q = X[r, j]
-            fd = (3.0 * q - 4.0 * q1[r, j] + q2[r, j]) / two_h
-            Xh[r, j] = q
-            if blend == 0.0:
-                Xh[r, 2 + j] = fd
-            else:
-                Xh[r, 2 + j] = blend * X[r, 2 + j] + (1.0 - blend) * fd
+            if h > 0.0 and k >= 1:
+                if two and k >= 2:
+                    fd = (3.0 * q - 4.0 * q1[r, j] + q2[r, j]) / (2.0 * h)
+                else:
+                    fd = (q - q1[r, j]) / h
+                if blend == 0.0:
+                    Xh[r, 2 + j] = fd
+                else:
+                    Xh[r, 2 + j] = blend * X[r, 2 + j] + (1.0 - blend) * fd
             q2[r, j] = q1[r, j]
             q1[r, j] = q
+        n_prev[r] = k + 1 if k < 2 else 2
 
 
 class Forwarding:

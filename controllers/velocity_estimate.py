@@ -17,9 +17,9 @@ A run's first call, and its first call after a call on which it was not ``active
 velocities on unchanged: there is no previous position of the same motion. So does the first call after a gap in
 the calls (more than 1.5 times the step before it: a caller that pauses the controller without ``active``, as a
 per-run loop does during a v3 reset); the three-point quotient needs two equal steps. Attributes the wrapper does not have
-are read from the wrapped controller (``switch_times``, ``rho``, ...). The usual step (no mask, every row with two
-previous positions) is one compiled call that writes into a buffer of the wrapper, reused every step: the wrapped
-controller reads its input and keeps no reference to it (as every controller of the project does).
+are read from the wrapped controller (``switch_times``, ``rho``, ...). Each step is one compiled call
+(:func:`controllers.rate_limit.quotient_rows`) that writes into a buffer of the wrapper, reused every step: the
+wrapped controller reads its input and keeps no reference to it (as every controller of the project does).
 """
 
 from __future__ import annotations
@@ -39,8 +39,6 @@ class VelocityFromPositions(Forwarding, BatchController):
 
     supports_active = True
 
-    order = 2  # the difference quotient's order (1: two points, a lag of half a step; 2: three points, no lag)
-
     def __init__(self, inner: Any, blend: float = 0.0):
         if not has_batch(inner):
             raise TypeError("VelocityFromPositions needs a batch controller")
@@ -58,8 +56,8 @@ class VelocityFromPositions(Forwarding, BatchController):
         self.n_prev = np.zeros(n, dtype=np.int64)  # previous positions of the same motion held (0, 1, 2)
         self.t_prev: float | None = None
         self.t_prev2: float | None = None
-        self._all_two = False  # every row has two previous positions (the fast path's condition)
-        self._out = np.empty((n, 4))  # the fast path's output buffer (the controller's input)
+        self._all = np.ones(n, dtype=bool)
+        self._out = np.empty((n, 4))  # the output buffer (the wrapped controller's input)
         self._kernel: Any = None
 
     def __getstate__(self) -> dict[str, Any]:
@@ -67,52 +65,28 @@ class VelocityFromPositions(Forwarding, BatchController):
         state["_kernel"] = None  # the AOT function is this process's (chosen again on the next batch)
         return state
 
-    def _blended(self, measured: np.ndarray, fd: np.ndarray) -> np.ndarray:
-        """blend * measured + (1 - blend) * fd (the quotient itself for blend 0)."""
-        return fd if self.blend == 0.0 else self.blend * measured + (1.0 - self.blend) * fd
-
     def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         X = np.ascontiguousarray(X, dtype=float)
         n = len(X)
         if n != len(self.n_prev) or X.shape != (n, 4):
             raise ValueError(f"batch of {n} runs but reset_batch was called for {len(self.n_prev)}")
-        use = np.ones(n, dtype=bool) if active is None else np.asarray(active, dtype=bool)
+        use = self._all if active is None else np.ascontiguousarray(active, dtype=bool)
         if use.shape != (n,):
             raise ValueError(f"active mask of shape {use.shape} for a batch of {n} runs")
         t = float(t)
-        if (active is None and self._all_two and t > self.t_prev
-                and abs((t - self.t_prev) - (self.t_prev - self.t_prev2)) <= 1e-6 * (t - self.t_prev)):
-            # the usual step (every row with two previous positions, equal steps, no mask): one compiled call with
-            # the general path's operations (controllers.rate_limit.quotient_rows)
-            Xh = self._out
-            args = (X, self.q_prev, self.q_prev2, 2.0 * (t - self.t_prev), self.blend, Xh)
-            if self._kernel is None:  # the same buffers every step of the batch: checked once
-                self._kernel = specialise(quotient_rows, *args)
-            self._kernel(*args)
-            self.t_prev2, self.t_prev = self.t_prev, t
-            return self.inner.get_control_batch(t, Xh)
-        Xh = X.copy()
-        if self.t_prev is not None and self.t_prev2 is not None and t - self.t_prev > 1.5 * (self.t_prev - self.t_prev2):
-            self.n_prev[:] = 0  # a gap in the calls (a caller that pauses the controller): every row starts again
+        h, two = 0.0, False  # no quotient on the first call (or without a time step)
         if self.t_prev is not None and t > self.t_prev:
             h = t - self.t_prev
-            two = (self.order == 2 and self.t_prev2 is not None
-                   and abs(h - (self.t_prev - self.t_prev2)) <= 1e-6 * h)  # three points need equal steps
-            one = (self.n_prev == 1) & use if two else (self.n_prev >= 1) & use
-            fd = (X[one, :2] - self.q_prev[one]) / h
-            Xh[one, 2:] = self._blended(X[one, 2:], fd)
-            if two:  # three points, for steps of equal length: (3 q_k - 4 q_k-1 + q_k-2) / (2 h)
-                rows = (self.n_prev >= 2) & use
-                fd = 3.0 * X[rows, :2]
-                fd -= 4.0 * self.q_prev[rows]
-                fd += self.q_prev2[rows]
-                fd /= 2.0 * h
-                Xh[rows, 2:] = self._blended(X[rows, 2:], fd)
-        self.q_prev2[use] = self.q_prev[use]
-        self.q_prev[use] = X[use, :2]
-        self.n_prev = np.where(use, np.minimum(self.n_prev + 1, 2), 0)
-        self._all_two = bool((self.n_prev == 2).all()) and self.order == 2
+            if self.t_prev2 is not None:
+                step = self.t_prev - self.t_prev2
+                if h > 1.5 * step:
+                    self.n_prev[:] = 0  # a gap in the calls (a caller that pauses the controller): rows start again
+                two = abs(h - step) <= 1e-6 * h  # three points need equal steps
+        args = (X, use, self.q_prev, self.q_prev2, self.n_prev, h, two, self.blend, self._out)
+        if self._kernel is None:  # the same buffers every step of the batch: checked once
+            self._kernel = specialise(quotient_rows, *args)
+        self._kernel(*args)
         self.t_prev2, self.t_prev = self.t_prev, t
         if active is not None and getattr(self.inner, "supports_active", False):
-            return self.inner.get_control_batch(t, Xh, active=use)
-        return self.inner.get_control_batch(t, Xh)
+            return self.inner.get_control_batch(t, self._out, active=use)
+        return self.inner.get_control_batch(t, self._out)

@@ -95,7 +95,7 @@ acrobot:
   # / 0.016) (balance/validation_round5.json); it does not balance the acrobot by itself
   recovery_policy: trained_policies/acrobot/balance/policy.npz
   # sixth round (the pendubot's rule): velocities from the positions, 0.592 against 0.547 (none; blend 0.2 / 0.5:
-  # 0.562 / 0.559; the two-point quotient, checked once with the class's order set to 1: 0.583; the measurement-noise
+  # 0.562 / 0.559; the two-point quotient, a prototype tried once: 0.583; the measurement-noise
   # family 0.39 -> 1.00); rho 6, 8, 12 x R 1.1, 2.0 with it: R 1.1 at rho 8 0.5923 against the deployed 0.5919,
   # within one standard error, so rho 8, R 2.0 stay (robust/validation_trial_4_round6_{1,2}.json)
   velocity_from_positions: 0.0
