@@ -71,6 +71,10 @@ def test_validate_cli_bad_input_exits_2(capsys):
     assert validate.main(["--robot", "pendubot", "--rate-limits", "-1"]) == 2
     assert validate.main(["--robot", "pendubot", "--lqr-steps", "x"]) == 2
     assert validate.main(["--robot", "pendubot", "--lqr-Rs", "0"]) == 2
+    assert validate.main(["--robot", "pendubot", "--lqr-Qs", "1,1,1"]) == 2
+    assert "--lqr-Qs" in capsys.readouterr().err
+    assert validate.main(["--robot", "pendubot", "--lqr-Qs", "none;1,1,-1,1"]) == 2
+    assert validate.main(["--robot", "pendubot", "--lqr-Qs", "1,a,1,1"]) == 2
     assert validate.main(["--robot", "pendubot", "--recovery-afters", "2"]) == 2  # no --recovery-policy
     assert "--recovery-policy" in capsys.readouterr().err
     assert validate.main(["--robot", "pendubot", "--recovery-policy", "/nonexistent.npz",
@@ -106,6 +110,26 @@ def test_hold_modes_grid_rows_are_paired(tmp_path):
     keys = ("perf", *validate.FAMILIES)
     assert {k: table[0][k] for k in keys} == {k: table[1][k] for k in keys}
     assert table[2]["perf"] != table[1]["perf"]
+
+
+def test_lqr_q_grid_rows(tmp_path):
+    """--lqr-Qs none;<lqr.yml's diagonal>;<another>: 'none' and lqr.yml's Q given explicitly are the same
+    stabiliser (same rows, bit for bit); another Q is another stabiliser with its own computed ROA."""
+    import json
+
+    from controllers.registry import controller_config
+
+    q = controller_config("lqr", "pendubot")["Q"]
+    other = [q[0], q[1], q[2] / 2, q[3] / 2]
+    out = tmp_path / "v.json"
+    grid = ";".join(["none", ",".join(map(str, q)), ",".join(map(str, other))])
+    assert validate.main(["--robot", "pendubot", "--n", "2", "--n-perf", "2", "--rho-factors", "4", "--holds", "10",
+                          "--lqr-Qs", grid, "--out", str(out)]) == 0
+    table = json.loads(out.read_text())["table"]
+    assert [r["lqr_Q"] for r in table] == [None, q, other]
+    keys = ("perf", *validate.FAMILIES)
+    assert {k: table[0][k] for k in keys} == {k: table[1][k] for k in keys}
+    assert {k: table[2][k] for k in keys} != {k: table[1][k] for k in keys}
 
 
 def test_no_lqr_rows_run_the_recovery_grid_with_a_recovery_policy(tmp_path):

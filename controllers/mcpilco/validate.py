@@ -142,13 +142,31 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
 
 
 OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance",
-               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_R", "hold_mode",
+               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_Q", "lqr_R", "hold_mode",
                "velocity_from_positions")
 
 
 def _values(text: str, cast: type) -> list[Any]:
     """A comma-separated grid of ``cast`` values, where 'none' / 'null' stands for None (the option off)."""
     return [None if v.strip().lower() in ("none", "null") else cast(v) for v in text.split(",")]
+
+
+def _diagonals(text: str) -> list[list[float] | None]:
+    """``--lqr-Qs``: ';'-separated candidates, each four comma-separated positive numbers or 'none' (lqr.yml's)."""
+    out: list[list[float] | None] = []
+    for part in text.split(";"):
+        part = part.strip()
+        if part.lower() in ("none", "null"):
+            out.append(None)
+            continue
+        try:
+            q = [float(v) for v in part.split(",")]
+        except ValueError:
+            raise HarnessError(f"--lqr-Qs: {part!r} is not four comma-separated numbers (or 'none')") from None
+        if len(q) != 4 or not all(np.isfinite(v) and v > 0 for v in q):
+            raise HarnessError(f"--lqr-Qs: {part!r} must be four positive numbers (the diagonal of Q)")
+        out.append(q)
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -184,6 +202,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--lqr-Rs", default="none",
                         help="the stabiliser's R (one value for both joints) to try ('none': lqr.yml's); its ROA must be "
                         "cached (python -m controllers.roa --robot R --R v,v) or it is computed, minutes")
+    parser.add_argument("--lqr-Qs", default="none",
+                        help="the stabiliser's Q diagonals to try, ';'-separated, each four comma-separated numbers "
+                        "('none': lqr.yml's), e.g. 'none;0.97,0.93,0.2,0.13'; each one's ROA is computed (seconds) "
+                        "unless cached")
     parser.add_argument("--hold-modes", default="none",
                         help="hold_mode values to try: zoh, ramp (first-order hold) or 'none' (the policy json's, zoh "
                         "if it names none), comma-separated")
@@ -212,6 +234,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             lqr_rs = _values(args.lqr_Rs, float)
             modes = _values(args.hold_modes, str)
             blends = _values(args.velocity_blends, float)
+            lqr_qs = _diagonals(args.lqr_Qs)
         except ValueError:
             raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs / "
                                "--back-rho-factors / --recovery-afters / --recovery-brakes / --lqr-Rs / --velocity-blends must be "
@@ -247,9 +270,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # the hold mode varies fastest: the rows of a grid without --hold-modes keep their order
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
                     "switch_back_distance": b, "switch_back_rho_factor": br, **rec,
-                    "lqr_R": None if lr is None else [lr, lr], "hold_mode": m, "velocity_from_positions": vb}
-                   for r, h, q, s, b, br, rec, lr, m, vb in itertools.product(rhos, holds, rates, lqr_steps, backs,
-                                                                             back_rhos, recoveries, lqr_rs, modes, blends)
+                    "lqr_Q": lq, "lqr_R": None if lr is None else [lr, lr], "hold_mode": m,
+                    "velocity_from_positions": vb}
+                   for r, h, q, s, b, br, rec, lq, lr, m, vb in itertools.product(
+                       rhos, holds, rates, lqr_steps, backs, back_rhos, recoveries, lqr_qs, lqr_rs, modes, blends)
                    if q is not None or s is None]
         if args.no_lqr_too:
             # with --recovery-policy the policy-only rows run the recovery grid too (without: the deployed recovery)
