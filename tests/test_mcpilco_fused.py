@@ -43,7 +43,8 @@ def _both(robot: str, cfg: dict, runs, stage, params):
 
 CASES = [
     ("pendubot", "mcpilco", {}),  # ramp hold, rate limit on the policy + 10 LQR steps, switch back, recovery + brake, head
-    ("acrobot", "mcpilco", {}),  # zoh, rate limit on the policy only, switch back by distance, recovery + brake, head
+    ("acrobot", "mcpilco", {}),  # zoh, limit on the policy + 5 LQR steps, back by distance, recovery + brake, lead
+    ("pendubot", "mcpilco", {"lqr_lead": 0.008}),  # the LQR's lead with the ramp hold and the switch back by region
     ("pendubot", "mcpilco", {"use_lqr": False}),  # the policy alone behind the rate limit
     ("acrobot", "mcpilco", {"rate_limit_lqr_steps": None, "switch_back_rho_factor": 3.0}),  # both backs, limit always
     ("acrobot", "mcpilco", {"velocity_from_positions": None}),  # the measured velocities
@@ -83,13 +84,15 @@ def test_fused_attributes_follow_the_composed_ones():
         fused.get_control_batch(0.0, X[:3])
 
 
-def test_fused_step_equals_the_composed_controller_on_v3_episodes_with_resets():
+@pytest.mark.parametrize(("robot", "name"), [("pendubot", "mcpilco_global"), ("acrobot", "mcpilco")])
+def test_fused_step_equals_the_composed_controller_on_v3_episodes_with_resets(robot, name):
+    """v3 resets pause rows (the acrobot's mcpilco: with the LQR's lead, whose memory restarts there)."""
     from scoring.v3 import simulate_v3
 
     stage = load_stage("v3")
-    params = stage.controller_parameters("pendubot")
-    cfg = _config("mcpilco_global", "pendubot")
-    runs = [simulate_v3(build("pendubot", params, cfg), "pendubot", stage, seeds=(5,), repetitions=2)
+    params = stage.controller_parameters(robot)
+    cfg = _config(name, robot)
+    runs = [simulate_v3(build(robot, params, cfg), robot, stage, seeds=(5,), repetitions=2)
             for build in (deploy.build, deploy.build_composed)]
     a, b = (r.result for r in runs)
     assert a.X.tobytes() == b.X.tobytes() and a.U.tobytes() == b.U.tobytes()

@@ -22,6 +22,8 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
   ``controllers/data/roa_<robot>_<S hash>.json`` by ``python -m controllers.roa --robot R --R ...``).
   ``velocity_from_positions`` (null: off) feeds the whole controller velocities from the measured positions'
   difference quotient, blended with the measured velocities by this weight (:mod:`controllers.velocity_estimate`).
+  ``lqr_lead`` (s; null: off) feeds the LQR alone the state predicted that far ahead
+  (:mod:`controllers.mcpilco.lead`); the policy and the switch tests keep the measured state.
 """
 
 from __future__ import annotations
@@ -222,6 +224,13 @@ def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[
     )
     parts["rho"] = float(config.get("rho") or region_of_attraction(robot, params=params, Q=Q, R=R)) * float(
         config.get("rho_factor", 1.0))
+    lead = config.get("lqr_lead")
+    if lead is not None:
+        if not (float(lead) > 0.0 and np.isfinite(float(lead))):
+            raise HarnessError(f"lqr_lead must be a positive number of seconds (or null), got {lead}")
+        from controllers.mcpilco.lead import LeadLQR
+
+        parts["lqr"] = LeadLQR(parts["lqr"], float(lead))  # the same ROA and switch: only the LQR's input leads
     back, back_rho = config.get("switch_back_distance"), config.get("switch_back_rho_factor")
     parts["back"] = None if back is None else float(back)
     parts["back_rho"] = None if back_rho is None else float(back_rho)

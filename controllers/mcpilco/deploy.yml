@@ -26,6 +26,7 @@ common:
                                # difference quotient, controllers/velocity_estimate.py) fed to policy and LQR; null: off
   lqr_Q: null                  # the stabiliser's Q / R diagonals; null: controllers/lqr.yml's (its ROA: controllers/roa.py)
   lqr_R: null
+  lqr_lead: null               # s: the LQR sees the state predicted this far ahead (controllers/mcpilco/lead.py); null: off
 # Per robot, chosen on the validation runs (python -m controllers.mcpilco.validate, n 100, n-perf 100; the json
 # files named below; README: trained_policies/README.md), never on scoring results:
 pendubot:
@@ -103,6 +104,13 @@ acrobot:
   # against 0.592 (every limited handover 0.606-0.609: the smoother catch lifts the performance runs 0.344 -> 0.369;
   # robust/validation_trial_4_round6_3.json; the pendubot's grid kept its 0.2 x 10, ablation_cost/validation_round6_3.json)
   rate_limit_lqr_steps: 5
+  # seventh round: the LQR's lead (the stabiliser sees the state 12 ms ahead, controllers/mcpilco/lead.py). Rule
+  # written after a prototype's grids on validation seeds 0 and 1 and before this test: adopt 12 ms on a robot
+  # where, on validation seed 2 (unseen) at n 300, n-perf 300, it beats the deployed row by more than one standard
+  # error there (0.009): acrobot 0.600 -> 0.614, adopted (delay family 0.56 -> 0.62, performance runs 0.369 ->
+  # 0.385); the pendubot's 0.743 -> 0.749 was not (robust/validation_round7_10_lead_seed2.json,
+  # ../pendubot/ablation_cost/validation_round7_lead_seed2.json; seed 0 grid 4-16 ms: validation_round7_9_lead.json)
+  lqr_lead: 0.012
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
@@ -123,3 +131,4 @@ types:                       # the type of every option, null defaults included 
   velocity_from_positions: float
   lqr_Q: floats
   lqr_R: floats
+  lqr_lead: float

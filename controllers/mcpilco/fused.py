@@ -72,6 +72,27 @@ def switch_and_tick(X, use, has_lqr, on2, times, t, S, goal, rho, back_dist, bac
 
 
 @njit(cache=True)
+def lead_rows(X, rows, v_prev, has_prev, h, lead, out):
+    """:func:`controllers.mcpilco.lead.lead_states`' rows: on ``rows`` the state ``lead`` s ahead (a from the
+    velocities of the previous call, ``h`` s before, where that row was on it; else 0), elsewhere X; then the rows'
+    velocities become ``v_prev`` and ``rows`` becomes ``has_prev``."""
+    half = 0.5 * lead
+    for r in range(X.shape[0]):
+        for j in range(4):
+            out[r, j] = X[r, j]
+        if rows[r]:
+            for j in range(2):
+                v = X[r, 2 + j]
+                a = 0.0
+                if h > 0.0 and has_prev[r]:
+                    a = (v - v_prev[r, j]) / h
+                out[r, j] = X[r, j] + (lead * v + half * lead * a)
+                out[r, 2 + j] = v + lead * a
+                v_prev[r, j] = v
+        has_prev[r] = rows[r]
+
+
+@njit(cache=True)
 def step_output(X, use, has_lqr, on2, held, prev, count, hold, ramp, joint, goal, K, S, cut, failure_value, tl,
                 has_rate, step, second_steps, last, on2_steps, out):
     """Torques [n, 2]: the hold's command (``hold_output`` / ``ramp_output``) off the LQR, the LQR's
@@ -141,9 +162,11 @@ class FusedDeployment(BatchController):
             self._S = np.ascontiguousarray(second.S, dtype=float)
             self._cut, self._fail = float(second.cost_to_go_cut), float(second.failure_value)
             self._tl = np.ascontiguousarray(second.torque_limit, dtype=float)
+            self._lead = getattr(second, "lead", None)  # a controllers.mcpilco.lead.LeadLQR: its input leads
         else:
             self._goal, self._K, self._S = np.zeros(4), np.zeros((2, 4)), np.zeros((4, 4))
             self._cut, self._fail, self._tl = 0.0, 0.0, np.zeros(2)
+            self._lead = None
         self.reset_batch(1)
 
     @property
@@ -164,6 +187,10 @@ class FusedDeployment(BatchController):
         self._new = np.empty(n, dtype=bool)
         self._all = np.ones(n, dtype=bool)
         self._kernels: tuple[Any, Any] | None = None  # the kernels for this batch's argument types
+        if self._lead is not None:
+            from controllers.mcpilco.lead import LeadState
+
+            self.lead_state = LeadState(n)
 
     def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         X = np.ascontiguousarray(X, dtype=float)
@@ -182,7 +209,8 @@ class FusedDeployment(BatchController):
                    self.rho if has_lqr else 0.0, self._back_dist, self._back_level, pc.count, int(pc.hold), ramp,
                    pc.held, pc.prev, new)
         out = np.empty((n, 2))
-        out_args = (X, use, has_lqr, self.active_second, pc.held, pc.prev, pc.count, int(pc.hold), ramp,
+        XL = X  # the LQR's input: X, or with a lead the predicted states (computed after the switch, below)
+        out_args = (XL, use, has_lqr, self.active_second, pc.held, pc.prev, pc.count, int(pc.hold), ramp,
                     int(pc.active_joint), self._goal, self._K, self._S, self._cut, self._fail, self._tl,
                     self.rate_step is not None, self.rate_step or 0.0,
                     -1 if self.rate_second_steps is None else int(self.rate_second_steps), self.last,
@@ -193,5 +221,9 @@ class FusedDeployment(BatchController):
         if sw(*sw_args):
             fn = pc.later if pc.later is not None and t >= pc.later_from else pc.fn
             pc.held[new] = fn(X[new])
+        if self._lead is not None:  # the rows on the LQR, as the composed form's LeadLQR is called with
+            from controllers.mcpilco.lead import lead_states
+
+            out_args = (lead_states(t, X, use & self.active_second, self._lead, self.lead_state), *out_args[1:])
         so(*out_args)
         return out

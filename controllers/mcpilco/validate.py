@@ -142,8 +142,8 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
 
 
 OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance",
-               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_Q", "lqr_R", "hold_mode",
-               "velocity_from_positions")
+               "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_Q", "lqr_R", "lqr_lead",
+               "hold_mode", "velocity_from_positions")
 
 
 def _values(text: str, cast: type) -> list[Any]:
@@ -206,6 +206,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="the stabiliser's Q diagonals to try, ';'-separated, each four comma-separated numbers "
                         "('none': lqr.yml's), e.g. 'none;0.97,0.93,0.2,0.13'; each one's ROA is computed (seconds) "
                         "unless cached")
+    parser.add_argument("--lqr-leads", default="none",
+                        help="lqr_lead values to try, s: the LQR sees the state predicted this far ahead ('none': "
+                        "off), comma-separated")
     parser.add_argument("--hold-modes", default="none",
                         help="hold_mode values to try: zoh, ramp (first-order hold) or 'none' (the policy json's, zoh "
                         "if it names none), comma-separated")
@@ -235,14 +238,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             modes = _values(args.hold_modes, str)
             blends = _values(args.velocity_blends, float)
             lqr_qs = _diagonals(args.lqr_Qs)
+            leads = _values(args.lqr_leads, float)
         except ValueError:
             raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs / "
-                               "--back-rho-factors / --recovery-afters / --recovery-brakes / --lqr-Rs / --velocity-blends must be "
-                               "comma-separated numbers") from None
+                               "--back-rho-factors / --recovery-afters / --recovery-brakes / --lqr-Rs / --lqr-leads / "
+                               "--velocity-blends must be comma-separated numbers") from None
         if any(a is not None for a in afters) and args.recovery_policy is None:
             raise HarnessError("--recovery-afters needs --recovery-policy")
         if any(v is not None and not v > 0 for v in lqr_rs):
             raise HarnessError("--lqr-Rs must be positive (or 'none')")
+        if any(v is not None and not (v > 0 and np.isfinite(v)) for v in leads):
+            raise HarnessError("--lqr-leads must be positive (or 'none')")
         if any(a is not None and a < 0 for a in afters):
             raise HarnessError("--recovery-afters must be >= 0 (or 'none')")
         if any(b is not None and not 0.0 <= b <= 1.0 for b in blends):
@@ -270,10 +276,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         # the hold mode varies fastest: the rows of a grid without --hold-modes keep their order
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
                     "switch_back_distance": b, "switch_back_rho_factor": br, **rec,
-                    "lqr_Q": lq, "lqr_R": None if lr is None else [lr, lr], "hold_mode": m,
+                    "lqr_Q": lq, "lqr_R": None if lr is None else [lr, lr], "lqr_lead": ld, "hold_mode": m,
                     "velocity_from_positions": vb}
-                   for r, h, q, s, b, br, rec, lq, lr, m, vb in itertools.product(
-                       rhos, holds, rates, lqr_steps, backs, back_rhos, recoveries, lqr_qs, lqr_rs, modes, blends)
+                   for r, h, q, s, b, br, rec, lq, lr, ld, m, vb in itertools.product(
+                       rhos, holds, rates, lqr_steps, backs, back_rhos, recoveries, lqr_qs, lqr_rs, leads, modes,
+                       blends)
                    if q is not None or s is None]
         if args.no_lqr_too:
             # with --recovery-policy the policy-only rows run the recovery grid too (without: the deployed recovery)
