@@ -42,9 +42,9 @@ def _both(robot: str, cfg: dict, runs, stage, params):
 
 
 CASES = [
-    ("pendubot", "mcpilco", {}),  # ramp hold, rate limit on the policy + 10 LQR steps, switch back, recovery + brake, head
+    ("pendubot", "mcpilco", {}),  # ramp hold, limit on the policy + 10 LQR steps, back, recovery + brake, head, lead
     ("acrobot", "mcpilco", {}),  # zoh, limit on the policy + 5 LQR steps, back by distance, recovery + brake, lead
-    ("pendubot", "mcpilco", {"lqr_lead": 0.008}),  # the LQR's lead with the ramp hold and the switch back by region
+    ("pendubot", "mcpilco", {"lqr_lead": None}),  # without the LQR's lead
     ("pendubot", "mcpilco", {"use_lqr": False}),  # the policy alone behind the rate limit
     ("acrobot", "mcpilco", {"rate_limit_lqr_steps": None, "switch_back_rho_factor": 3.0}),  # both backs, limit always
     ("acrobot", "mcpilco", {"velocity_from_positions": None}),  # the measured velocities

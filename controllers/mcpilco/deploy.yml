@@ -67,6 +67,12 @@ pendubot:
   # noise family 0.79 -> 1.00); rho 2, 4, 8 x R 0.33, 1.1 with it: the deployed rho 4, R 1.1 stays best
   # (ablation_cost/validation_round6_{1,2}.json)
   velocity_from_positions: 0.0
+  # seventh round: the LQR's lead (controllers/mcpilco/lead.py). 12 ms failed the acrobot's rule below here (0.743
+  # -> 0.749 on validation seed 2 at n 300, ablation_cost/validation_round7_lead_seed2.json); 8 ms had done better
+  # on seed 0 (0.755 -> 0.767, ablation_cost/validation_round7_lead.json), so a second rule, written before its
+  # test: adopt 8 ms if on validation seed 3 (unseen) at n 300 it beats the deployed row by more than 0.009: 0.738
+  # -> 0.754 (delay family 0.773 -> 0.940), adopted (ablation_cost/validation_round7_lead_seed3.json)
+  lqr_lead: 0.008
 acrobot:
   # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
