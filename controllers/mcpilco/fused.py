@@ -176,6 +176,8 @@ class FusedDeployment(BatchController):
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["_kernels"] = None  # the AOT functions are this process's (chosen again on the next call)
+        if "_lead_kernel" in state:
+            state["_lead_kernel"] = None
         return state
 
     def reset_batch(self, n: int) -> None:
@@ -191,6 +193,9 @@ class FusedDeployment(BatchController):
             from controllers.mcpilco.lead import LeadState
 
             self.lead_state = LeadState(n)
+            self._lead_rows = np.zeros(n, dtype=bool)  # the rows on the LQR this step
+            self._lead_out = np.empty((n, 4))  # the LQR's input
+            self._lead_kernel: Any = None
 
     def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         X = np.ascontiguousarray(X, dtype=float)
@@ -224,6 +229,11 @@ class FusedDeployment(BatchController):
         if self._lead is not None:  # the rows on the LQR, as the composed form's LeadLQR is called with
             from controllers.mcpilco.lead import lead_states
 
-            out_args = (lead_states(t, X, use & self.active_second, self._lead, self.lead_state), *out_args[1:])
+            rows, ls = self._lead_rows, self.lead_state
+            np.logical_and(use, self.active_second, out=rows)
+            if self._lead_kernel is None:
+                self._lead_kernel = specialise(lead_rows, X, rows, ls.v_prev, ls.has_prev, 0.0, self._lead,
+                                               self._lead_out)
+            out_args = (lead_states(t, X, rows, self._lead, ls, self._lead_out, self._lead_kernel), *out_args[1:])
         so(*out_args)
         return out

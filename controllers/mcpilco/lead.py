@@ -36,17 +36,23 @@ class LeadState:
         self.t_prev: float | None = None
 
 
-def lead_states(t: float, X: np.ndarray, rows: np.ndarray, lead: float, state: LeadState) -> np.ndarray:
+def lead_states(t: float, X: np.ndarray, rows: np.ndarray, lead: float, state: LeadState,
+                out: np.ndarray | None = None, kernel: Any = None) -> np.ndarray:
     """The states the LQR sees: X on rows outside ``rows``; on ``rows`` the prediction of the module docstring
     (:func:`controllers.mcpilco.fused.lead_rows`, compiled). Updates ``state``: rows outside ``rows`` forget their
-    velocity (their next call on the LQR starts with a = 0)."""
+    velocity (their next call on the LQR starts with a = 0). ``out``: an (n, 4) buffer to write into (a new array
+    by default); ``kernel``: ``lead_rows`` specialised to these argument types (the fused step's, made once per
+    batch), which then must be C-contiguous float64 ``X`` and ``out`` and a bool ``rows``."""
     t = float(t)
     h = 0.0 if state.t_prev is None or not t > state.t_prev else t - state.t_prev
     state.t_prev = t
-    X = np.ascontiguousarray(X, dtype=float)
-    out = np.empty_like(X)
-    rows = np.ascontiguousarray(rows, dtype=bool)
-    lead_rows(X, rows, state.v_prev, state.has_prev, h, float(lead), out)
+    if kernel is None:
+        X = np.ascontiguousarray(X, dtype=float)
+        rows = np.ascontiguousarray(rows, dtype=bool)
+        kernel = lead_rows
+    if out is None:
+        out = np.empty_like(X)
+    kernel(X, rows, state.v_prev, state.has_prev, h, float(lead), out)
     return out
 
 
