@@ -226,11 +226,12 @@ def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[
         config.get("rho_factor", 1.0))
     lead = config.get("lqr_lead")
     if lead is not None:
-        if not (float(lead) > 0.0 and np.isfinite(float(lead))):
-            raise HarnessError(f"lqr_lead must be a positive number of seconds (or null), got {lead}")
         from controllers.mcpilco.lead import LeadLQR
 
-        parts["lqr"] = LeadLQR(parts["lqr"], float(lead))  # the same ROA and switch: only the LQR's input leads
+        try:  # the same ROA and switch: only the LQR's input leads
+            parts["lqr"] = LeadLQR(parts["lqr"], float(lead))
+        except ValueError as err:
+            raise HarnessError(f"lqr_lead: {err} (or null)") from None
     back, back_rho = config.get("switch_back_distance"), config.get("switch_back_rho_factor")
     parts["back"] = None if back is None else float(back)
     parts["back_rho"] = None if back_rho is None else float(back_rho)

@@ -190,8 +190,9 @@ class FusedDeployment(BatchController):
         self._all = np.ones(n, dtype=bool)
         self._kernels: tuple[Any, Any] | None = None  # the kernels for this batch's argument types
         if self._lead is not None:
-            from controllers.mcpilco.lead import LeadState
+            from controllers.mcpilco.lead import LeadState, lead_states
 
+            self._lead_states = lead_states  # (lead.py imports this module: imported here, not per step)
             self.lead_state = LeadState(n)
             self._lead_rows = np.zeros(n, dtype=bool)  # the rows on the LQR this step
             self._lead_out = np.empty((n, 4))  # the LQR's input
@@ -214,8 +215,7 @@ class FusedDeployment(BatchController):
                    self.rho if has_lqr else 0.0, self._back_dist, self._back_level, pc.count, int(pc.hold), ramp,
                    pc.held, pc.prev, new)
         out = np.empty((n, 2))
-        XL = X  # the LQR's input: X, or with a lead the predicted states (computed after the switch, below)
-        out_args = (XL, use, has_lqr, self.active_second, pc.held, pc.prev, pc.count, int(pc.hold), ramp,
+        out_args = (X, use, has_lqr, self.active_second, pc.held, pc.prev, pc.count, int(pc.hold), ramp,
                     int(pc.active_joint), self._goal, self._K, self._S, self._cut, self._fail, self._tl,
                     self.rate_step is not None, self.rate_step or 0.0,
                     -1 if self.rate_second_steps is None else int(self.rate_second_steps), self.last,
@@ -226,14 +226,13 @@ class FusedDeployment(BatchController):
         if sw(*sw_args):
             fn = pc.later if pc.later is not None and t >= pc.later_from else pc.fn
             pc.held[new] = fn(X[new])
-        if self._lead is not None:  # the rows on the LQR, as the composed form's LeadLQR is called with
-            from controllers.mcpilco.lead import lead_states
-
+        if self._lead is not None:  # the LQR's input: the rows on it lead, as the composed form's LeadLQR is called
             rows, ls = self._lead_rows, self.lead_state
             np.logical_and(use, self.active_second, out=rows)
             if self._lead_kernel is None:
                 self._lead_kernel = specialise(lead_rows, X, rows, ls.v_prev, ls.has_prev, 0.0, self._lead,
                                                self._lead_out)
-            out_args = (lead_states(t, X, rows, self._lead, ls, self._lead_out, self._lead_kernel), *out_args[1:])
+            out_args = (self._lead_states(t, X, rows, self._lead, ls, self._lead_out, self._lead_kernel),
+                        *out_args[1:])
         so(*out_args)
         return out
