@@ -69,6 +69,7 @@ def _pause_kind(controller: Any) -> str | None:
     """'stateless', 'masked' (honours ``active``: rows outside it keep their state), 'switch' or None."""
     from controllers.base import LinearFeedback, OpenLoopController, ZeroController
     from controllers.lqr import LQRController
+    from controllers.mcpilco.delay import DelayCompensation
     from controllers.mcpilco.deploy import PolicyController
     from controllers.mcpilco.fused import FusedDeployment
     from controllers.rate_limit import RateLimited
@@ -83,8 +84,9 @@ def _pause_kind(controller: Any) -> str | None:
         return "stateless"
     if kind in (PolicyController, FusedDeployment):  # FusedDeployment: every piece of its state is per row
         return "masked"
-    if kind in (RateLimited, VelocityFromPositions) and _pause_kind(controller.inner):
-        return "masked"  # VelocityFromPositions: a paused row's quotient starts again (its positions jump)
+    if kind in (RateLimited, VelocityFromPositions, DelayCompensation) and _pause_kind(controller.inner):
+        return "masked"  # VelocityFromPositions / DelayCompensation: a paused row's quotient / torque history
+        # starts again (its positions jump)
     if kind is SwitchingController and _pause_kind(controller.first) and _pause_kind(controller.second):
         return "switch"
     return None

@@ -43,7 +43,9 @@ def _both(robot: str, cfg: dict, runs, stage, params):
 
 CASES = [
     ("pendubot", "mcpilco", {}),  # ramp hold, limit on the policy + 10 LQR steps, back, recovery + brake, head, lead
-    ("acrobot", "mcpilco", {}),  # zoh, limit on the policy + 5 LQR steps, back by distance, recovery + brake, lead
+    ("acrobot", "mcpilco", {}),  # zoh, limit on the policy + 5 LQR steps, back by distance, recovery + brake, lead,
+    # the delay's compensation
+    ("pendubot", "mcpilco", {"delay_compensation": 25}),  # the delay's compensation around the ramp hold
     ("pendubot", "mcpilco", {"lqr_lead": None}),  # without the LQR's lead
     ("pendubot", "mcpilco", {"use_lqr": False}),  # the policy alone behind the rate limit
     ("acrobot", "mcpilco", {"rate_limit_lqr_steps": None, "switch_back_rho_factor": 3.0}),  # both backs, limit always
@@ -58,7 +60,9 @@ def test_fused_step_equals_the_composed_controller_on_disturbed_v2_runs(robot, n
     stage, params, runs = _sample(robot)
     fused, composed = _both(robot, _config(name, robot, **changes), runs, stage, params)
     built = deploy.build(robot, params, _config(name, robot, **changes))
-    assert isinstance(getattr(built, "inner", built), FusedDeployment)  # inside the velocity estimate's wrapper
+    while not isinstance(built, FusedDeployment) and hasattr(built, "inner"):
+        built = built.inner  # inside the wrappers (delay compensation, velocity estimate)
+    assert isinstance(built, FusedDeployment)
     assert fused.X.tobytes() == composed.X.tobytes()
     assert fused.U_con.tobytes() == composed.U_con.tobytes()
     assert fused.failure == composed.failure == [None] * len(runs)
@@ -86,7 +90,8 @@ def test_fused_attributes_follow_the_composed_ones():
 
 @pytest.mark.parametrize(("robot", "name"), [("pendubot", "mcpilco_global"), ("acrobot", "mcpilco")])
 def test_fused_step_equals_the_composed_controller_on_v3_episodes_with_resets(robot, name):
-    """v3 resets pause rows (the acrobot's mcpilco: with the LQR's lead, whose memory restarts there)."""
+    """v3 resets pause rows (the acrobot's mcpilco: with the LQR's lead, whose memory restarts there, and the
+    delay's compensation, whose torque history does)."""
     from scoring.v3 import simulate_v3
 
     stage = load_stage("v3")

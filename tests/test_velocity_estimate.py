@@ -10,6 +10,7 @@ import pytest
 
 from controllers.base import BatchController
 from controllers.mcpilco import deploy
+from controllers.mcpilco.delay import DelayCompensation
 from controllers.registry import controller_config
 from controllers.velocity_estimate import VelocityFromPositions
 from simulator.disturbances import Disturbances, MeasurementNoise
@@ -130,7 +131,8 @@ def test_deployment_with_blend_one_is_the_deployment_without_it(robot):
     out = []
     for blend in (None, 1.0):
         ctrl = deploy.build(robot, params, {**cfg, "velocity_from_positions": blend})
-        assert isinstance(ctrl, VelocityFromPositions) == (blend is not None)
+        wrapped = ctrl.inner if isinstance(ctrl, DelayCompensation) else ctrl  # the acrobot's delay compensation
+        assert isinstance(wrapped, VelocityFromPositions) == (blend is not None)
         res = simulate_batch(ctrl, [params] * 2, dist, [None, np.random.default_rng(1)],
                              config=dataclasses.replace(SimConfig.from_stage(stage), t_final=3.0))
         out.append(res)

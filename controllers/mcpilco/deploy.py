@@ -24,6 +24,9 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
   difference quotient, blended with the measured velocities by this weight (:mod:`controllers.velocity_estimate`).
   ``lqr_lead`` (s; null: off) feeds the LQR alone the state predicted that far ahead
   (:mod:`controllers.mcpilco.lead`); the policy and the switch tests keep the measured state.
+  ``delay_compensation`` (simulator steps; null: off) identifies a measurement delay of up to that many steps from
+  the onset of the motion and feeds the whole controller the state predicted over it on the nominal plant
+  (:mod:`controllers.mcpilco.delay`).
 """
 
 from __future__ import annotations
@@ -247,7 +250,7 @@ def build(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
     back_level = None if p["back_rho"] is None else p["back_rho"] * p["rho"]
     ctrl = FusedDeployment(p["first"], p["lqr"], p["rho"], p["back"], back_level, p["rate"], p["lqr_steps"])
     ctrl.policy_meta = p["meta"]
-    return _velocity_estimate(ctrl, p["velocity_blend"])
+    return _delay_compensated(_velocity_estimate(ctrl, p["velocity_blend"]), params, config)
 
 
 def build_composed(robot: str, params: ModelParameters, config: dict[str, Any]) -> Any:
@@ -259,7 +262,8 @@ def build_composed(robot: str, params: ModelParameters, config: dict[str, Any]) 
     p = _parts(robot, params, config)
     first, lqr, rho = p["first"], p["lqr"], p["rho"]
     if lqr is None:
-        return _velocity_estimate(_rate_limited(first, p["rate"], None), p["velocity_blend"])
+        return _delay_compensated(_velocity_estimate(_rate_limited(first, p["rate"], None), p["velocity_blend"]),
+                                  params, config)
     to_first = None
     back, back_rho = p["back"], p["back_rho"]
     if back is not None or back_rho is not None:
@@ -276,7 +280,22 @@ def build_composed(robot: str, params: ModelParameters, config: dict[str, Any]) 
     ctrl = SwitchingController(first, lqr, in_region(lqr.S, rho, lqr.goal), to_first)
     ctrl.policy_meta = p["meta"]
     ctrl.rho = rho
-    return _velocity_estimate(_rate_limited(ctrl, p["rate"], p["lqr_steps"]), p["velocity_blend"])
+    return _delay_compensated(_velocity_estimate(_rate_limited(ctrl, p["rate"], p["lqr_steps"]),
+                                                 p["velocity_blend"]), params, config)
+
+
+def _delay_compensated(ctrl: Any, params: ModelParameters, config: dict[str, Any]) -> Any:
+    """``ctrl`` behind the delay's identification and prediction (:mod:`controllers.mcpilco.delay`), up to
+    ``delay_compensation`` steps (None: off)."""
+    steps = config.get("delay_compensation")
+    if steps is None:
+        return ctrl
+    from controllers.mcpilco.delay import DelayCompensation
+
+    try:
+        return DelayCompensation(ctrl, params, steps)
+    except (TypeError, ValueError) as err:
+        raise HarnessError(f"delay_compensation: {err} (or null)") from None
 
 
 def _velocity_estimate(ctrl: Any, blend: float | None) -> Any:

@@ -27,6 +27,8 @@ common:
   lqr_Q: null                  # the stabiliser's Q / R diagonals; null: controllers/lqr.yml's (its ROA: controllers/roa.py)
   lqr_R: null
   lqr_lead: null               # s: the LQR sees the state predicted this far ahead (controllers/mcpilco/lead.py); null: off
+  delay_compensation: null     # steps: a measurement delay up to this many is identified and predicted over
+                               # (controllers/mcpilco/delay.py); null: off
 # Per robot, chosen on the validation runs (python -m controllers.mcpilco.validate, n 100, n-perf 100; the json
 # files named below; README: trained_policies/README.md), never on scoring results:
 pendubot:
@@ -117,6 +119,14 @@ acrobot:
   # 0.385); the pendubot's 0.743 -> 0.749 was not (robust/validation_round7_10_lead_seed2.json,
   # ../pendubot/ablation_cost/validation_round7_lead_seed2.json; seed 0 grid 4-16 ms: validation_round7_9_lead.json)
   lqr_lead: 0.012
+  # eighth round: the measurement delay identified from the onset of the motion and predicted over on the nominal
+  # plant (controllers/mcpilco/delay.py; 25 steps: the spec's 0-40 ms range plus a margin, not from results). Rule
+  # written after one look on validation seed 0 (n 100: 0.624 -> 0.655) and before this test: adopt it on a robot
+  # where, on validation seed 4 (unseen) at n 300, n-perf 300, it beats the deployed row by more than 0.009:
+  # acrobot 0.614 -> 0.648, adopted (delay family 0.587 -> 1.000, every other family unchanged); the pendubot's
+  # 0.758 -> 0.761 was not (robust/validation_round8_delay_seed4.json,
+  # ../pendubot/ablation_cost/validation_round8_delay_seed4.json)
+  delay_compensation: 25
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
@@ -138,3 +148,4 @@ types:                       # the type of every option, null defaults included 
   lqr_Q: floats
   lqr_R: floats
   lqr_lead: float
+  delay_compensation: int

@@ -32,6 +32,7 @@ from controllers.rate_limit import limit_step
 from controllers.switching import region_value
 from simulator.controller import BatchController
 from simulator.jit import njit, specialise
+from simulator.kernels import _acc
 
 
 @njit(cache=True)
@@ -90,6 +91,96 @@ def lead_rows(X, rows, v_prev, has_prev, h, lead, out):
                 out[r, 2 + j] = v + lead * a
                 v_prev[r, j] = v
         has_prev[r] = rows[r]
+
+
+@njit(cache=True, inline="always")
+def _acc_arctan(q1, q2, qd1, qd2, u1, u2, C):
+    """The plant's accelerations (``simulator.kernels._acc``, one plant in column 0 of C) with the Coulomb products
+    from numba's arctan (for cf = 0 the signed zeros of the simulator's frictionless step)."""
+    fr1 = C[8, 0] * np.arctan(100.0 * qd1)
+    fr2 = C[9, 0] * np.arctan(100.0 * qd2)
+    return _acc(q1, q2, qd1, qd2, u1, u2, C, 0, fr1, fr2)
+
+
+@njit(cache=True)
+def delay_rows(X, use, h, q0, steps, first_u, k, n_hist, kmax, hist, C, out):
+    """:mod:`controllers.mcpilco.delay`'s step before the controller: per used row the delay's identification
+    (``k`` < 0: not yet; the first change of the measured positions from the row's first ones, ``steps`` calls in,
+    after its first non-zero torque at call ``first_u``: k = steps - 1 - first_u, 0 beyond ``kmax`` or without a
+    torque before), then ``out`` = X, or on rows with k > 0 and k recorded torques (``n_hist``) X integrated k RK4
+    steps of ``h`` s with the torques of the last k calls (``hist``, a ring of kmax + 1 per row) on the plant C."""
+    H = hist.shape[1]
+    for r in range(X.shape[0]):
+        for j in range(4):
+            out[r, j] = X[r, j]
+        if not use[r]:
+            continue
+        s = steps[r]
+        if s == 0:
+            q0[r, 0] = X[r, 0]
+            q0[r, 1] = X[r, 1]
+        elif k[r] < 0:
+            m = first_u[r]
+            if X[r, 0] != q0[r, 0] or X[r, 1] != q0[r, 1]:
+                kk = 0 if m < 0 else s - 1 - m
+                k[r] = kk if kk <= kmax else 0
+            elif m >= 0 and s - 1 - m > kmax:
+                k[r] = 0  # no motion within kmax steps of the first torque: no delay it identifies
+        kk = k[r]
+        if kk <= 0 or n_hist[r] < kk or not h > 0.0:
+            continue
+        x0, x1, x2, x3 = X[r, 0], X[r, 1], X[r, 2], X[r, 3]
+        half = 0.5 * h
+        for i in range(kk):
+            idx = (s - kk + i) % H
+            u1 = hist[r, idx, 0]
+            u2 = hist[r, idx, 1]
+            a1, a2 = _acc_arctan(x0, x1, x2, x3, u1, u2, C)
+            k10, k11, k12, k13 = x2, x3, a1, a2
+            y0, y1, y2, y3 = x0 + half * k10, x1 + half * k11, x2 + half * k12, x3 + half * k13
+            a1, a2 = _acc_arctan(y0, y1, y2, y3, u1, u2, C)
+            k20, k21, k22, k23 = y2, y3, a1, a2
+            y0, y1, y2, y3 = x0 + half * k20, x1 + half * k21, x2 + half * k22, x3 + half * k23
+            a1, a2 = _acc_arctan(y0, y1, y2, y3, u1, u2, C)
+            k30, k31, k32, k33 = y2, y3, a1, a2
+            y0, y1, y2, y3 = x0 + h * k30, x1 + h * k31, x2 + h * k32, x3 + h * k33
+            a1, a2 = _acc_arctan(y0, y1, y2, y3, u1, u2, C)
+            x0 = x0 + h * ((k10 + 2.0 * (k20 + k30) + y2) / 6.0)
+            x1 = x1 + h * ((k11 + 2.0 * (k21 + k31) + y3) / 6.0)
+            x2 = x2 + h * ((k12 + 2.0 * (k22 + k32) + a1) / 6.0)
+            x3 = x3 + h * ((k13 + 2.0 * (k23 + k33) + a2) / 6.0)
+        out[r, 0] = x0
+        out[r, 1] = x1
+        out[r, 2] = x2
+        out[r, 3] = x3
+
+
+@njit(cache=True)
+def delay_record(u, use, tl, steps, first_u, n_hist, hist):
+    """:mod:`controllers.mcpilco.delay`'s step after the controller: per used row the torque the plant applies
+    (u clipped to +-tl; the passive joint's limit is 0) into the ring ``hist`` at its call ``steps``, the first
+    non-zero one's call into ``first_u``, ``n_hist`` and ``steps`` + 1; a row not used (paused) restarts its
+    history (n_hist = 0)."""
+    H = hist.shape[1]
+    for r in range(u.shape[0]):
+        if not use[r]:
+            n_hist[r] = 0
+            continue
+        s = steps[r]
+        idx = s % H
+        for j in range(2):
+            v = u[r, j]
+            lo, hi = -tl[j], tl[j]
+            if v < lo:
+                v = lo
+            elif v > hi:
+                v = hi
+            hist[r, idx, j] = v
+        if first_u[r] < 0 and (hist[r, idx, 0] != 0.0 or hist[r, idx, 1] != 0.0):
+            first_u[r] = s
+        if n_hist[r] < H:
+            n_hist[r] += 1
+        steps[r] = s + 1
 
 
 @njit(cache=True)

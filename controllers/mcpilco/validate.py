@@ -143,7 +143,7 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
 
 OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance",
                "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_Q", "lqr_R", "lqr_lead",
-               "hold_mode", "velocity_from_positions")
+               "hold_mode", "velocity_from_positions", "delay_compensation")
 
 
 def _values(text: str, cast: type) -> list[Any]:
@@ -216,6 +216,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="velocity_from_positions values to try: the measured velocity's weight in the velocities "
                         "fed to the controller, the rest from the positions' difference quotient ('none': as "
                         "measured), comma-separated")
+    parser.add_argument("--delay-compensations", default="none",
+                        help="delay_compensation values to try: the most simulator steps of measurement delay "
+                        "identified and predicted over ('none': off), comma-separated")
     parser.add_argument("--no-lqr-too", action="store_true",
                         help="also try use_lqr: false (with --recovery-policy: over the recovery grid, too)")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
@@ -239,10 +242,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             blends = _values(args.velocity_blends, float)
             lqr_qs = _diagonals(args.lqr_Qs)
             leads = _values(args.lqr_leads, float)
+            delays = _values(args.delay_compensations, int)
         except ValueError:
             raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs / "
                                "--back-rho-factors / --recovery-afters / --recovery-brakes / --lqr-Rs / --lqr-leads / "
-                               "--velocity-blends must be comma-separated numbers") from None
+                               "--velocity-blends / --delay-compensations must be comma-separated numbers") from None
+        if any(d is not None and not 1 <= d <= 1000 for d in delays):
+            raise HarnessError("--delay-compensations must be whole numbers in [1, 1000] (or 'none')")
         if any(a is not None for a in afters) and args.recovery_policy is None:
             raise HarnessError("--recovery-afters needs --recovery-policy")
         if any(v is not None and not v > 0 for v in lqr_rs):
@@ -277,17 +283,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
                     "switch_back_distance": b, "switch_back_rho_factor": br, **rec,
                     "lqr_Q": lq, "lqr_R": None if lr is None else [lr, lr], "lqr_lead": ld, "hold_mode": m,
-                    "velocity_from_positions": vb}
-                   for r, h, q, s, b, br, rec, lq, lr, ld, m, vb in itertools.product(
+                    "velocity_from_positions": vb, "delay_compensation": dc}
+                   for r, h, q, s, b, br, rec, lq, lr, ld, m, vb, dc in itertools.product(
                        rhos, holds, rates, lqr_steps, backs, back_rhos, recoveries, lqr_qs, lqr_rs, leads, modes,
-                       blends)
+                       blends, delays)
                    if q is not None or s is None]
         if args.no_lqr_too:
             # with --recovery-policy the policy-only rows run the recovery grid too (without: the deployed recovery)
             options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m, **rec,
-                         "velocity_from_positions": vb}
-                        for h, q, m, rec, vb in itertools.product(holds, rates, modes,
-                                                                  recoveries if recovery is not None else [{}], blends)]
+                         "velocity_from_positions": vb, "delay_compensation": dc}
+                        for h, q, m, rec, vb, dc in itertools.product(
+                            holds, rates, modes, recoveries if recovery is not None else [{}], blends, delays)]
         table = []
         for opt in options:
             cfg = {**base, **opt}
