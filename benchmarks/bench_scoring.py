@@ -18,7 +18,9 @@ Measured, all on this machine in this one process (ratios side by side are what 
    and its throughput (target >= 1 M run-steps/s on 2 cores). Each: best of ``--repeat``;
 4. **plain-controller efficiency** (issue 13 item 3): the full run of the plain controller
    (``benchmarks/plain_controller.py:plain_mcpilco``, ``--jobs 2``) divided by (its own 3.6 M calls' time / 2
-   cores + its nominal run with plots, ``--criteria performance``); target <= 1.3;
+   cores + its nominal run with plots, ``--criteria performance``); target <= 1.3. Each of ``--repeat`` full runs
+   is divided by its own call time measured just before it (about 3 of the sampled naive runs, the time inside
+   ``get_control``): the median ratio and the range are reported;
 5. the harness overhead per call of a trivial unbatched controller.
 """
 
@@ -249,15 +251,26 @@ def main() -> None:
         print(f"robustness part (CLI wall, imports and workers included): --jobs 1 {rob1:.1f} s, --jobs 2 {rob2:.1f} s "
               f"-> ratio {rob1 / rob2:.2f} (target >= 1.7); {run_steps / rob2 / 1e6:.2f} M run-steps/s with --jobs 2, "
               f"{run_steps / rob1 / 1e6:.2f} M with --jobs 1 (target >= 1 M)")
-        # 4. plain controller
+        # 4. plain controller: each of --repeat full runs against its own call time measured just before it (the
+        # machine's speed drifts 2-3x within minutes, so a call time from the naive loop's minute is not this run's)
         spec = f"{ROOT / 'benchmarks' / 'plain_controller.py'}:plain_mcpilco"
         pbase = ["--controller", spec, "--robot", robot]
         perf = best_cli(pbase + ["--criteria", "performance"], args.repeat)
-        pfull = cli(pbase + ["--jobs", "2"])
-        ideal = call_s * run_steps / 2 + perf
-        print(f"plain controller (mcpilco as get_control only): full run --jobs 2 {pfull:.1f} s; ideal {ideal:.1f} s = "
-              f"{call_s * 1e6:.1f} us x {run_steps / 1e6:.2f} M calls / 2 cores + nominal run with plots {perf:.1f} s "
-              f"-> ratio {pfull / ideal:.2f} (target <= 1.3)")
+        ratios = []
+        for _ in range(args.repeat):
+            own, n = 0.0, 0
+            for i in sample[:: max(1, len(sample) // 3)]:  # about 3 of the sampled runs, inside get_control only
+                _x, tc, k = naive_run(controller, runs[i], rngs[i], stage)
+                own, n = own + tc, n + k
+            call_r = own / n
+            pfull = cli(pbase + ["--jobs", "2"])
+            ideal = call_r * run_steps / 2 + perf
+            ratios.append(pfull / ideal)
+            print(f"plain controller (mcpilco as get_control only): full run --jobs 2 {pfull:.1f} s; ideal "
+                  f"{ideal:.1f} s = {call_r * 1e6:.1f} us (timed just before) x {run_steps / 1e6:.2f} M calls / 2 "
+                  f"cores + nominal run with plots {perf:.1f} s -> ratio {pfull / ideal:.2f}", flush=True)
+        print(f"plain-controller ratio over {len(ratios)} full runs: median {float(np.median(ratios)):.2f}, "
+              f"range {min(ratios):.2f}-{max(ratios):.2f} (target <= 1.3)")
 
     # 5. per-call harness overhead of an unbatched controller
     over, total = overhead_per_call()
