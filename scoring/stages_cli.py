@@ -55,6 +55,8 @@ def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: s
         bar.close()
     scores = {"robot": robot, "controller": spec, "stage": stage.name, "stage_sha256": stage.sha256,
               "kind": stage.kind, "seeds": seeds}
+    if overrides:
+        scores["set"] = dict(sorted(overrides.items()))  # as stage v2's scores.json: the options changed
     scores[stage.kind] = {k: summary[k] for k in SUMMARY_KEYS[stage.kind] if k in summary}
     write_atomic(Path(out) / "scores.json", json.dumps(scores, indent=1, default=float))
     return scores
@@ -84,7 +86,12 @@ def evaluate_stage(spec: str, robot: str, stage: Stage, seeds: list[int], out: P
     scores_file = out / "scores.json"
     if scores_file.exists():
         scores_file.unlink()  # never leave an earlier run's scores beside new outputs
-    args = (spec, robot, stage.source, list(seeds), str(out), plots, quiet, dict(overrides or {}), runs)
+    checked: dict[str, Any] = {}
+    if overrides:  # a mapping (Python) or --set KEY=VALUE strings (CLI): validated here, one line if bad
+        from controllers.registry import check_overrides
+
+        checked = check_overrides(spec, overrides)
+    args = (spec, robot, stage.source, list(seeds), str(out), plots, quiet, checked, runs)
     if not file_spec:
         return _evaluate(*args)
     if ":" in spec:

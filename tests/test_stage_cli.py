@@ -57,3 +57,25 @@ def test_flags_that_do_not_apply_to_v3_are_one_line_errors(tmp_path):
                "--out", str(tmp_path))
     assert proc.returncode == 2 and "--criteria does not apply to stage v3" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_set_options_on_v3_and_hw_are_validated_and_recorded(tmp_path):
+    """--set on a v3 / hw stage: a bad key or value is one line and exit 2 (it once crashed with an internal error),
+    a valid one changes the controller and is recorded in scores.json as on stage v2."""
+    for args, message in ((("--set", "foo=1"), "unknown option of 'lqr'"),
+                          (("--set", "cost_to_go_cut=abc"), "--set cost_to_go_cut: expected float")):
+        for stage in ("v3", "hw"):
+            proc = cli("--controller", "lqr", "--robot", "acrobot", "--stage", stage, *args, "--no-plots",
+                       "--out", str(tmp_path / f"bad_{stage}"))
+            assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+            assert len(proc.stderr.strip().splitlines()) == 1
+            assert not (tmp_path / f"bad_{stage}" / "scores.json").exists()
+    base = cli("--controller", "lqr", "--robot", "acrobot", "--stage", "hw", "--no-plots", "--out", str(tmp_path / "a"))
+    changed = cli("--controller", "lqr", "--robot", "acrobot", "--stage", "hw", "--no-plots", "--set", "failure_value=0.5",
+                  "--out", str(tmp_path / "b"))
+    assert base.returncode == 0 and changed.returncode == 0, changed.stderr
+    a, b = (json.loads((tmp_path / d / "scores.json").read_text()) for d in ("a", "b"))
+    assert "set" not in a and b["set"] == {"failure_value": 0.5}
+    rows_a = (tmp_path / "a" / "hw_experiments.csv").read_text()
+    rows_b = (tmp_path / "b" / "hw_experiments.csv").read_text()
+    assert rows_a != rows_b  # the option reached the controller
