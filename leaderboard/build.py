@@ -141,6 +141,10 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.seed is not None and args.seeds is not None:
             raise HarnessError("give --seed N or --seeds LIST, not both")
+        if args.jobs < 0:
+            raise HarnessError(f"--jobs must be >= 0 (0: every core), got {args.jobs}")
+        if args.seed is not None and args.seed < 0:
+            raise HarnessError(f"--seed must be >= 0, got {args.seed}")
         seeds = parse_seeds(args.seeds) if args.seeds is not None else [args.seed or 0]
         stage = load_stage(args.stage)
         for robot in args.robots:

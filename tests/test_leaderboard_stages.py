@@ -146,6 +146,8 @@ def test_hw_build_beside_the_real_robot_results(tmp_path, faulty_registry):
     (["--stage", "hw", "--seeds", "0-1"], "takes one --seed"),
     (["--stage", "v3", "--scheduler", "local:1"], "--scheduler does not apply to stage v3"),
     (["--stage", "v3", "--repetitions", "two"], "argument --repetitions: invalid int value: 'two'"),
+    (["--jobs", "-2"], "--jobs must be >= 0"),  # it once started a full build
+    (["--stage", "v3", "--seed", "-1"], "--seed must be >= 0"),
 ])
 def test_bad_flags_are_one_line_errors(argv, message, capsys):
     assert build.main(argv) == 2

@@ -131,6 +131,13 @@ def test_cli_stage_v3_rejects_v2_only_flags_and_bad_init(tmp_path, capsys, torch
     assert r.returncode == 2 and "--stage v3" in r.stderr and "Traceback" not in r.stderr
     code, err = train_in_process(capsys, ["--robot", "pendubot", "--stage", "v3", "--init", str(tmp_path / "missing.npz")])
     assert code == 2 and err.startswith("error: --init") and "Traceback" not in err
+    # a negative seed (no numpy generator takes one) is refused before any work, by train and by validate
+    code, err = train_in_process(capsys, ["--robot", "acrobot", "--seed", "-1"])
+    assert code == 2 and "--seed must be >= 0" in err and "Traceback" not in err
+    from controllers.mcpilco import validate
+
+    assert validate.main(["--robot", "acrobot", "--seed", "-1"]) == 2
+    assert capsys.readouterr().err.strip() == "error: --seed must be >= 0, got -1"
 
 
 def test_switch_back_rho_factor_hands_back_to_the_policy():

@@ -186,6 +186,8 @@ def _main(argv: Sequence[str] | None) -> None:
     if args.u_max is not None and (args.stage == "hw" or (args.stage == "v2" and args.variant != "robust")
                                    or not 0.0 < args.u_max <= 6.0):
         parser.error(f"--u-max is for --stage v3 or the robust variant on v2 and must be in (0, 6] Nm, got {args.u_max}")
+    if args.seed < 0:
+        parser.error(f"--seed must be >= 0, got {args.seed}")
     if args.hold_mode != "zoh" and (args.stage != "v2" or args.variant != "robust"):
         parser.error("--hold-mode ramp is for the robust variant on stage v2")
     if args.horizon is not None and (args.stage != "v2" or args.variant != "robust"):

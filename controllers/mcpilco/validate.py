@@ -226,6 +226,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.n < 1 or args.n_perf < 0:
             raise HarnessError("--n must be >= 1 and --n-perf >= 0")
+        if args.seed < 0:
+            raise HarnessError(f"--seed must be >= 0, got {args.seed}")
         if not 0.0 <= args.perf_spread < 0.5:
             raise HarnessError("--perf-spread must be in [0, 0.5)")
         try:
