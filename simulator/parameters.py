@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,8 @@ import yaml
 from simulator.common import load_packaged_yaml
 from simulator.errors import ParameterError
 
+#: a plain decimal number (5e-1, -2.5E3, 7.): what YAML 1.1 leaves a string when it has an exponent but no dot
+_DECIMAL = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
 KEYS = ("m1", "m2", "l1", "l2", "r1", "r2", "b1", "b2", "cf1", "cf2", "g", "I1", "I2", "Ir", "gr", "tl1", "tl2")
 _POSITIVE = ("m1", "m2", "l1", "l2", "r1", "r2", "I1", "I2", "gr")
 _NON_NEGATIVE = ("Ir", "tl1", "tl2", "g")
@@ -138,6 +141,8 @@ class ModelParameters:
         except yaml.YAMLError as err:
             first = str(err).splitlines()[0] if str(err) else "invalid yaml"
             raise ParameterError(f"{path}: not valid yaml ({first})") from None
+        if isinstance(data, dict):  # YAML 1.1 reads an exponent without a dot (5e-1) as a string: a number here
+            data = {k: float(v) if isinstance(v, str) and _DECIMAL.fullmatch(v.strip()) else v for k, v in data.items()}
         return cls.from_dict(data, source=str(path))
 
     def save(self, path: str | Path) -> None:

@@ -73,6 +73,24 @@ def test_bad_files_name_the_key(tmp_path, change, message):
         ModelParameters.load(_write(tmp_path, **change))
 
 
+def test_exponents_without_a_dot_are_numbers(tmp_path):
+    """YAML 1.1 reads 5e-1 (an exponent, no dot) as a string; a parameter file means the number. Words and
+    non-finite spellings stay errors."""
+    text = (tmp_path / "p.yml")
+    base = identified_parameters()
+    lines = yaml.safe_dump(base.to_dict()).splitlines()
+    text.write_text("\n".join("m1: 5e-1" if ln.startswith("m1:") else "b2: -25E-4" if ln.startswith("b2:") else ln
+                              for ln in lines) + "\n")
+    assert yaml.safe_load(text.read_text())["m1"] == "5e-1"  # what the YAML library gives
+    p = ModelParameters.load(text)
+    assert p.m1 == 0.5 and p.b2 == -0.0025 and p.m2 == base.m2
+    for bad, message in (("nan", "'m1' must be a number"), ("5e-1kg", "'m1' must be a number"),
+                         ("1e999", "'m1' must be finite")):
+        text.write_text("\n".join(f"m1: {bad}" if ln.startswith("m1:") else ln for ln in lines) + "\n")
+        with pytest.raises(ParameterError, match=message):
+            ModelParameters.load(text)
+
+
 def test_null_inertia_defaults_to_point_mass(tmp_path):
     p = ModelParameters.load(_write(tmp_path, I1=None))
     assert p.I1 == pytest.approx(p.m1 * p.r1**2)
