@@ -57,7 +57,7 @@ class DelayCompensation(Forwarding, BatchController):
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
-        state["_kernels"] = None  # the AOT functions are this process's (chosen again on the next batch)
+        state["_pre"] = state["_post"] = None  # the AOT functions are this process's (chosen again next batch)
         return state
 
     def reset_batch(self, n: int) -> None:
@@ -72,7 +72,8 @@ class DelayCompensation(Forwarding, BatchController):
         self.h_prev = 0.0
         self._all = np.ones(n, dtype=bool)
         self._out = np.empty((n, 4))  # the inner controller's input
-        self._kernels: tuple[Any, Any] | None = None
+        self._pre: Any = None  # delay_rows / delay_record specialised to this batch's buffers (first call)
+        self._post: Any = None
 
     def get_control_batch(self, t: float, X: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
         X = np.ascontiguousarray(X, dtype=float)
@@ -90,9 +91,9 @@ class DelayCompensation(Forwarding, BatchController):
                 self.n_hist[:] = 0  # a gap in the calls (a caller that paused the controller): histories restart
         pre = (X, use, h, self.q0, self.steps, self.first_u, self.delays, self.n_hist, self.max_steps, self.hist,
                self._C, self._out)
-        if self._kernels is None:  # the same buffers every step of the batch: checked once
-            self._kernels = (specialise(delay_rows, *pre), None)
-        self._kernels[0](*pre)
+        if self._pre is None:  # the same buffers every step of the batch: checked once
+            self._pre = specialise(delay_rows, *pre)
+        self._pre(*pre)
         if self.t_prev is not None and t > self.t_prev:
             self.h_prev = h
         self.t_prev = t
@@ -102,7 +103,7 @@ class DelayCompensation(Forwarding, BatchController):
             u = self.inner.get_control_batch(t, self._out)
         u = np.ascontiguousarray(u, dtype=float)
         post = (u, use, self._tl, self.steps, self.first_u, self.n_hist, self.hist)
-        if self._kernels[1] is None:
-            self._kernels = (self._kernels[0], specialise(delay_record, *post))
-        self._kernels[1](*post)
+        if self._post is None:
+            self._post = specialise(delay_record, *post)
+        self._post(*post)
         return u

@@ -32,7 +32,7 @@ from controllers.rate_limit import limit_step
 from controllers.switching import region_value
 from simulator.controller import BatchController
 from simulator.jit import njit, specialise
-from simulator.kernels import _acc
+from simulator.kernels import _acc, _clip
 
 
 @njit(cache=True)
@@ -169,13 +169,7 @@ def delay_record(u, use, tl, steps, first_u, n_hist, hist):
         s = steps[r]
         idx = s % H
         for j in range(2):
-            v = u[r, j]
-            lo, hi = -tl[j], tl[j]
-            if v < lo:
-                v = lo
-            elif v > hi:
-                v = hi
-            hist[r, idx, j] = v
+            hist[r, idx, j] = _clip(u[r, j], -tl[j], tl[j])  # the simulator's clip (B.2.3)
         if first_u[r] < 0 and (hist[r, idx, 0] != 0.0 or hist[r, idx, 1] != 0.0):
             first_u[r] = s
         if n_hist[r] < H:
