@@ -9,7 +9,7 @@ training run is single-threaded, so ``--jobs 2`` uses both cores of the developm
 ``OUT/<step>/`` (its ``policy.npz``, ``policy.json``, ``train.log``, ``trials/``) and its console output to
 ``OUT/<step>/console.log``.
 
-A step whose ``policy.json`` already records the step's command is not run again (a rerun after a failure or an
+A step whose ``policy.json`` already records the step's command, and whose ``after`` steps are reused too, is not run again (a rerun after a failure or an
 interruption keeps what was computed; ``deployment.json`` then says which steps were reused and its wall time is not
 a fresh run's). A failing step stops the pipeline once the steps already running have finished (exit 1, naming the
 step and its log); a bad plan or option is a one-line error with exit 2.
@@ -143,7 +143,9 @@ def run_steps(plan: dict[str, Any], seed: int, out: Path, jobs: int,
         argv = [*step_argv(steps[name], seed, out), "--out", str(out / name)]
         info[name] = {"command": _command(steps[name]["module"], argv), "argv": argv}
         meta = _policy_json(out / name)
-        if meta is not None and meta.get("training_command") == info[name]["command"]:
+        # reused only where the steps it comes after are too (a step run again may write other inputs)
+        if (meta is not None and meta.get("training_command") == info[name]["command"]
+                and all(info[a].get("reused") for a in steps[name]["after"])):
             info[name].update(reused=True, start_s=None, end_s=None, wall_s=None)
             log(f"{name}: reused {out / name / 'policy.json'} (its command is the step's)")
     pending = [n for n in names if not info[n].get("reused")]
