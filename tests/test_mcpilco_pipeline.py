@@ -194,3 +194,38 @@ def test_the_choice_by_validation_takes_the_best_trial(tmp_path, monkeypatch, ca
     cfg = {**controller_config("mcpilco", "acrobot"), "recovery_policy": str(recovery), "policy": str(cands[1])}
     res = evaluate(lambda: deploy.build("acrobot", params, cfg), validation_runs(stage, params, 4, 2, 0, 0.01), stage)
     assert table[1]["avg"] == res["avg"] and table[1]["perf"] == res["perf"]
+
+
+def test_running_steps_report_their_last_log_line(tmp_path):
+    """Every ``status_every`` s the pipeline prints the last line of each running step's train.log."""
+    plan = load_plan("acrobot", write_plan(tmp_path, {"a": {"args": ["--sleep", "1.2"]}}))
+    (tmp_path / "o" / "a").mkdir(parents=True)
+    (tmp_path / "o" / "a" / "train.log").write_text("07:00:00 trial 2 step 150 J 71.9\n")
+    lines: list[str] = []
+    pipeline.run_steps(plan, 0, tmp_path / "o", 1, log=lines.append, status_every=0.3)
+    status = [ln for ln in lines if "running:" in ln]
+    assert status and all(ln.endswith("running: a (trial 2 step 150 J 71.9)") for ln in status)
+
+
+def test_ctrl_c_stops_the_running_steps_and_keeps_the_finished_ones(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "o"
+    plan = write_plan(tmp_path, {"a": {"args": []}, "b": {"after": ["a"], "args": ["--sleep", "60"]}})
+    proc = subprocess.Popen([sys.executable, "-m", "controllers.mcpilco.pipeline", "--robot", "acrobot", "--plan",
+                             str(plan), "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "b" / "console.log").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err.strip().startswith("interrupted:") and "Traceback" not in err
+    assert (out / "a" / "policy.json").is_file() and not (out / "b" / "policy.json").exists()
+    assert not (out / "deployment.json").exists()
+    # the rerun reuses a (and b would run: here it is made quick)
+    plan = write_plan(tmp_path, {"a": {"args": []}, "b": {"after": ["a"], "args": []}})
+    rerun = run_cli("--robot", "acrobot", "--plan", str(plan), "--out", str(out))
+    assert rerun.returncode == 0 and "a: reused" in rerun.stdout

@@ -129,10 +129,11 @@ def _command(module: str, argv: Sequence[str]) -> str:
 
 # ---------------------------------------------------------------------------------------------------- the steps
 def run_steps(plan: dict[str, Any], seed: int, out: Path, jobs: int,
-              log: Callable[[str], None] = print) -> dict[str, dict[str, Any]]:
+              log: Callable[[str], None] = print, status_every: float = 60.0) -> dict[str, dict[str, Any]]:
     """Run the plan's steps (up to ``jobs`` at once); returns per step its command, wall time [s], start and end [s
     after the pipeline's start], whether it was reused, and its policy json's own wall time and interaction.
-    Raises :class:`StepFailed` after the running steps have finished if one fails."""
+    Raises :class:`StepFailed` after the running steps have finished if one fails; on Ctrl-C the running steps are
+    stopped (the finished ones stay, and a rerun reuses them)."""
     steps = plan["steps"]
     names = order(steps)
     t0 = time.perf_counter()
@@ -153,6 +154,32 @@ def run_steps(plan: dict[str, Any], seed: int, out: Path, jobs: int,
     def elapsed() -> float:
         return time.perf_counter() - t0
 
+    try:
+        _loop(steps, info, pending, running, failed, out, jobs, elapsed, log, status_every)
+    except KeyboardInterrupt:
+        for proc, _, _ in running.values():
+            proc.terminate()
+        for proc, console, _ in running.values():
+            proc.wait()
+            console.close()
+        raise
+    if failed:
+        raise StepFailed(failed, out)
+    for name in names:
+        meta = _policy_json(out / name)
+        if meta is None:
+            raise StepFailed([(name, 0)], out, f"step {name!r} finished but wrote no {out / name / 'policy.json'}")
+        own = meta.get("own_interaction_s", meta.get("interaction_s"))
+        info[name].update(own_wall_time_s=meta.get("own_wall_time_s", meta.get("wall_time_s")),
+                          interaction_s=None if own is None else float(own))
+        del info[name]["argv"]
+    return info
+
+
+def _loop(steps, info, pending, running, failed, out, jobs, elapsed, log, status_every):
+    """The schedule of :func:`run_steps`: start what is ready, collect what ended, and every ``status_every`` s a
+    line with the last line of each running step's ``train.log``."""
+    last_status = elapsed()
     while pending or running:
         for name in [n for n in pending if not failed]:
             if len(running) >= jobs:
@@ -168,6 +195,10 @@ def run_steps(plan: dict[str, Any], seed: int, out: Path, jobs: int,
         if failed and not running:
             break
         time.sleep(0.2)
+        if running and elapsed() - last_status >= status_every:
+            last_status = elapsed()
+            log(f"[{last_status:6.0f} s] running: " + "; ".join(
+                f"{n} ({_last_line(out / n / 'train.log')})" for n in running))
         for name, (proc, console, start) in list(running.items()):
             rc = proc.poll()
             if rc is None:
@@ -181,18 +212,6 @@ def run_steps(plan: dict[str, Any], seed: int, out: Path, jobs: int,
                 log(f"[{end:6.0f} s] {name}: FAILED (exit {rc}); see {out / name / 'console.log'}")
             else:
                 log(f"[{end:6.0f} s] {name}: finished in {end - start:.0f} s")
-    if failed:
-        raise StepFailed(failed, out)
-    for name in names:
-        meta = _policy_json(out / name)
-        if meta is None:
-            raise StepFailed([(name, 0)], out, f"step {name!r} finished but wrote no {out / name / 'policy.json'}")
-        own = meta.get("own_interaction_s", meta.get("interaction_s"))
-        info[name].update(own_wall_time_s=meta.get("own_wall_time_s", meta.get("wall_time_s")),
-                          interaction_s=None if own is None else float(own))
-        del info[name]["argv"]
-    return info
-
 
 class StepFailed(RuntimeError):
     """A step of the pipeline exited with an error (``failed``: [(step, exit status)])."""
@@ -201,6 +220,14 @@ class StepFailed(RuntimeError):
         self.failed = failed
         name, rc = failed[0]
         super().__init__(message or f"step {name!r} failed (exit {rc}); its log: {out / name / 'console.log'}")
+
+
+def _last_line(path: Path) -> str:
+    try:
+        lines = path.read_text().strip().splitlines()
+    except OSError:
+        return "starting"
+    return lines[-1][9:] if lines else "starting"  # without the log's time stamp
 
 
 def _policy_json(folder: Path) -> dict[str, Any] | None:
@@ -284,6 +311,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except StepFailed as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"interrupted: the running steps were stopped; the finished ones are kept in {out} and a rerun of the "
+              "same command reuses them", file=sys.stderr)
+        return 130
     fixed = {opt: _rel(out / spec["step"] / spec["file"]) for opt, spec in plan["deploy"].items() if "file" in spec}
     for opt, path in fixed.items():
         if not (ROOT / path).is_file() and not Path(path).is_file():
