@@ -229,3 +229,23 @@ def test_ctrl_c_stops_the_running_steps_and_keeps_the_finished_ones(tmp_path):
     plan = write_plan(tmp_path, {"a": {"args": []}, "b": {"after": ["a"], "args": []}})
     rerun = run_cli("--robot", "acrobot", "--plan", str(plan), "--out", str(out))
     assert rerun.returncode == 0 and "a: reused" in rerun.stdout
+
+
+def test_dry_run_prints_the_plan_and_runs_nothing(tmp_path):
+    out = tmp_path / "o"
+    proc = run_cli("--robot", "acrobot", "--out", str(out), "--seed", "3", "--dry-run")
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0] == ("report (after nothing): python -m controllers.mcpilco.train --robot acrobot --variant report "
+                        f"--seed 3 --out {out}/report")
+    assert lines[3].startswith("head (after global): ") and f"--init {out}/global/policy.npz" in lines[3]
+    assert lines[4:] == ["deploy recovery_policy: head: trials/trial_0.npz",
+                         "deploy policy: robust: the trial with the highest validation avg"]
+    assert not any(out.iterdir())
+    # a finished step is marked, and the steps after an unfinished one are not
+    steps = {"a": {"args": []}, "b": {"after": ["a"], "args": []}}
+    plan = write_plan(tmp_path, steps)
+    assert run_cli("--robot", "acrobot", "--plan", str(plan), "--out", str(out)).returncode == 0
+    (out / "a" / "policy.json").unlink()
+    lines = run_cli("--robot", "acrobot", "--plan", str(plan), "--out", str(out), "--dry-run").stdout.splitlines()
+    assert "would be reused" not in lines[0] and "would be reused" not in lines[1]

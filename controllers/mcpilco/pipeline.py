@@ -1,6 +1,6 @@
 """Train every policy file of an ``mcpilco`` deployment from nothing, with one command, and time it.
 
-    python -m controllers.mcpilco.pipeline --robot acrobot [--seed 0] [--out DIR] [--jobs 2] [--plan YAML]
+    python -m controllers.mcpilco.pipeline --robot acrobot [--seed 0] [--out DIR] [--jobs 2] [--plan YAML] [--dry-run]
 
 The plan (``pipeline.yml`` beside this module, one entry per robot) is a set of steps, each a
 ``python -m controllers.mcpilco.train`` run with its arguments, and the ``deploy.yml`` options whose files the
@@ -122,6 +122,32 @@ def step_argv(step: dict[str, Any], seed: int, out: Path) -> list[str]:
     return [a.replace("{seed}", str(seed)).replace("{out}", str(out)) for a in step["args"]]
 
 
+def plan_lines(plan: dict[str, Any], seed: int, out: Path) -> list[str]:
+    """What ``--dry-run`` prints: each step in order with its command, what it waits for and whether it would be
+    reused, then the deploy options."""
+    steps, lines = plan["steps"], []
+    for name, (argv, reused) in commands(plan, seed, out).items():
+        after = ", ".join(steps[name]["after"]) or "nothing"
+        command = _command(steps[name]["module"], argv)
+        lines.append(f"{name} (after {after}{'; finished, would be reused' if reused else ''}): {command}")
+    for opt, spec in plan["deploy"].items():
+        lines.append(f"deploy {opt}: {spec['step']}: {spec.get('file', 'the trial with the highest validation avg')}")
+    return lines
+
+
+def commands(plan: dict[str, Any], seed: int, out: Path) -> dict[str, tuple[list[str], bool]]:
+    """Per step, in order: its arguments (``--out OUT/<step>`` added) and whether it is reused: its policy json
+    records its command and every step it comes after is reused too (a step run again may write other inputs)."""
+    steps, found = plan["steps"], {}
+    for name in order(steps):
+        argv = [*step_argv(steps[name], seed, out), "--out", str(out / name)]
+        meta = _policy_json(out / name)
+        reused = (meta is not None and meta.get("training_command") == _command(steps[name]["module"], argv)
+                  and all(found[a][1] for a in steps[name]["after"]))
+        found[name] = (argv, reused)
+    return found
+
+
 def _command(module: str, argv: Sequence[str]) -> str:
     # as controllers.mcpilco.train records it in the policy json (training_command)
     return f"python -m {module} " + " ".join(shlex.quote(a) for a in argv)
@@ -140,13 +166,9 @@ def run_steps(plan: dict[str, Any], seed: int, out: Path, jobs: int,
     info: dict[str, dict[str, Any]] = {}
     running: dict[str, tuple[subprocess.Popen, Any, float]] = {}
     failed: list[tuple[str, int]] = []
-    for name in names:
-        argv = [*step_argv(steps[name], seed, out), "--out", str(out / name)]
+    for name, (argv, reused) in commands(plan, seed, out).items():
         info[name] = {"command": _command(steps[name]["module"], argv), "argv": argv}
-        meta = _policy_json(out / name)
-        # reused only where the steps it comes after are too (a step run again may write other inputs)
-        if (meta is not None and meta.get("training_command") == info[name]["command"]
-                and all(info[a].get("reused") for a in steps[name]["after"])):
+        if reused:
             info[name].update(reused=True, start_s=None, end_s=None, wall_s=None)
             log(f"{name}: reused {out / name / 'policy.json'} (its command is the step's)")
     pending = [n for n in names if not info[n].get("reused")]
@@ -286,6 +308,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default runs/pipeline/<robot>_seed<N>)")
     parser.add_argument("--jobs", type=int, default=2, help="steps at once (default 2: the development machine's cores)")
     parser.add_argument("--plan", type=Path, default=PLAN_FILE, help="the plan YAML (default: pipeline.yml)")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the steps (in order, with what they wait for and whether a finished step would be "
+                        "reused) and the deploy options, and run nothing")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     try:
@@ -306,6 +331,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PipelineError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    if args.dry_run:
+        for line in plan_lines(plan, args.seed, out):
+            print(line)
+        return 0
     try:
         steps = run_steps(plan, args.seed, out, args.jobs)
     except StepFailed as err:
