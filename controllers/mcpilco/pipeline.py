@@ -155,11 +155,12 @@ def _command(module: str, argv: Sequence[str]) -> str:
 
 # ---------------------------------------------------------------------------------------------------- the steps
 def run_steps(plan: dict[str, Any], seed: int, out: Path, jobs: int,
-              log: Callable[[str], None] = print, status_every: float = 60.0) -> dict[str, dict[str, Any]]:
+              log: Callable[[str], None] | None = None, status_every: float = 60.0) -> dict[str, dict[str, Any]]:
     """Run the plan's steps (up to ``jobs`` at once); returns per step its command, wall time [s], start and end [s
     after the pipeline's start], whether it was reused, and its policy json's own wall time and interaction.
     Raises :class:`StepFailed` after the running steps have finished if one fails; on Ctrl-C the running steps are
     stopped (the finished ones stay, and a rerun reuses them)."""
+    log = log or _say
     steps = plan["steps"]
     names = order(steps)
     t0 = time.perf_counter()
@@ -244,6 +245,10 @@ class StepFailed(RuntimeError):
         super().__init__(message or f"step {name!r} failed (exit {rc}); its log: {out / name / 'console.log'}")
 
 
+def _say(line: str) -> None:
+    print(line, flush=True)  # flushed: the lines of a long run show at once in a log file too
+
+
 def _last_line(path: Path) -> str:
     try:
         lines = path.read_text().strip().splitlines()
@@ -270,7 +275,7 @@ def trial_files(folder: Path) -> list[Path]:
 
 def choose_by_validation(robot: str, candidates: Sequence[Path], option: str, fixed: dict[str, str],
                          seed: int = 0, n: int = 100, n_perf: int = 100, perf_spread: float = 0.01,
-                         log: Callable[[str], None] = print) -> tuple[Path, list[dict[str, Any]]]:
+                         log: Callable[[str], None] | None = None) -> tuple[Path, list[dict[str, Any]]]:
     """The candidate file for ``option`` with the highest validation avg (the first of equals) under deploy.yml's
     ``mcpilco`` deployment with ``fixed`` options replaced; returns it and the table (one row per candidate)."""
     from controllers.mcpilco import deploy
@@ -278,6 +283,7 @@ def choose_by_validation(robot: str, candidates: Sequence[Path], option: str, fi
     from controllers.registry import controller_config
     from simulator.stage import load_stage
 
+    log = log or _say
     if not candidates:
         raise PipelineError(f"no candidate files for {option}")
     stage = load_stage("v2")
