@@ -338,3 +338,8 @@ def test_cli_region_flags_are_checked(capsys, torch_globals):
         code, err = train_in_process(capsys, ["--robot", "pendubot", *extra])
         assert code == 2 and "Traceback" not in err
         assert "--u-max is for --stage v3 or the robust variant on v2 and must be in (0, 6] Nm" in err
+    for extra in (["--variant", "report", "--n-starts", "0"], ["--variant", "report", "--n-starts", "101"],
+                  ["--variant", "robust", "--n-starts", "8"], ["--stage", "v3", "--n-starts", "8"]):
+        code, err = train_in_process(capsys, ["--robot", "pendubot", *extra])
+        assert code == 2 and "Traceback" not in err
+        assert "--n-starts is for a stage-v2 run from a random policy (the report variant or --init none)" in err

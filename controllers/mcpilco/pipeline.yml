@@ -34,7 +34,10 @@ pendubot:
   # has one global run: the "budget deployment" of trained_policies/README.md (sixth round).
   steps:
     report:
-      args: [--robot, pendubot, --variant, report, --seed, "{seed}"]
+      # 12 in-model starts instead of train.yml's 4 (compute, no interaction): in the report runs' logs only 1 start
+      # in 12 found the swing-up (the shipped run's 4th; none of seeds 0 and 1 here); with 12 starts both seeds
+      # found it (trained_policies/README.md, "Ninth round")
+      args: [--robot, pendubot, --variant, report, --seed, "{seed}", --n-starts, "12"]
     main:
       after: [report]
       args: [--robot, pendubot, --variant, robust, --seed, "{seed}", --init, "{out}/report/policy.npz",

@@ -180,7 +180,16 @@ def _main(argv: Sequence[str] | None) -> None:
                         help="--stage v3 or the robust variant on v2: the policy's torque bound u_M [Nm] (global_v3.yml's / "
                         "train.yml's u_max, 1.5, by default; at most the stage's 6 Nm); a warm start keeps its weights "
                         "under the new bound")
+    parser.add_argument("--n-starts", type=int, default=None,
+                        help="stage v2, a run from a random policy (the report variant, or --init none): random "
+                        "policies optimised in the model before the first trial, the best kept (train.yml's n_starts "
+                        "by default: 4 on the pendubot, 1 on the acrobot); compute only, no interaction")
     args = parser.parse_args(argv)
+    if args.n_starts is not None and (
+            isinstance(args.n_starts, bool) or not 1 <= args.n_starts <= 100 or args.stage != "v2"
+            or (args.variant == "robust" and (args.init is None or args.init.lower() != "none"))):
+        parser.error(f"--n-starts is for a stage-v2 run from a random policy (the report variant or --init none) "
+                     f"and must be in [1, 100], got {args.n_starts}")
     if args.stage != "v3" and (args.region_factor is not None or args.region_softness is not None):
         parser.error("--region-factor and --region-softness are for --stage v3")
     if args.u_max is not None and (args.stage == "hw" or (args.stage == "v2" and args.variant != "robust")
@@ -271,6 +280,8 @@ def _main(argv: Sequence[str] | None) -> None:
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, horizon=args.horizon))
     if args.u_max is not None:
         cfg = dataclasses.replace(cfg, u_max=args.u_max)
+    if args.n_starts is not None:
+        cfg = dataclasses.replace(cfg, n_starts=args.n_starts)
     if head_cfg is not None:  # the head file may also set the number of trials and steps per trial
         cfg = dataclasses.replace(cfg, balance_head=head_cfg)
         if head_cfg["n_trials"] is not None:
