@@ -118,7 +118,7 @@ def order(steps: dict[str, dict[str, Any]]) -> list[str]:
 
 
 def step_argv(step: dict[str, Any], seed: int, out: Path) -> list[str]:
-    """The step's arguments with ``{seed}`` and ``{out}`` filled in, and ``--out OUT/<step>`` added."""
+    """The step's arguments with ``{seed}`` and ``{out}`` filled in (:func:`commands` adds ``--out OUT/<step>``)."""
     return [a.replace("{seed}", str(seed)).replace("{out}", str(out)) for a in step["args"]]
 
 
@@ -162,12 +162,13 @@ def run_steps(plan: dict[str, Any], seed: int, out: Path, jobs: int,
     stopped (the finished ones stay, and a rerun reuses them)."""
     log = log or _say
     steps = plan["steps"]
-    names = order(steps)
+    found = commands(plan, seed, out)
+    names = list(found)  # in order
     t0 = time.perf_counter()
     info: dict[str, dict[str, Any]] = {}
     running: dict[str, tuple[subprocess.Popen, Any, float]] = {}
     failed: list[tuple[str, int]] = []
-    for name, (argv, reused) in commands(plan, seed, out).items():
+    for name, (argv, reused) in found.items():
         info[name] = {"command": _command(steps[name]["module"], argv), "argv": argv}
         if reused:
             info[name].update(reused=True, start_s=None, end_s=None, wall_s=None)
@@ -235,6 +236,7 @@ def _loop(steps, info, pending, running, failed, out, jobs, elapsed, log, status
                 log(f"[{end:6.0f} s] {name}: FAILED (exit {rc}); see {out / name / 'console.log'}")
             else:
                 log(f"[{end:6.0f} s] {name}: finished in {end - start:.0f} s")
+
 
 class StepFailed(RuntimeError):
     """A step of the pipeline exited with an error (``failed``: [(step, exit status)])."""
@@ -352,7 +354,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     fixed = {opt: _rel(out / spec["step"] / spec["file"]) for opt, spec in plan["deploy"].items() if "file" in spec}
     for opt, path in fixed.items():
-        if not (ROOT / path).is_file() and not Path(path).is_file():
+        if not (ROOT / path).is_file():  # _rel: relative to ROOT, or absolute
             print(f"error: step {plan['deploy'][opt]['step']!r} wrote no {path} (deploy option {opt})", file=sys.stderr)
             return 1
     options, choice = dict(fixed), None

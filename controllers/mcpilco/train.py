@@ -186,7 +186,7 @@ def _main(argv: Sequence[str] | None) -> None:
                         "by default: 4 on the pendubot, 1 on the acrobot); compute only, no interaction")
     args = parser.parse_args(argv)
     if args.n_starts is not None and (
-            isinstance(args.n_starts, bool) or not 1 <= args.n_starts <= 100 or args.stage != "v2"
+            not 1 <= args.n_starts <= 100 or args.stage != "v2"
             or (args.variant == "robust" and (args.init is None or args.init.lower() != "none"))):
         parser.error(f"--n-starts is for a stage-v2 run from a random policy (the report variant or --init none) "
                      f"and must be in [1, 100], got {args.n_starts}")
