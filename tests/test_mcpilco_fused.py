@@ -128,3 +128,31 @@ def test_compiled_energy_brake_equals_its_array_form():
         got, want = brake(X), brake.call_numpy(X)
         assert got.tobytes() == want.tobytes()
         assert 0 < np.sum(np.abs(got) == 6.0) < len(X)
+
+
+def test_energy_brake_leaves_the_balance_heads_catch_alone():
+    """brake_head_gate: where the braked policy's balance head has its gate above the level, the policy's torque
+    passes the brake unchanged (an arrival at the top with some speed is over the margin); elsewhere the brake acts
+    as without the option; the compiled path equals the array form; a policy without a head is braked as before."""
+    from controllers.mcpilco.policy import NumpyPolicy, head_error_numpy
+
+    params = load_stage("v2").robot_parameters("pendubot")
+    rng = np.random.default_rng(5)
+    arrays = {"log_lengthscales": np.zeros(6), "centers": rng.normal(0, 1, (20, 6)),
+              "linear_weights": rng.normal(0, 1, 20), "balance_gain": np.array([20.0, 21.0, 4.8, 3.6]),
+              "balance_log_width": np.log([0.5, 0.5, 3.0, 3.0])}
+    policy = NumpyPolicy.from_arrays(arrays, 1.5)
+    X = np.concatenate([[np.pi, 0.0, 0.0, 0.0] + rng.normal(0, 1, (500, 4)) * [0.1, 0.1, 1.5, 1.5],
+                        rng.normal(0, 1, (500, 4)) * [3.0, 3.0, 8.0, 8.0]])
+    plain = EnergyBrake(policy, params, 0, 0.1, 1.5)
+    gated = EnergyBrake(policy, params, 0, 0.1, 1.5, head_gate=0.5)
+    z = head_error_numpy(X) / [0.5, 0.5, 3.0, 3.0]
+    open_ = np.exp(-0.5 * (z * z).sum(1)) > 0.5
+    free, braked = policy(X), plain(X)
+    got = gated(X)
+    assert got.tobytes() == gated.call_numpy(X).tobytes()
+    assert np.array_equal(got[open_], free[open_]) and np.array_equal(got[~open_], braked[~open_])
+    assert (braked[open_] != free[open_]).sum() > 20  # the brake would have overridden the head there
+    assert open_.sum() > 100 and (~open_).sum() > 500
+    headless = EnergyBrake(lambda S: np.tanh(S[:, 0]), params, 0, 0.1, 1.5, head_gate=0.5)
+    assert headless(X).tobytes() == EnergyBrake(lambda S: np.tanh(S[:, 0]), params, 0, 0.1, 1.5)(X).tobytes()

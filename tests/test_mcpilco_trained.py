@@ -79,6 +79,28 @@ def test_robust_policy_alone_ends_in_the_success_box(robot):
     assert final_state_success(tr.X[last], stage.goal, stage.robustness["success_epsilon"]).all()
 
 
+def test_budget_deployment_balances_alone_with_the_head_gate():
+    """The pendubot's budget deployment (the pipeline's run, trained_policies/pendubot/pipeline_seed0_starts12/) with
+    deploy.yml's options: policy-only, its nominal run ends in the box for the whole last second since the recovery
+    policy's energy brake no longer acts inside the balance head's gate (brake_head_gate); with the brake everywhere
+    (the option off) it falls again after the catch at 1.5 s."""
+    folder = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12"
+    if not (folder / "main" / "policy.npz").is_file():
+        pytest.skip(f"no pipeline run at {folder}")
+    stage = load_stage("v2")
+    params = stage.robot_parameters("pendubot")
+    cfg = {**controller_config("mcpilco", "pendubot"), "use_lqr": False, "policy": str(folder / "main" / "policy.npz"),
+           "recovery_policy": str(folder / "head" / "trials" / "trial_0.npz")}
+    assert cfg["brake_head_gate"] == 0.5
+    ends = []
+    for gate in (0.5, None):
+        tr = simulate(deploy.build("pendubot", params, {**cfg, "brake_head_gate": gate}), params,
+                      config=SimConfig.from_stage(stage))
+        last = tr.T >= tr.T[-1] - 1.0
+        ends.append(bool(final_state_success(tr.X[last], stage.goal, stage.robustness["success_epsilon"]).all()))
+    assert ends == [True, False]
+
+
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_balance_head_policy_record(robot):
     """The recovery policy with its balance head that deploy.yml names comes from the training command with

@@ -117,14 +117,20 @@ class EnergyBrake:
     """The policy with an energy brake (``mcpilco_global``): where the total energy is more than ``margin`` J above
     the upright rest state's, the active joint gets ``-torque sign(q_a')`` instead of the policy's torque (power
     u q_a' < 0: energy only leaves), so a pendulum spinning after a v3 reset is slowed to the swing-up energy the
-    policy knows. Stateless (the hold controller calls it every 50 Hz sample)."""
+    policy knows. ``head_gate`` (None: off): the brake does not act where the policy's balance head
+    (:mod:`controllers.mcpilco.policy`) has its gate g above this, so near the top the head's catch is not overridden
+    by the brake (an arrival with some speed is above the margin); a policy without a head is braked as without it.
+    Stateless (the hold controller calls it every 50 Hz sample)."""
 
     def __init__(self, policy: Callable[[np.ndarray], np.ndarray], params: ModelParameters, active: int,
-                 margin: float, torque: float):
+                 margin: float, torque: float, head_gate: float | None = None):
         from simulator import plant
 
         self.policy, self.params, self.active = policy, params, int(active)
         self.margin, self.torque = float(margin), float(torque)
+        head = getattr(policy, "head", None)
+        # (gain, log width) of the head that the gate reads; None: the brake acts wherever the energy is over
+        self.gate = None if head_gate is None or head is None else (float(head_gate), np.exp(-head[1]))
         self.e_top = float(plant.total_energy(np.array([[np.pi, 0.0, 0.0, 0.0]]), params)[0])
         c = plant.constants(params)
         self._c = np.array([c.m11, c.m12, c.m22, c.h, c.m1gr1, c.m2gl1, c.m2g * c.r2], dtype=float)
@@ -134,8 +140,22 @@ class EnergyBrake:
         :func:`controllers.mcpilco.kernels.brake_rows`; the array form is :meth:`call_numpy`)."""
         X = np.ascontiguousarray(X, dtype=float)
         u = np.array(self.policy(X), dtype=float)
+        free = self._head_open(X)
+        kept = None if free is None else u[free]
         _kernels().brake_rows(X, self._c, self.e_top, self.margin, self.torque, self.active, u)
+        if free is not None:
+            u[free] = kept
         return u
+
+    def _head_open(self, X: np.ndarray) -> np.ndarray | None:
+        """Rows where the head's gate is above ``head_gate`` (not braked), or None without that option."""
+        if self.gate is None:
+            return None
+        from controllers.mcpilco.policy import head_error_numpy
+
+        level, inv_width = self.gate
+        z = head_error_numpy(X) * inv_width
+        return np.exp(-0.5 * (z * z).sum(1)) > level
 
     def call_numpy(self, X: np.ndarray) -> np.ndarray:
         """The same torques with numpy array operations (the reference for the compiled path)."""
@@ -143,6 +163,9 @@ class EnergyBrake:
 
         u = np.array(self.policy(X), dtype=float)
         over = plant.total_energy(X, self.params) - self.e_top > self.margin
+        free = self._head_open(np.asarray(X, dtype=float))
+        if free is not None:
+            over &= ~free
         if over.any():
             u[over] = -self.torque * np.sign(X[over, 2 + self.active])
         return u
@@ -187,8 +210,13 @@ def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[
     u_max = float(config.get("u_max") or meta.get("u_max") or 1.5)
     active = 0 if params.actuation[0] == 1.0 else 1
     fn = NumpyPolicy.from_arrays(arrays, u_max)
+    gate = config.get("brake_head_gate")
+    if gate is not None and not 0.0 < float(gate) <= 1.0:
+        raise HarnessError(f"brake_head_gate must be in (0, 1] (the balance head's gate level), got {gate}")
+    gate = None if gate is None else float(gate)
     if config.get("brake_energy") is not None:
-        fn = EnergyBrake(fn, params, active, float(config["brake_energy"]), float(config.get("brake_torque") or u_max))
+        fn = EnergyBrake(fn, params, active, float(config["brake_energy"]), float(config.get("brake_torque") or u_max),
+                         gate)
     mode = str(config.get("hold_mode") or meta.get("hold_mode") or "zoh")
     if mode not in HOLD_MODES:
         raise HarnessError(f"hold_mode must be one of {', '.join(HOLD_MODES)}, got {mode!r}")
@@ -199,7 +227,7 @@ def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[
         later = NumpyPolicy.from_arrays(r_arrays, r_max)
         if config.get("recovery_brake_energy") is not None:
             later = EnergyBrake(later, params, active, float(config["recovery_brake_energy"]),
-                                float(config.get("brake_torque") or r_max))
+                                float(config.get("brake_torque") or r_max), gate)
         later_from = float(config.get("recovery_after") if config.get("recovery_after") is not None else 0.0)
     first = PolicyController(fn, active, int(config.get("hold_steps", 10)), mode, later, later_from)
     step = config.get("rate_limit")

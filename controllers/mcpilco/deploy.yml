@@ -22,6 +22,8 @@ common:
   recovery_after: null         # s: from then on new policy actions come from recovery_policy (null with a policy: 0)
   recovery_brake_energy: null  # J: energy brake (deploy.EnergyBrake) on the recovery policy; null: none
   brake_torque: null           # Nm of the brakes; null: the policy's u_max
+  brake_head_gate: null        # the brakes do not act where the braked policy's balance head has its gate above
+                               # this (deploy.EnergyBrake; in (0, 1]); null: they act wherever the energy is over
   velocity_from_positions: null # the measured velocity's weight a in a v_meas + (1 - a) dq/dt (the positions'
                                # difference quotient, controllers/velocity_estimate.py) fed to policy and LQR; null: off
   lqr_Q: null                  # the stabiliser's Q / R diagonals; null: controllers/lqr.yml's (its ROA: controllers/roa.py)
@@ -75,6 +77,15 @@ pendubot:
   # test: adopt 8 ms if on validation seed 3 (unseen) at n 300 it beats the deployed row by more than 0.009: 0.738
   # -> 0.754 (delay family 0.773 -> 0.940), adopted (ablation_cost/validation_round7_lead_seed3.json)
   lqr_lead: 0.008
+  # tenth round: the recovery policy's energy brake (0.1 J) overrode its balance head at the top: a swing-up that
+  # arrives with some speed is over the margin, so the brake's -1.5 sign(q1') fought the head's catch (policy-only
+  # nominal run of the budget deployment, pipeline_seed0_starts12/: caught at 1.5 s, lost at 1.52 s). With
+  # brake_head_gate 0.5 the brake is off where the head's gate is above 0.5. Rule written before its test: adopt it
+  # on a robot where, on validation seed 6 (unseen) at n 300, n-perf 100, the avg with the LQR is at most 0.009
+  # below the deployed row's and the policy-only avg is higher: with the LQR 0.7559 -> 0.7564, policy-only 0.259 ->
+  # 0.289, adopted (the acrobot's rows were unchanged to 4 digits, not adopted;
+  # ablation_cost/validation_round10_brake_gate_seed6.json)
+  brake_head_gate: 0.5
 acrobot:
   # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
@@ -144,6 +155,7 @@ types:                       # the type of every option, null defaults included 
   recovery_after: float
   recovery_brake_energy: float
   brake_torque: float
+  brake_head_gate: float
   velocity_from_positions: float
   lqr_Q: floats
   lqr_R: floats
