@@ -120,6 +120,28 @@ def test_freeze_rbf_moves_only_the_head():
                     freeze_rbf=True)
 
 
+def test_freeze_gain_keeps_the_head_while_the_swing_up_part_moves():
+    """freeze_gain with freeze_widths (a head on the main policy, trained with it): the sum of Gaussians moves, the
+    head's gain and widths stay bit for bit; all three frozen is refused."""
+    from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
+
+    params = load_stage("v2").robot_parameters("pendubot")
+    model = SpeedIntegrationModel(params, ModelConfig())
+    arrays = _arrays()
+    pol = TorchPolicy.from_arrays(arrays, 1.5, freeze_widths=True, freeze_gain=True)
+    assert [p.requires_grad for p in pol.parameters()] == [True, True, True, False, False]
+    assert pol.trainable() == [pol.log_lengthscales, pol.centers, pol.linear_weights]
+    x0 = np.array([np.pi - 0.05, 0.02, 0.0, 0.0])
+    cfg = OptConfig(n_particles=8, horizon=10, max_steps=3, min_step=3)
+    optimise_policy(model, pol, x0, cfg, torch.Generator().manual_seed(0))
+    out = pol.arrays()
+    assert not np.array_equal(out["linear_weights"], arrays["linear_weights"])
+    for k in ("balance_gain", "balance_log_width"):
+        assert np.array_equal(out[k], arrays[k])
+    with pytest.raises(ValueError, match="leave nothing to train"):
+        TorchPolicy.from_arrays(arrays, 1.5, freeze_rbf=True, freeze_widths=True, freeze_gain=True)
+
+
 def test_head_can_hold_the_top_where_the_plain_policy_falls():
     """The form can represent balancing at 1.5 Nm and 50 Hz: a head with LQR gains on a policy whose sum of
     Gaussians pushes away holds 5 of 5 starts near the top (policy alone); the same policy without the head falls."""
@@ -152,6 +174,9 @@ def test_balance_head_option_configures_the_run(monkeypatch, tmp_path, torch_glo
 @pytest.mark.parametrize("text, msg", [("sigma: [1, 2, 3]\n", "sigma must be a list of 4"),
                                        ("sigma: [1, 2, 3, -1]\n", "sigma must be a list of 4"),
                                        ("sigma: [1, 1, 1, 1]\nfreeze_rbf: 2\n", "freeze_rbf must be"),
+                                       ("sigma: [1, 1, 1, 1]\nfreeze_gain: 1\n", "freeze_gain must be"),
+                                       ("sigma: [1, 1, 1, 1]\nfreeze_rbf: true\nfreeze_widths: true\nfreeze_gain: true\n",
+                                        "leave nothing to train"),
                                        ("sigma: [1, 1, 1, 1]\nsteps: 0\n", "steps must be"),
                                        ("sigma: [1, 1, 1, 1]\nwidth: 1\n", "unknown key 'width'"),
                                        ("- 1\n", "expected a mapping"), ("a: [\n", "")])
@@ -202,8 +227,12 @@ def test_init_lqr_in_the_head_file_is_validated(tmp_path, capsys):
     ok = tmp_path / "ok.yml"
     ok.write_text("sigma: [1, 1, 1, 1]\ninit_lqr: {Q: [1, 1, 0.5, 0], R: 2}\n")
     assert train.load_head_config(ok)["init_lqr"] == {"Q": [1.0, 1.0, 0.5, 0.0], "R": 2.0}
+    assert "freeze_gain" not in train.load_head_config(ok)  # absent when false: earlier runs' configs unchanged
+    ok.write_text("sigma: [1, 1, 1, 1]\nfreeze_gain: true\ninit_lqr: {Q: [1, 1, 0.5, 0], R: 2, model: prior}\n")
+    head = train.load_head_config(ok)
+    assert head["init_lqr"]["model"] == "prior" and head["freeze_gain"] is True
     for bad in ("init_lqr: {Q: [1, 1, 1], R: 1}", "init_lqr: {Q: [1, 1, 1, 1], R: 0}", "init_lqr: 3",
-                "init_lqr: {Q: [1, 1, 1, 1], R: 1, S: 2}"):
+                "init_lqr: {Q: [1, 1, 1, 1], R: 1, S: 2}", "init_lqr: {Q: [1, 1, 1, 1], R: 1, model: gp}"):
         path = tmp_path / "bad.yml"
         path.write_text("sigma: [1, 1, 1, 1]\n" + bad + "\n")
         with pytest.raises(SystemExit) as err:
@@ -244,6 +273,40 @@ def test_learn_starts_the_head_from_the_learnt_models_lqr(monkeypatch):
         torch.set_default_dtype(dtype)
     np.testing.assert_allclose(seen["gain"], seen["k"], rtol=1e-12)
     assert np.abs(seen["gain"]).max() > 1.0 and seen["frozen"] == [False, False, False, True, True]
+
+
+def test_learn_starts_the_head_from_the_prior_mean_models_lqr(monkeypatch):
+    """init_lqr model: prior: the first optimisation starts from the gain of the prior-mean model (no GP), the same
+    whatever the data, with the RBF part trained and the head frozen (freeze_gain, freeze_widths)."""
+    import dataclasses
+
+    from controllers.mcpilco import loop
+    from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
+
+    seen = {}
+
+    def fake_optimise(model, policy, x0, cfg, gen, progress=None, rand=None, along=None):
+        seen["gain"] = policy.arrays()["balance_gain"]
+        seen["frozen"] = [p.requires_grad for p in policy.parameters()]
+        raise _Stop
+
+    monkeypatch.setattr(loop, "optimise_policy", fake_optimise)
+    dtype = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        cfg = loop.LoopConfig(robot="acrobot", n_basis=8, explore_seconds=0.4, trial_seconds=0.4, n_trials=1,
+                              model=ModelConfig(n_inducing=10, hyper_max_points=20, hyper_steps=2),
+                              balance_head={"sigma": [0.3, 0.3, 2.0, 2.0], "freeze_widths": True, "freeze_gain": True,
+                                            "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 1.1, "model": "prior"}})
+        cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, n_particles=4, horizon=5))
+        with pytest.raises(_Stop):
+            loop.learn(cfg, 0, log=lambda s: None)
+    finally:
+        torch.set_default_dtype(dtype)
+    prior = loop.model_lqr_gain(SpeedIntegrationModel(load_stage("v2").robot_parameters("acrobot"), ModelConfig()),
+                                [0.97, 0.93, 0.39, 0.26], 1.1)
+    np.testing.assert_allclose(seen["gain"], prior, rtol=1e-12)
+    assert seen["frozen"] == [True, True, True, False, False]
 
 
 def test_the_heads_initial_policy_is_a_candidate_of_the_in_model_check(tmp_path):

@@ -145,7 +145,8 @@ def _multi_start(cfg: LoopConfig, model, first: TorchPolicy, gen: torch.Generato
 def _freeze(cfg: LoopConfig) -> dict[str, bool]:
     """The balance head's freeze flags of ``cfg`` as TorchPolicy keyword arguments (all False without a head)."""
     head = cfg.balance_head or {}
-    return {"freeze_rbf": bool(head.get("freeze_rbf", False)), "freeze_widths": bool(head.get("freeze_widths", False))}
+    return {"freeze_rbf": bool(head.get("freeze_rbf", False)), "freeze_widths": bool(head.get("freeze_widths", False)),
+            "freeze_gain": bool(head.get("freeze_gain", False))}
 
 
 def with_balance_head(arrays: dict[str, np.ndarray], head: dict[str, Any]) -> dict[str, np.ndarray]:
@@ -276,10 +277,13 @@ def learn(
         if trial_k == 0 and head_init and policy.head and not float(torch.abs(policy.head[0].detach()).max()):
             from controllers.mcpilco.policy import GAIN_SCALE
 
-            k0 = model_lqr_gain(model, head_init["Q"], head_init["R"])
+            prior = head_init.get("model", "learnt") == "prior"  # the prior mean alone: the GP left out
+            k0 = model_lqr_gain(SpeedIntegrationModel(params, cfg.model) if prior else model, head_init["Q"],
+                                head_init["R"])
             with torch.no_grad():
                 policy.head[0].copy_(torch.as_tensor(k0) / GAIN_SCALE)
-            log(f"balance head: initial gain from the learnt model's LQR at the top: {np.round(k0, 2).tolist()}")
+            which = "the prior-mean model's" if prior else "the learnt model's"
+            log(f"balance head: initial gain from {which} LQR at the top: {np.round(k0, 2).tolist()}")
             # the head's initial policy is a candidate of the in-model check too (as trial 0, without a real run
             # of its own: its swing-up part is the initial policy's, which was run)
             initial_candidate = policy.arrays()

@@ -113,13 +113,16 @@ def policy_apply(
 class TorchPolicy:
     """Trainable parameters ``log_lengthscales [6]``, ``centers [Nb, 6]``, ``linear_weights [Nb]`` (leaf tensors),
     and with ``head`` = (gain [4], log width [4]) the balance head's (gain held as gain / GAIN_SCALE).
-    ``freeze_rbf``: only the head is trained (:meth:`trainable`); ``freeze_widths``: not the head's gate widths."""
+    ``freeze_rbf``: only the head is trained (:meth:`trainable`); ``freeze_widths``: not the head's gate widths;
+    ``freeze_gain``: not the head's gain."""
 
     def __init__(self, log_lengthscales: torch.Tensor, centers: torch.Tensor, linear_weights: torch.Tensor, u_max: float,
                  head: tuple[torch.Tensor, torch.Tensor] | None = None, freeze_rbf: bool = False,
-                 freeze_widths: bool = False):
+                 freeze_widths: bool = False, freeze_gain: bool = False):
         if freeze_rbf and head is None:
             raise ValueError("freeze_rbf needs a balance head (nothing else would be trained)")
+        if freeze_rbf and freeze_widths and freeze_gain:
+            raise ValueError("freeze_rbf, freeze_widths and freeze_gain together leave nothing to train")
         rbf_grad = not freeze_rbf
         self.log_lengthscales = log_lengthscales.detach().clone().requires_grad_(rbf_grad)
         self.centers = centers.detach().clone().requires_grad_(rbf_grad)
@@ -129,13 +132,14 @@ class TorchPolicy:
         self.head: tuple = ()
         if head is not None:
             gain, log_width = head
-            self.head = ((gain.detach().clone() / GAIN_SCALE).requires_grad_(True),
+            self.head = ((gain.detach().clone() / GAIN_SCALE).requires_grad_(not freeze_gain),
                          log_width.detach().clone().requires_grad_(not freeze_widths))
         self.freeze_widths = bool(freeze_widths) and bool(self.head)
+        self.freeze_gain = bool(freeze_gain) and bool(self.head)
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray], u_max: float, freeze_rbf: bool = False,
-                    freeze_widths: bool = False) -> TorchPolicy:
+                    freeze_widths: bool = False, freeze_gain: bool = False) -> TorchPolicy:
         """From the npz layout (with the balance head where its keys are present)."""
         import torch
 
@@ -144,7 +148,7 @@ class TorchPolicy:
             head = tuple(torch.as_tensor(np.asarray(arrays[k], dtype=float)) for k in HEAD_KEYS)
         return cls(*(torch.as_tensor(np.asarray(arrays[k], dtype=float)) for k in ("log_lengthscales", "centers",
                                                                                    "linear_weights")),
-                   u_max, head, freeze_rbf, freeze_widths)
+                   u_max, head, freeze_rbf, freeze_widths, freeze_gain)
 
     @classmethod
     def random(cls, n_basis: int, u_max: float, gen: torch.Generator, vel_range: float = 2.0 * math.pi) -> TorchPolicy:
@@ -165,7 +169,7 @@ class TorchPolicy:
 
     def trainable(self) -> list[torch.Tensor]:
         """The parameters the optimiser moves (only the head's with ``freeze_rbf``; not its widths with
-        ``freeze_widths``)."""
+        ``freeze_widths``, not its gain with ``freeze_gain``)."""
         out = list(self.head) if self.freeze_rbf else self.parameters()
         return [p for p in out if p.requires_grad]
 

@@ -77,17 +77,20 @@ def load_head_config(path: Path) -> dict:
         raise HeadConfigError(f"{path}: {str(err).splitlines()[0]}") from None
     if not isinstance(raw, dict):
         raise HeadConfigError(f"{path}: expected a mapping with sigma and freeze_rbf")
-    known = ("sigma", "freeze_rbf", "freeze_widths", "n_trials", "steps", "init_lqr")
+    known = ("sigma", "freeze_rbf", "freeze_widths", "freeze_gain", "n_trials", "steps", "init_lqr")
     unknown = sorted(set(raw) - set(known))
     if unknown:
         raise HeadConfigError(f"{path}: unknown key {unknown[0]!r} (known: {', '.join(known)})")
     init = raw.get("init_lqr")
     if init is not None:
         q, r = (init.get("Q"), init.get("R")) if isinstance(init, dict) else (None, None)
-        if (not isinstance(init, dict) or set(init) != {"Q", "R"} or not isinstance(q, list) or len(q) != 4
-                or not all(_positive(v, zero_ok=True) for v in q) or not _positive(r)):
-            raise HeadConfigError(f"{path}: init_lqr must be a mapping with Q (4 numbers >= 0) and R (> 0), got {init!r}")
-        init = {"Q": [float(v) for v in q], "R": float(r)}
+        model = init.get("model", "learnt") if isinstance(init, dict) else None
+        if (not isinstance(init, dict) or not {"Q", "R"} <= set(init) <= {"Q", "R", "model"} or not isinstance(q, list)
+                or len(q) != 4 or not all(_positive(v, zero_ok=True) for v in q) or not _positive(r)
+                or model not in ("learnt", "prior")):
+            raise HeadConfigError(f"{path}: init_lqr must be a mapping with Q (4 numbers >= 0), R (> 0) and optionally "
+                                  f"model (learnt or prior), got {init!r}")
+        init = {"Q": [float(v) for v in q], "R": float(r), **({"model": model} if "model" in init else {})}
     for key in ("n_trials", "steps"):
         v = raw.get(key)
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 10000):
@@ -96,12 +99,15 @@ def load_head_config(path: Path) -> dict:
     if (not isinstance(sigma, list) or len(sigma) != 4
             or not all(_positive(v) for v in sigma)):
         raise HeadConfigError(f"{path}: sigma must be a list of 4 positive numbers, got {sigma!r}")
-    freeze, freeze_w = raw.get("freeze_rbf", False), raw.get("freeze_widths", False)
-    for key, v in (("freeze_rbf", freeze), ("freeze_widths", freeze_w)):
+    freeze, freeze_w, freeze_g = (raw.get(k, False) for k in ("freeze_rbf", "freeze_widths", "freeze_gain"))
+    for key, v in (("freeze_rbf", freeze), ("freeze_widths", freeze_w), ("freeze_gain", freeze_g)):
         if not isinstance(v, bool):
             raise HeadConfigError(f"{path}: {key} must be true or false, got {v!r}")
-    return {"sigma": [float(v) for v in sigma], "freeze_rbf": freeze, "freeze_widths": freeze_w,
-            "n_trials": raw.get("n_trials"), "steps": raw.get("steps"), "init_lqr": init}
+    if freeze and freeze_w and freeze_g:
+        raise HeadConfigError(f"{path}: freeze_rbf, freeze_widths and freeze_gain together leave nothing to train")
+    out = {"sigma": [float(v) for v in sigma], "freeze_rbf": freeze, "freeze_widths": freeze_w,
+           "n_trials": raw.get("n_trials"), "steps": raw.get("steps"), "init_lqr": init}
+    return {**out, "freeze_gain": True} if freeze_g else out  # (absent when false: earlier runs' configs unchanged)
 
 
 def _positive(v, zero_ok: bool = False) -> bool:
