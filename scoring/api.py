@@ -136,8 +136,9 @@ def _resolve_controller(controller: Any, robot: str) -> tuple[str, Any]:
     return name, made
 
 
-def open_out(out: Path) -> Any:
-    """Create ``out`` and take its lock (held until released): a second concurrent run is an error."""
+def open_out(out: Path, program: str = "scoring.run") -> Any:
+    """Create ``out`` and take its lock (held until released): a second concurrent run is an error (its message
+    names ``program``, the command that holds the folder)."""
     import fcntl
 
     if out.exists() and not out.is_dir():
@@ -155,7 +156,7 @@ def open_out(out: Path) -> Any:
         lock.seek(0)
         pid = lock.read().strip() or "?"
         lock.close()
-        raise HarnessError(f"--out {out}: another scoring.run (pid {pid}) is writing there; wait for it or use "
+        raise HarnessError(f"--out {out}: another {program} (pid {pid}) is writing there; wait for it or use "
                            "another --out") from None
     lock.seek(0)
     lock.truncate()

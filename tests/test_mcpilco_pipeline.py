@@ -241,7 +241,7 @@ def test_dry_run_prints_the_plan_and_runs_nothing(tmp_path):
     assert lines[3].startswith("head (after global): ") and f"--init {out}/global/policy.npz" in lines[3]
     assert lines[4:] == ["deploy recovery_policy: head: trials/trial_0.npz",
                          "deploy policy: robust: the trial with the highest validation avg"]
-    assert not any(out.iterdir())
+    assert not out.exists()  # nothing written, not even the folder
     # a finished step is marked, and the steps after an unfinished one are not
     steps = {"a": {"args": []}, "b": {"after": ["a"], "args": []}}
     plan = write_plan(tmp_path, steps)
@@ -249,3 +249,30 @@ def test_dry_run_prints_the_plan_and_runs_nothing(tmp_path):
     (out / "a" / "policy.json").unlink()
     lines = run_cli("--robot", "acrobot", "--plan", str(plan), "--out", str(out), "--dry-run").stdout.splitlines()
     assert "would be reused" not in lines[0] and "would be reused" not in lines[1]
+
+
+def test_a_second_pipeline_on_the_same_out_is_refused(tmp_path):
+    """While a pipeline runs, another on its --out is a one-line error (exit 2) naming the first's pid, and the
+    first is not disturbed; once it has finished, the folder is free again. --dry-run does not take the lock."""
+    import time
+
+    out = tmp_path / "o"
+    plan = write_plan(tmp_path, {"a": {"args": ["--sleep", "60"]}})
+    first = subprocess.Popen([sys.executable, "-m", "controllers.mcpilco.pipeline", "--robot", "acrobot", "--plan",
+                              str(plan), "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "a" / "console.log").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        second = run_cli("--robot", "acrobot", "--plan", str(plan), "--out", str(out))
+        assert second.returncode == 2 and second.stderr.count("\n") == 1, second.stderr
+        assert f"another controllers.mcpilco.pipeline (pid {first.pid}) is writing there" in second.stderr
+        dry = run_cli("--robot", "acrobot", "--plan", str(plan), "--out", str(out), "--dry-run")
+        assert dry.returncode == 0 and dry.stdout.startswith("a (after nothing)")
+        assert first.poll() is None  # still running
+    finally:
+        first.kill()
+        first.communicate(timeout=60)
+    quick = write_plan(tmp_path, {"a": {"args": []}})
+    assert run_cli("--robot", "acrobot", "--plan", str(quick), "--out", str(out)).returncode == 0

@@ -12,7 +12,8 @@ training run is single-threaded, so ``--jobs 2`` uses both cores of the developm
 A step whose ``policy.json`` already records the step's command, and whose ``after`` steps are reused too, is not run again (a rerun after a failure or an
 interruption keeps what was computed; ``deployment.json`` then says which steps were reused and its wall time is not
 a fresh run's). A failing step stops the pipeline once the steps already running have finished (exit 1, naming the
-step and its log); a bad plan or option is a one-line error with exit 2.
+step and its log); a bad plan or option is a one-line error with exit 2, and so is a second pipeline on an ``--out``
+that a running one holds (:func:`scoring.api.open_out`'s lock; ``--dry-run`` writes nothing and takes no lock).
 
 At the end, a ``choose: validation`` option takes the step's trial with the highest validation avg (the runs of
 :mod:`controllers.mcpilco.validate`, their own seed family) under ``deploy.yml``'s deployment with the pipeline's
@@ -330,12 +331,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = (args.out or ROOT / "runs" / "pipeline" / f"{args.robot}_seed{args.seed}").resolve()
         if out.exists() and not out.is_dir():
             raise PipelineError(f"--out {out} is a file, not a folder")
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-            (out / ".write_test").touch()
-            (out / ".write_test").unlink()
-        except OSError as err:
-            raise PipelineError(f"--out {out}: cannot write there ({err.strerror})") from None
+        if not args.dry_run:
+            from scoring.api import open_out
+            from simulator.errors import HarnessError
+
+            try:  # created and locked for the whole run: a second pipeline on the same folder is refused
+                lock = open_out(out, "controllers.mcpilco.pipeline")  # noqa: F841 - held until the process ends
+            except HarnessError as err:
+                raise PipelineError(str(err)) from None
     except PipelineError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
