@@ -4,6 +4,10 @@ the robust variant's policies balance by themselves (LQR off)."""
 
 from __future__ import annotations
 
+import hashlib
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -80,8 +84,8 @@ def test_robust_policy_alone_ends_in_the_success_box(robot):
 
 
 def test_budget_deployment_balances_alone_with_the_head_gate():
-    """The pendubot's budget deployment (the pipeline's run, trained_policies/pendubot/pipeline_seed0_starts12/) with
-    deploy.yml's options: policy-only, its nominal run ends in the box for the whole last second since the recovery
+    """The pendubot's budget deployment (the pipeline's run, trained_policies/pendubot/pipeline_seed0_starts12/, shipped
+    since the twelfth round) with deploy.yml's options: policy-only, its nominal run ends in the box for the whole last second since the recovery
     policy's energy brake no longer acts inside the balance head's gate (brake_head_gate); with the brake everywhere
     (the option off) it falls again after the catch at 1.5 s."""
     folder = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12"
@@ -89,9 +93,8 @@ def test_budget_deployment_balances_alone_with_the_head_gate():
         pytest.skip(f"no pipeline run at {folder}")
     stage = load_stage("v2")
     params = stage.robot_parameters("pendubot")
-    cfg = {**controller_config("mcpilco", "pendubot"), "use_lqr": False, "policy": str(folder / "main" / "policy.npz"),
-           "recovery_policy": str(folder / "head" / "trials" / "trial_0.npz")}
-    assert cfg["brake_head_gate"] == 0.5
+    cfg = {**controller_config("mcpilco", "pendubot"), "use_lqr": False}
+    assert cfg["brake_head_gate"] == 0.5 and cfg["policy"] == str((folder / "main" / "policy.npz").relative_to(POLICY_DIR.parent))
     ends = []
     for gate in (0.5, None):
         tr = simulate(deploy.build("pendubot", params, {**cfg, "brake_head_gate": gate}), params,
@@ -101,22 +104,55 @@ def test_budget_deployment_balances_alone_with_the_head_gate():
     assert ends == [True, False]
 
 
+def _run_record(policy_file: Path) -> tuple[Path, dict]:
+    """The training run a policy file comes from: its folder (a trial's is the folder above trials/) and the run's
+    record (policy.json there)."""
+    run = policy_file.parent.parent if policy_file.parent.name == "trials" else policy_file.parent
+    return run, json.loads((run / "policy.json").read_text())
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_balance_head_policy_record(robot):
     """The recovery policy with its balance head that deploy.yml names comes from the training command with
-    --balance-head: the run's record, its interaction budget (with the global policy it starts from) and the head."""
-    path = POLICY_DIR / robot / "balance" / "policy.npz"
-    if not path.is_file():
-        pytest.skip(f"no balance-head policy at {path}")
-    arrays, meta = load_policy(path)
+    --balance-head: the run's record, its interaction budget (with the global policy it starts from) and the head;
+    its sum of Gaussians is the global policy it started from (frozen), identified by the record's sha256."""
+    deployed = POLICY_DIR.parent / controller_config("mcpilco", robot)["recovery_policy"]
+    if not deployed.is_file():
+        pytest.skip(f"no balance-head policy at {deployed}")
+    run, meta = _run_record(deployed)
     assert "--balance-head" in meta["training_command"] and meta["config"]["balance_head"]["freeze_rbf"]
-    assert meta["interaction_s"] <= 60.0 and meta["own_interaction_s"] == 12.0
+    assert meta["interaction_s"] <= 60.0 and meta["own_interaction_s"] <= 12.0
     assert meta["policy_form"].endswith("+balance_head")
-    deployed = controller_config("mcpilco", robot)["recovery_policy"]
-    assert "/balance/" in deployed
-    rec, _ = load_policy(POLICY_DIR.parent / deployed)
-    init, _ = load_policy(POLICY_DIR / robot / "global" / "policy.npz")
-    for a in (arrays, rec):  # the sum of Gaussians is the global policy's (frozen), the head is new
+    init_file = run.parent / Path(meta["init_policy"]["path"]).parent.name / "policy.npz"
+    assert _sha256(init_file) == meta["init_policy"]["sha256"]
+    rec, _ = load_policy(deployed)
+    chosen, _ = load_policy(run / "policy.npz")
+    init, _ = load_policy(init_file)
+    for a in (chosen, rec):  # the sum of Gaussians is the global policy's (frozen), the head is new
         for k in ("log_lengthscales", "centers", "linear_weights"):
             assert np.array_equal(a[k], init[k])
         assert np.abs(a["balance_gain"]).max() > 10.0
+
+
+def test_pendubot_deployment_within_the_training_budget():
+    """Twelfth round: the pendubot's deployed files are the budget pipeline's seed-0 run; its deployment.json
+    records at most 30 min of wall time and 60 s of interaction for the whole chain, names these two files as its
+    deployment, and each file's run record is the step's command."""
+    folder = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12"
+    if not (folder / "deployment.json").is_file():
+        pytest.skip(f"no pipeline run at {folder}")
+    rec = json.loads((folder / "deployment.json").read_text())
+    assert rec["fresh"] and rec["wall_time_s"] <= 30 * 60 and rec["interaction_s"] <= 60.0
+    assert rec["interaction_s"] == sum(step["interaction_s"] for step in rec["steps"].values())
+    cfg = controller_config("mcpilco", "pendubot")
+    out = Path(rec["command"].split("--out ")[1])
+    for key in ("policy", "recovery_policy"):
+        shipped = POLICY_DIR.parent / cfg[key]
+        assert shipped.relative_to(folder) == Path(rec["deploy"][key]).relative_to(out)
+        run, meta = _run_record(shipped)
+        assert meta["training_command"] == rec["steps"][run.name]["command"]
+        assert meta["wall_time_s"] <= rec["wall_time_s"] and meta["interaction_s"] <= 60.0

@@ -86,6 +86,13 @@ pendubot:
   # 0.289, adopted (the acrobot's rows were unchanged to 4 digits, not adopted;
   # ablation_cost/validation_round10_brake_gate_seed6.json)
   brake_head_gate: 0.5
+  # twelfth round: issue 9 asks for a shipped deployment trained in at most 30 min and 60 s of interaction; the
+  # files above need 75 s (their recovery policy comes from three global runs). So, for that requirement and not
+  # for any result, the files are the budget pipeline's seed-0 run, every option above unchanged
+  # (pipeline_seed0_starts12/deployment.json: 22.8 min, 57 s; it validated 0.717 against the 75 s files' 0.755,
+  # validation_rule_seed5.json; trained_policies/README.md, twelfth round)
+  policy: trained_policies/pendubot/pipeline_seed0_starts12/main/policy.npz
+  recovery_policy: trained_policies/pendubot/pipeline_seed0_starts12/head/trials/trial_0.npz
 acrobot:
   # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row

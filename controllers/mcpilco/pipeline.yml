@@ -29,9 +29,10 @@ acrobot:
     recovery_policy: {step: head, file: trials/trial_0.npz}
     policy: {step: robust, choose: validation}
 pendubot:
-  # Not the shipped pendubot deployment: its recovery policy comes from a chain of three global runs (27 s of
-  # interaction), which with the report (21 s), the main policy (18 s) and the head (9 s) is over 60 s. This plan
-  # has one global run: the "budget deployment" of trained_policies/README.md (sixth round).
+  # One global run: the "budget deployment" of trained_policies/README.md (sixth round). Its seed-0 run
+  # (trained_policies/pendubot/pipeline_seed0_starts12/) is the shipped pendubot deployment since the twelfth round;
+  # the one shipped before took its recovery policy from a chain of three global runs (27 s of interaction), which
+  # with the report (21 s), the main policy (18 s) and the head (9 s) is over 60 s.
   steps:
     report:
       # 12 in-model starts instead of train.yml's 4 (compute, no interaction): in the report runs' logs only 1 start

@@ -169,8 +169,8 @@ def _main(argv: Sequence[str] | None) -> None:
                         "must stay up")
     parser.add_argument("--balance-head", nargs="?", type=Path, const=HEAD_FILE, default=None, metavar="YAML",
                         help="robust variant, stage v2: add a balance head (gated linear feedback about the top, "
-                        "controllers/mcpilco/policy.py) to the policy; YAML: gate widths, initial gain (0 or the learnt "
-                        "model's LQR), what is trained, trials and steps "
+                        "controllers/mcpilco/policy.py) to the policy; YAML: gate widths, initial gain (0, or the LQR of "
+                        "the learnt or the prior-mean model), whether it is frozen, what is trained, trials and steps "
                         f"(default {HEAD_FILE.relative_to(ROOT_POLICIES.parent)})")
     parser.add_argument("--stage", choices=("v2", "v3", "hw"), default="v2",
                         help="hw: retrain a shipped policy on the hardware-like plant (needs --init; "

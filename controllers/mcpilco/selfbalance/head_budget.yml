@@ -20,7 +20,8 @@ freeze_rbf: true              # train only the head: the swing-up part (the sum 
 # initial policy (trial 0), so the optimisation is kept only where the learnt model says it helped.
 freeze_widths: true
 # head_budget.yml (this file's copy): 1 trial of 20 steps, for the head's initial policy (trials/trial_0.npz) in
-# about 80 s and 9 s of interaction: the budget deployment of trained_policies/README.md ("Sixth round"), not shipped.
+# about 80 s and 9 s of interaction: the budget deployment of trained_policies/README.md ("Sixth round"), shipped on the pendubot since the twelfth round
+# (trained_policies/pendubot/pipeline_seed0_starts12/head/trials/trial_0.npz).
 # head.yml's run: 2 trials of 400 optimisation steps (train.yml's robust variant: 4 x 250), so that a head trained on the
 # pendubot's recovery policy (global/policy.npz, 48 s of interaction) stays within 60 s in total: 3 s exploration +
 # 3 s run of the initial policy + 2 x 3 s trials = 12 s.
