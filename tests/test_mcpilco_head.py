@@ -242,9 +242,9 @@ def test_init_lqr_in_the_head_file_is_validated(tmp_path, capsys):
         assert len(line) == 1 and "init_lqr must be a mapping" in line[0]
 
 
-def test_learn_starts_the_head_from_the_learnt_models_lqr(monkeypatch):
-    """With init_lqr the first optimisation starts from the gain of the model fitted to the first data (the RBF
-    part frozen), not from 0."""
+def _first_optimisation(monkeypatch, robot: str, balance_head: dict) -> dict:
+    """What a tiny loop.learn run hands its first policy optimisation (stopped there): the policy's head gain, the
+    learnt model's LQR gain (lqr.yml's Q, R 3.0) and which parameters train."""
     import dataclasses
 
     from controllers.mcpilco import loop
@@ -262,15 +262,22 @@ def test_learn_starts_the_head_from_the_learnt_models_lqr(monkeypatch):
     dtype = torch.get_default_dtype()
     torch.set_default_dtype(torch.float64)
     try:
-        cfg = loop.LoopConfig(robot="pendubot", n_basis=8, explore_seconds=0.4, trial_seconds=0.4, n_trials=1,
+        cfg = loop.LoopConfig(robot=robot, n_basis=8, explore_seconds=0.4, trial_seconds=0.4, n_trials=1,
                               model=ModelConfig(n_inducing=10, hyper_max_points=20, hyper_steps=2),
-                              balance_head={"sigma": [0.5, 0.5, 3.0, 3.0], "freeze_rbf": True,
-                                            "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 3.0}})
+                              balance_head=balance_head)
         cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, n_particles=4, horizon=5))
         with pytest.raises(_Stop):
             loop.learn(cfg, 0, log=lambda s: None)
     finally:
         torch.set_default_dtype(dtype)
+    return seen
+
+
+def test_learn_starts_the_head_from_the_learnt_models_lqr(monkeypatch):
+    """With init_lqr the first optimisation starts from the gain of the model fitted to the first data (the RBF
+    part frozen), not from 0."""
+    seen = _first_optimisation(monkeypatch, "pendubot", {"sigma": [0.5, 0.5, 3.0, 3.0], "freeze_rbf": True,
+                                                         "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 3.0}})
     np.testing.assert_allclose(seen["gain"], seen["k"], rtol=1e-12)
     assert np.abs(seen["gain"]).max() > 1.0 and seen["frozen"] == [False, False, False, True, True]
 
@@ -278,31 +285,12 @@ def test_learn_starts_the_head_from_the_learnt_models_lqr(monkeypatch):
 def test_learn_starts_the_head_from_the_prior_mean_models_lqr(monkeypatch):
     """init_lqr model: prior: the first optimisation starts from the gain of the prior-mean model (no GP), the same
     whatever the data, with the RBF part trained and the head frozen (freeze_gain, freeze_widths)."""
-    import dataclasses
-
     from controllers.mcpilco import loop
     from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
 
-    seen = {}
-
-    def fake_optimise(model, policy, x0, cfg, gen, progress=None, rand=None, along=None):
-        seen["gain"] = policy.arrays()["balance_gain"]
-        seen["frozen"] = [p.requires_grad for p in policy.parameters()]
-        raise _Stop
-
-    monkeypatch.setattr(loop, "optimise_policy", fake_optimise)
-    dtype = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    try:
-        cfg = loop.LoopConfig(robot="acrobot", n_basis=8, explore_seconds=0.4, trial_seconds=0.4, n_trials=1,
-                              model=ModelConfig(n_inducing=10, hyper_max_points=20, hyper_steps=2),
-                              balance_head={"sigma": [0.3, 0.3, 2.0, 2.0], "freeze_widths": True, "freeze_gain": True,
-                                            "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 1.1, "model": "prior"}})
-        cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, n_particles=4, horizon=5))
-        with pytest.raises(_Stop):
-            loop.learn(cfg, 0, log=lambda s: None)
-    finally:
-        torch.set_default_dtype(dtype)
+    seen = _first_optimisation(monkeypatch, "acrobot", {
+        "sigma": [0.3, 0.3, 2.0, 2.0], "freeze_widths": True, "freeze_gain": True,
+        "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 1.1, "model": "prior"}})
     prior = loop.model_lqr_gain(SpeedIntegrationModel(load_stage("v2").robot_parameters("acrobot"), ModelConfig()),
                                 [0.97, 0.93, 0.39, 0.26], 1.1)
     np.testing.assert_allclose(seen["gain"], prior, rtol=1e-12)
