@@ -156,3 +156,29 @@ def test_pendubot_deployment_within_the_training_budget():
         run, meta = _run_record(shipped)
         assert meta["training_command"] == rec["steps"][run.name]["command"]
         assert meta["wall_time_s"] <= rec["wall_time_s"] and meta["interaction_s"] <= 60.0
+
+
+def test_acrobot_policy_only_validation_record():
+    """Thirteenth round (trained_policies/acrobot/validation_round13_seed7.json): the shipped acrobot deployment's
+    policy-only performance row on validation seed 7 (100 plants within +-1 %) is recomputed, and every retrain
+    the rule looked at is within the budget and balances alone in fewer than half of those runs."""
+    from controllers.mcpilco.validate import evaluate, validation_runs
+
+    record = POLICY_DIR / "acrobot" / "validation_round13_seed7.json"
+    if not record.is_file():
+        pytest.skip(f"no record at {record}")
+    rows = {r["name"]: r for r in json.loads(record.read_text())}
+    stage = load_stage("v2")
+    params = stage.robot_parameters("acrobot")
+    runs = validation_runs(stage, params, 0, 100, 7, perf_spread=0.01)
+    cfg = {**controller_config("mcpilco", "acrobot"), "use_lqr": False}
+    got = evaluate(lambda: deploy.build("acrobot", params, cfg), runs, stage)
+    want = rows["shipped"]["policy_only"]
+    assert got["perf_success"] == want["perf_success"] == 0.27
+    np.testing.assert_allclose(got["perf"], want["perf"], rtol=1e-9)
+    for seed in (2, 3):
+        row = rows[f"pipeline_seed{seed}"]
+        rec = json.loads((POLICY_DIR / "acrobot" / f"pipeline_seed{seed}" / "deployment.json").read_text())
+        assert rec["wall_time_s"] <= 30 * 60 and rec["interaction_s"] <= 60.0
+        assert Path(row["policy"]).name == Path(rec["deploy"]["policy"]).name
+        assert row["policy_only"]["perf_success"] < 0.5

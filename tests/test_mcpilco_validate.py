@@ -64,6 +64,19 @@ def test_every_option_sees_the_same_noise_draws():
     assert first["perf_success"] == 1.0 and first["perf_quality"] == first["perf"] > 0.0
 
 
+
+def test_performance_runs_alone():
+    """n 0: only performance runs; their row is the one they have among robustness runs, the families NaN."""
+    from controllers.registry import make_controller
+
+    stage = load_stage("v2")
+    params = stage.robot_parameters("pendubot")
+    make = lambda: make_controller("mcpilco", "pendubot")
+    alone = validate.evaluate(make, validate.validation_runs(stage, params, 0, 2, seed=0), stage)
+    mixed = validate.evaluate(make, validate.validation_runs(stage, params, 1, 2, seed=0), stage)
+    assert alone["perf"] == mixed["perf"] > 0.0 and alone["perf_success"] == mixed["perf_success"]
+    assert all(np.isnan(alone[f]) for f in validate.FAMILIES) and np.isnan(alone["avg"])
+
 def test_validate_cli_bad_input_exits_2(capsys):
     assert validate.main(["--robot", "pendubot", "--n", "0"]) == 2
     assert "error:" in capsys.readouterr().err

@@ -132,7 +132,7 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
     n_p = len(perf_runs)
     res.X, res.failure = res.X[n_p:], res.failure[n_p:]
     ok = final_state_success(res.X[:, -1], stage.goal, stage.robustness["success_epsilon"])
-    ok = ok & np.array([f is None for f in res.failure])
+    ok = ok & np.array([f is None for f in res.failure], dtype=bool)
     fam = np.array([r["family"] for r in rob_runs])
     for f in FAMILIES:
         out[f] = float(ok[fam == f].mean()) if (fam == f).any() else float("nan")
