@@ -182,3 +182,22 @@ def test_acrobot_policy_only_validation_record():
         assert rec["wall_time_s"] <= 30 * 60 and rec["interaction_s"] <= 60.0
         assert Path(row["policy"]).name == Path(rec["deploy"]["policy"]).name
         assert row["policy_only"]["perf_success"] < 0.5
+
+
+def test_pendubot_lqr_options_record():
+    """Fourteenth round (pendubot/pipeline_seed0_starts12/validation_round14_options_seed0.json): the deployed
+    LQR options are the best row of the grid, and that row is recomputed on the same validation runs."""
+    from controllers.mcpilco.validate import evaluate, validation_runs
+
+    record = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12" / "validation_round14_options_seed0.json"
+    if not record.is_file():
+        pytest.skip(f"no record at {record}")
+    rows = json.loads(record.read_text())
+    cfg = controller_config("mcpilco", "pendubot")
+    best = max(rows, key=lambda r: r["avg"])
+    assert all(cfg[k] == v for k, v in best["options"].items()) and len(rows) == 29
+    stage = load_stage("v2")
+    params = stage.robot_parameters("pendubot")
+    got = evaluate(lambda: deploy.build("pendubot", params, cfg),
+                   validation_runs(stage, params, 300, 100, best["seed"], perf_spread=0.01), stage)
+    np.testing.assert_allclose([got["perf"], got["rob"]], [best["perf"], best["rob"]], rtol=1e-9)
