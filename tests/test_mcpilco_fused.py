@@ -83,7 +83,7 @@ def test_fused_attributes_follow_the_composed_ones():
     assert np.array_equal(fused.active_second, composed.active_second)
     assert np.array_equal(fused.switch_times, composed.switch_times, equal_nan=True)
     assert np.array_equal(fused.last, composed.last) and np.array_equal(fused.on_second, composed.on_second)
-    assert fused.rho == composed.rho and fused.mode == "ramp" and fused.policy_meta == composed.policy_meta
+    assert fused.rho == composed.rho and fused.mode == cfg["hold_mode"] and fused.policy_meta == composed.policy_meta
     with pytest.raises(ValueError, match="reset_batch"):
         fused.get_control_batch(0.0, X[:3])
 

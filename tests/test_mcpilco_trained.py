@@ -85,7 +85,7 @@ def test_robust_policy_alone_ends_in_the_success_box(robot):
 
 def test_budget_deployment_balances_alone_with_the_head_gate():
     """The pendubot's budget deployment (the pipeline's run, trained_policies/pendubot/pipeline_seed0_starts12/, shipped
-    since the twelfth round) with deploy.yml's options: policy-only, its nominal run ends in the box for the whole last second since the recovery
+    since the twelfth round) with deploy.yml's options of the tenth round: policy-only, its nominal run ends in the box for the whole last second since the recovery
     policy's energy brake no longer acts inside the balance head's gate (brake_head_gate); with the brake everywhere
     (the option off) it falls again after the catch at 1.5 s."""
     folder = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12"
@@ -93,8 +93,10 @@ def test_budget_deployment_balances_alone_with_the_head_gate():
         pytest.skip(f"no pipeline run at {folder}")
     stage = load_stage("v2")
     params = stage.robot_parameters("pendubot")
-    cfg = {**controller_config("mcpilco", "pendubot"), "use_lqr": False}
-    assert cfg["brake_head_gate"] == 0.5 and cfg["policy"] == str((folder / "main" / "policy.npz").relative_to(POLICY_DIR.parent))
+    # the tenth round's options (the fifteenth round changed the handover: recovery_after, rate limit, hold)
+    cfg = {**controller_config("mcpilco", "pendubot"), "use_lqr": False, "recovery_after": 1.5, "rate_limit": 0.2,
+           "rate_limit_lqr_steps": 10, "hold_mode": "ramp"}
+    assert cfg["policy"] == str((folder / "main" / "policy.npz").relative_to(POLICY_DIR.parent))
     ends = []
     for gate in (0.5, None):
         tr = simulate(deploy.build("pendubot", params, {**cfg, "brake_head_gate": gate}), params,
@@ -196,8 +198,32 @@ def test_pendubot_lqr_options_record():
     cfg = controller_config("mcpilco", "pendubot")
     best = max(rows, key=lambda r: r["avg"])
     assert all(cfg[k] == v for k, v in best["options"].items()) and len(rows) == 29
+    # the other options as they were in that round (the fifteenth and sixteenth rounds changed the handover)
+    cfg = {**cfg, "recovery_after": 1.5, "rate_limit": 0.2, "rate_limit_lqr_steps": 10, "hold_mode": "ramp",
+           "brake_head_gate": 0.5}
     stage = load_stage("v2")
     params = stage.robot_parameters("pendubot")
     got = evaluate(lambda: deploy.build("pendubot", params, cfg),
                    validation_runs(stage, params, 300, 100, best["seed"], perf_spread=0.01), stage)
     np.testing.assert_allclose([got["perf"], got["rob"]], [best["perf"], best["rob"]], rtol=1e-9)
+
+
+def test_pendubot_handover_record():
+    """Sixteenth round (pendubot/pipeline_seed0_starts12/validation_round16_seed9.json): deploy.yml has the adopted
+    options, and their policy-only performance-run success rate on validation seed 9 is recomputed (the runs
+    alone), more than 0.05 above the options before."""
+    from controllers.mcpilco.validate import evaluate, validation_runs
+
+    record = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12" / "validation_round16_seed9.json"
+    if not record.is_file():
+        pytest.skip(f"no record at {record}")
+    rows = [r for r in json.loads(record.read_text()) if r["options"].get("use_lqr") is False]
+    before, after = rows
+    cfg = {**controller_config("mcpilco", "pendubot"), "use_lqr": False}
+    assert all(cfg[k] == v for k, v in after["options"].items())
+    stage = load_stage("v2")
+    params = stage.robot_parameters("pendubot")
+    runs = validation_runs(stage, params, 0, 100, 9, perf_spread=0.01)
+    got = evaluate(lambda: deploy.build("pendubot", params, cfg), runs, stage)
+    assert got["perf_success"] == after["perf_success"] > before["perf_success"] + 0.05
+    np.testing.assert_allclose(got["perf"], after["perf"], rtol=1e-9)

@@ -93,6 +93,26 @@ pendubot:
   # validation_rule_seed5.json; trained_policies/README.md, twelfth round)
   policy: trained_policies/pendubot/pipeline_seed0_starts12/main/policy.npz
   recovery_policy: trained_policies/pendubot/pipeline_seed0_starts12/head/trials/trial_0.npz
+  # fourteenth round: rho x R x lead, then the switch back, re-chosen for these files: the deployed ones stay
+  # (pipeline_seed0_starts12/validation_round14_options_seed0.json). Fifteenth round, rule written before the grid:
+  # recovery_after x rate_limit x rate_limit_lqr_steps x hold_mode (3 x 3 x 3 x 2) on validation seed 0, best avg
+  # with the LQR (0.7469 against the deployed 0.7176); adopted if on seed 8 (unseen) it beats the deployed row by
+  # more than 0.009 with the LQR and its policy-only avg is at least the deployed's - 0.009: 0.7233 -> 0.7392,
+  # policy-only 0.157 -> 0.234 (performance-run successes 0.19 -> 0.51), adopted
+  # (pipeline_seed0_starts12/validation_round15_{seed0,seed8}.json)
+  recovery_after: 1.0
+  rate_limit: 0.1
+  rate_limit_lqr_steps: 25
+  hold_mode: zoh
+  # sixteenth round, rule written before the grid: for a policy-only run that succeeds more reliably,
+  # recovery_after {0.5, 1} x rate_limit {0.05, 0.1} x hold_mode x recovery_brake_energy {0.1, 0.3} x
+  # brake_head_gate {0.5, 0.8} on validation seed 0, with the LQR and without; among the candidates within 0.009 of
+  # the best avg with the LQR, the highest policy-only performance-run success rate: recovery 0.5 s, gate 0.8 (0.65
+  # against 0.43; with the LQR 0.7578 against 0.7469); adopted if on seed 9 (unseen) that rate beats the deployed
+  # row's by more than 0.05 and the avg with the LQR is at least the deployed's - 0.009: 0.48 -> 0.71, 0.7493 ->
+  # 0.7584, adopted (pipeline_seed0_starts12/validation_round16_{seed0,seed9}.json)
+  recovery_after: 0.5
+  brake_head_gate: 0.8
 acrobot:
   # randomised run, trial 4 at 8 x the ROA; rate limit 0.2 Nm/step on the policy (not on the LQR) and back to the
   # policy beyond 1.5 rad: 0.428 against 0.376 without (robust/validation_trial_4_deploy.json; the cost-only row
