@@ -23,6 +23,8 @@ from simulator.stage import load_stage
 
 ROBOTS = ["pendubot", "acrobot"]
 VARIANTS = {"robust": "mcpilco", "report": "mcpilco_report"}
+#: the pendubot's handover options from the fourth to the fourteenth round (the fifteenth and sixteenth changed them)
+TENTH_ROUND_HANDOVER = {"recovery_after": 1.5, "rate_limit": 0.2, "rate_limit_lqr_steps": 10, "hold_mode": "ramp"}
 
 
 def _load(robot: str, variant: str):
@@ -69,18 +71,39 @@ def test_deployed_mcpilco_ends_upright(robot, name):
     assert np.abs(y[2:]).max() < 0.1
 
 
+def _balances_alone(robot: str, cfg: dict) -> bool:
+    """The nominal 10 s run of the deployment ``cfg`` is in the stage's success box for the whole last second."""
+    stage = load_stage("v2")
+    params = stage.robot_parameters(robot)
+    tr = simulate(deploy.build(robot, params, cfg), params, config=SimConfig.from_stage(stage))
+    last = tr.T >= tr.T[-1] - 1.0
+    return bool(final_state_success(tr.X[last], stage.goal, stage.robustness["success_epsilon"]).all())
+
+
+def _record(path: Path):
+    """A validation record's json (the test is skipped where it is absent)."""
+    if not path.is_file():
+        pytest.skip(f"no record at {path}")
+    return json.loads(path.read_text())
+
+
+def _validate(robot: str, cfg: dict, n: int, n_perf: int, seed: int) -> dict:
+    """controllers.mcpilco.validate's row of the deployment ``cfg`` (performance runs within +-1 %)."""
+    from controllers.mcpilco.validate import evaluate, validation_runs
+
+    stage = load_stage("v2")
+    params = stage.robot_parameters(robot)
+    runs = validation_runs(stage, params, n, n_perf, seed, perf_spread=0.01)
+    return evaluate(lambda: deploy.build(robot, params, cfg), runs, stage)
+
+
 @pytest.mark.parametrize("robot", ROBOTS)
 def test_robust_policy_alone_ends_in_the_success_box(robot):
     """use_lqr: false: the nominal 10 s run of mcpilco ends inside the stage's success box, and by balancing: in
     the box for the whole last second (the fourth deployment's acrobot run ends in the box by passing through it
     at 9.7 s, which is not what the issue asks for)."""
     _load(robot, "robust")
-    stage = load_stage("v2")
-    params = stage.robot_parameters(robot)
-    cfg = {**controller_config("mcpilco", robot), "use_lqr": False}
-    tr = simulate(deploy.build(robot, params, cfg), params, config=SimConfig.from_stage(stage))
-    last = tr.T >= tr.T[-1] - 1.0
-    assert final_state_success(tr.X[last], stage.goal, stage.robustness["success_epsilon"]).all()
+    assert _balances_alone(robot, {**controller_config("mcpilco", robot), "use_lqr": False})
 
 
 def test_budget_deployment_balances_alone_with_the_head_gate():
@@ -91,18 +114,9 @@ def test_budget_deployment_balances_alone_with_the_head_gate():
     folder = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12"
     if not (folder / "main" / "policy.npz").is_file():
         pytest.skip(f"no pipeline run at {folder}")
-    stage = load_stage("v2")
-    params = stage.robot_parameters("pendubot")
-    # the tenth round's options (the fifteenth round changed the handover: recovery_after, rate limit, hold)
-    cfg = {**controller_config("mcpilco", "pendubot"), "use_lqr": False, "recovery_after": 1.5, "rate_limit": 0.2,
-           "rate_limit_lqr_steps": 10, "hold_mode": "ramp"}
+    cfg = {**controller_config("mcpilco", "pendubot"), "use_lqr": False, **TENTH_ROUND_HANDOVER}
     assert cfg["policy"] == str((folder / "main" / "policy.npz").relative_to(POLICY_DIR.parent))
-    ends = []
-    for gate in (0.5, None):
-        tr = simulate(deploy.build("pendubot", params, {**cfg, "brake_head_gate": gate}), params,
-                      config=SimConfig.from_stage(stage))
-        last = tr.T >= tr.T[-1] - 1.0
-        ends.append(bool(final_state_success(tr.X[last], stage.goal, stage.robustness["success_epsilon"]).all()))
+    ends = [_balances_alone("pendubot", {**cfg, "brake_head_gate": gate}) for gate in (0.5, None)]
     assert ends == [True, False]
 
 
@@ -164,17 +178,8 @@ def test_acrobot_policy_only_validation_record():
     """Thirteenth round (trained_policies/acrobot/validation_round13_seed7.json): the shipped acrobot deployment's
     policy-only performance row on validation seed 7 (100 plants within +-1 %) is recomputed, and every retrain
     the rule looked at is within the budget and balances alone in fewer than half of those runs."""
-    from controllers.mcpilco.validate import evaluate, validation_runs
-
-    record = POLICY_DIR / "acrobot" / "validation_round13_seed7.json"
-    if not record.is_file():
-        pytest.skip(f"no record at {record}")
-    rows = {r["name"]: r for r in json.loads(record.read_text())}
-    stage = load_stage("v2")
-    params = stage.robot_parameters("acrobot")
-    runs = validation_runs(stage, params, 0, 100, 7, perf_spread=0.01)
-    cfg = {**controller_config("mcpilco", "acrobot"), "use_lqr": False}
-    got = evaluate(lambda: deploy.build("acrobot", params, cfg), runs, stage)
+    rows = {r["name"]: r for r in _record(POLICY_DIR / "acrobot" / "validation_round13_seed7.json")}
+    got = _validate("acrobot", {**controller_config("mcpilco", "acrobot"), "use_lqr": False}, 0, 100, 7)
     want = rows["shipped"]["policy_only"]
     assert got["perf_success"] == want["perf_success"] == 0.27
     np.testing.assert_allclose(got["perf"], want["perf"], rtol=1e-9)
@@ -189,22 +194,12 @@ def test_acrobot_policy_only_validation_record():
 def test_pendubot_lqr_options_record():
     """Fourteenth round (pendubot/pipeline_seed0_starts12/validation_round14_options_seed0.json): the deployed
     LQR options are the best row of the grid, and that row is recomputed on the same validation runs."""
-    from controllers.mcpilco.validate import evaluate, validation_runs
-
-    record = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12" / "validation_round14_options_seed0.json"
-    if not record.is_file():
-        pytest.skip(f"no record at {record}")
-    rows = json.loads(record.read_text())
+    rows = _record(POLICY_DIR / "pendubot" / "pipeline_seed0_starts12" / "validation_round14_options_seed0.json")
     cfg = controller_config("mcpilco", "pendubot")
     best = max(rows, key=lambda r: r["avg"])
     assert all(cfg[k] == v for k, v in best["options"].items()) and len(rows) == 29
     # the other options as they were in that round (the fifteenth and sixteenth rounds changed the handover)
-    cfg = {**cfg, "recovery_after": 1.5, "rate_limit": 0.2, "rate_limit_lqr_steps": 10, "hold_mode": "ramp",
-           "brake_head_gate": 0.5}
-    stage = load_stage("v2")
-    params = stage.robot_parameters("pendubot")
-    got = evaluate(lambda: deploy.build("pendubot", params, cfg),
-                   validation_runs(stage, params, 300, 100, best["seed"], perf_spread=0.01), stage)
+    got = _validate("pendubot", {**cfg, **TENTH_ROUND_HANDOVER, "brake_head_gate": 0.5}, 300, 100, best["seed"])
     np.testing.assert_allclose([got["perf"], got["rob"]], [best["perf"], best["rob"]], rtol=1e-9)
 
 
@@ -212,18 +207,11 @@ def test_pendubot_handover_record():
     """Sixteenth round (pendubot/pipeline_seed0_starts12/validation_round16_seed9.json): deploy.yml has the adopted
     options, and their policy-only performance-run success rate on validation seed 9 is recomputed (the runs
     alone), more than 0.05 above the options before."""
-    from controllers.mcpilco.validate import evaluate, validation_runs
-
-    record = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12" / "validation_round16_seed9.json"
-    if not record.is_file():
-        pytest.skip(f"no record at {record}")
-    rows = [r for r in json.loads(record.read_text()) if r["options"].get("use_lqr") is False]
+    record = _record(POLICY_DIR / "pendubot" / "pipeline_seed0_starts12" / "validation_round16_seed9.json")
+    rows = [r for r in record if r["options"].get("use_lqr") is False]
     before, after = rows
     cfg = {**controller_config("mcpilco", "pendubot"), "use_lqr": False}
     assert all(cfg[k] == v for k, v in after["options"].items())
-    stage = load_stage("v2")
-    params = stage.robot_parameters("pendubot")
-    runs = validation_runs(stage, params, 0, 100, 9, perf_spread=0.01)
-    got = evaluate(lambda: deploy.build("pendubot", params, cfg), runs, stage)
+    got = _validate("pendubot", cfg, 0, 100, 9)
     assert got["perf_success"] == after["perf_success"] > before["perf_success"] + 0.05
     np.testing.assert_allclose(got["perf"], after["perf"], rtol=1e-9)

@@ -32,7 +32,8 @@ common:
   delay_compensation: null     # steps: a measurement delay up to this many is identified and predicted over
                                # (controllers/mcpilco/delay.py); null: off
 # Per robot, chosen on the validation runs (python -m controllers.mcpilco.validate, n 100, n-perf 100; the json
-# files named below; README: trained_policies/README.md), never on scoring results:
+# files named below; README: trained_policies/README.md), never on scoring results. A key given again further
+# down replaces the earlier one (each round's comment and value are kept as its record):
 pendubot:
   # the cost-only training row (robust loop, score-aware cost, no randomisation) validated best: 0.505 against
   # 0.486 for the randomised run's best trial (trial 1 + rate limit 0.05 + switch back 1.5); the rate limit and the
