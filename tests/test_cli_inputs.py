@@ -117,6 +117,8 @@ def test_set_overrides_options_with_their_declared_types(tmp_path):
                               cwd=tmp_path), "does not exist")
     assert_one_line_error(cli("--controller", "mcpilco", "--robot", "pendubot", "--set", "brake_head_gate=1.5", *PERF,
                               cwd=tmp_path), "brake_head_gate must be in (0, 1]")
+    assert_one_line_error(cli("--controller", "mcpilco", "--robot", "acrobot", "--set", "balance_head_level=-2", *PERF,
+                              cwd=tmp_path), "balance_head_level must be a positive number")
     assert_one_line_error(cli("--controller", "tvlqr", "--robot", "pendubot", "--set", "num_break", *PERF,
                               cwd=tmp_path), "KEY=VALUE")
 

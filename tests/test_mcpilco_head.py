@@ -4,6 +4,8 @@ Gaussians could not, and the training command's --balance-head option."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -327,3 +329,80 @@ def test_the_heads_initial_policy_is_a_candidate_of_the_in_model_check(tmp_path)
     assert out["chosen_trial"] in (0, 1)
     assert not np.array_equal(out["initial_arrays"]["balance_gain"], out["trial_arrays"][0]["balance_gain"])
     assert out["arrays"]["balance_gain"].shape == (4,)
+
+
+def test_gated_head_has_the_precision_gate_in_both_numpy_paths():
+    """NumpyPolicy.with_gated_head: the gate exp(-1/2 e^T W e) with a full precision matrix, the compiled path equal
+    to the array form bit for bit and row-independent; with W = diag(sigma^-2) it is the widths' head; it replaces
+    the policy's own head and leaves the policy it came from unchanged; bad matrices are refused."""
+    arrays = _arrays()
+    X = _states()
+    pol = NumpyPolicy.from_arrays(arrays, 1.5)
+    before = pol(X)
+    diag = pol.with_gated_head(arrays["balance_gain"], np.diag(SIGMA ** -2.0))
+    np.testing.assert_allclose(diag(X), before, rtol=0, atol=1e-12)
+    rng = np.random.default_rng(3)
+    M = rng.normal(0, 1, (4, 4))
+    W = M @ M.T + 0.5 * np.eye(4)
+    gated = pol.with_gated_head([50.0, 20.0, 10.0, 4.0], W)
+    u = gated(X)
+    assert u.tobytes() == gated.call_numpy(X).tobytes() and gated(X[:7]).tobytes() == u[:7].tobytes()
+    e = head_error_numpy(X)
+    g = np.exp(-0.5 * np.einsum("ni,ij,nj->n", e, W, e))
+    np.testing.assert_allclose(gated.head_gate(X), g, rtol=1e-13, atol=0)
+    plain = NumpyPolicy.from_arrays({k: arrays[k] for k in ("log_lengthscales", "centers", "linear_weights")}, 1.5)
+    a_plain = 1.5 * np.arctanh(np.clip(plain(X) / 1.5, -1 + 1e-16, 1 - 1e-16))
+    want = 1.5 * np.tanh(((1 - g) * a_plain + g * (e @ [50.0, 20.0, 10.0, 4.0])) / 1.5)
+    np.testing.assert_allclose(u, want, rtol=0, atol=1e-9)
+    assert pol(X).tobytes() == before.tobytes() and pol.precision is None  # the source policy is unchanged
+    headless = plain.with_gated_head([50.0, 20.0, 10.0, 4.0], W)  # a plain policy gets the head too
+    assert headless(X).tobytes() == u.tobytes()
+    for k, bad in (([1.0, 2.0, 3.0], W), ([1.0] * 4, -W), ([1.0] * 4, M), ([1.0] * 4, W * np.nan)):
+        with pytest.raises(ValueError):
+            pol.with_gated_head(k, bad)
+
+
+def test_balance_head_level_puts_the_stabilisers_design_on_both_policies():
+    """deploy.yml balance_head_level: both policies of the acrobot deployment get the head k = -K (the actuated
+    joint's row of the deployment's stabiliser, lqr_R included) with the gate exp(-1/2) on the boundary of level x
+    its computed region; the LQR's own switch is unchanged; a bad level is a HarnessError."""
+    from controllers.mcpilco import deploy
+    from controllers.roa import region_of_attraction
+    from simulator.errors import HarnessError
+
+    params = load_stage("v2").robot_parameters("acrobot")
+    cfg = {**controller_config("mcpilco", "acrobot"), "balance_head_level": 8.0}
+    parts = deploy._parts("acrobot", params, cfg)
+    R = cfg["lqr_R"]
+    lqr = LQRController(params, Q=controller_config("lqr", "acrobot")["Q"], R=R)
+    rho = region_of_attraction("acrobot", params=params, Q=controller_config("lqr", "acrobot")["Q"], R=R)
+    first = parts["first"]
+    for pol in (first.fn, first.later.policy):  # the recovery policy behind its energy brake
+        assert np.array_equal(pol.head[0], -lqr.K[1])
+        np.testing.assert_allclose(pol.precision, lqr.S / (8.0 * rho), rtol=1e-14)
+        e = np.array([0.01, -0.02, 0.3, -0.1])
+        x = np.array([[np.pi, 0.0, 0.0, 0.0]]) + e
+        on = x.copy()
+        on[0] = np.array([np.pi, 0, 0, 0]) + e * np.sqrt(8.0 * rho / (e @ lqr.S @ e))  # on the level-8 boundary
+        assert abs(pol.head_gate(on)[0] - np.exp(-0.5)) < 1e-12
+    assert parts["rho"] == deploy._parts("acrobot", params, {**cfg, "balance_head_level": None})["rho"]
+    for bad in (0, -1.0, "x", True, float("inf")):
+        with pytest.raises(HarnessError, match="balance_head_level"):
+            deploy._parts("acrobot", params, {**cfg, "balance_head_level": bad})
+
+
+def test_validate_grids_the_balance_head_level(tmp_path, capsys):
+    """python -m controllers.mcpilco.validate --balance-head-levels: one row per level (with --no-lqr-too, the
+    policy-only rows too), 'none' the policies' own heads; a level <= 0 is a one-line error, exit 2."""
+    from controllers.mcpilco import validate
+
+    out = tmp_path / "v.json"
+    assert validate.main(["--robot", "acrobot", "--n", "1", "--n-perf", "2", "--rho-factors", "8", "--holds", "10",
+                          "--balance-head-levels", "none,4",
+                          "--no-lqr-too", "--out", str(out)]) == 0
+    table = json.loads(out.read_text())["table"]
+    assert [(r["use_lqr"], r["balance_head_level"]) for r in table] == [(True, None), (True, 4.0), (False, None),
+                                                                         (False, 4.0)]
+    assert validate.main(["--robot", "acrobot", "--balance-head-levels", "-1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: --balance-head-levels must be positive (or 'none')"]

@@ -25,6 +25,11 @@ ROBOTS = ["pendubot", "acrobot"]
 VARIANTS = {"robust": "mcpilco", "report": "mcpilco_report"}
 #: the pendubot's handover options from the fourth to the fourteenth round (the fifteenth and sixteenth changed them)
 TENTH_ROUND_HANDOVER = {"recovery_after": 1.5, "rate_limit": 0.2, "rate_limit_lqr_steps": 10, "hold_mode": "ramp"}
+#: the acrobot's files from the fifth to the eighteenth round (the nineteenth shipped a budget retrain)
+ACROBOT_FIFTH_ROUND_FILES = {"policy": "trained_policies/acrobot/robust/trials/trial_4.npz",
+                             "recovery_policy": "trained_policies/acrobot/balance/policy.npz", "balance_head_level": None}
+#: each robot's budget pipeline run that deploy.yml ships (twelfth round: pendubot; nineteenth: acrobot)
+BUDGET_RUNS = {"pendubot": "pipeline_seed0_starts12", "acrobot": "pipeline_seed3"}
 
 
 def _load(robot: str, variant: str):
@@ -154,17 +159,18 @@ def test_balance_head_policy_record(robot):
         assert np.abs(a["balance_gain"]).max() > 10.0
 
 
-def test_pendubot_deployment_within_the_training_budget():
-    """Twelfth round: the pendubot's deployed files are the budget pipeline's seed-0 run; its deployment.json
-    records at most 30 min of wall time and 60 s of interaction for the whole chain, names these two files as its
-    deployment, and each file's run record is the step's command."""
-    folder = POLICY_DIR / "pendubot" / "pipeline_seed0_starts12"
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_deployment_within_the_training_budget(robot):
+    """Twelfth (pendubot) and nineteenth (acrobot) rounds: the deployed files are a budget pipeline run's; its
+    deployment.json records at most 30 min of wall time and 60 s of interaction for the whole chain, names these
+    two files as its deployment, and each file's run record is the step's command."""
+    folder = POLICY_DIR / robot / BUDGET_RUNS[robot]
     if not (folder / "deployment.json").is_file():
         pytest.skip(f"no pipeline run at {folder}")
     rec = json.loads((folder / "deployment.json").read_text())
     assert rec["fresh"] and rec["wall_time_s"] <= 30 * 60 and rec["interaction_s"] <= 60.0
     assert rec["interaction_s"] == sum(step["interaction_s"] for step in rec["steps"].values())
-    cfg = controller_config("mcpilco", "pendubot")
+    cfg = controller_config("mcpilco", robot)
     out = Path(rec["command"].split("--out ")[1])
     for key in ("policy", "recovery_policy"):
         shipped = POLICY_DIR.parent / cfg[key]
@@ -179,7 +185,8 @@ def test_acrobot_policy_only_validation_record():
     policy-only performance row on validation seed 7 (100 plants within +-1 %) is recomputed, and every retrain
     the rule looked at is within the budget and balances alone in fewer than half of those runs."""
     rows = {r["name"]: r for r in _record(POLICY_DIR / "acrobot" / "validation_round13_seed7.json")}
-    got = _validate("acrobot", {**controller_config("mcpilco", "acrobot"), "use_lqr": False}, 0, 100, 7)
+    got = _validate("acrobot", {**controller_config("mcpilco", "acrobot"), **ACROBOT_FIFTH_ROUND_FILES,
+                                "use_lqr": False}, 0, 100, 7)
     want = rows["shipped"]["policy_only"]
     assert got["perf_success"] == want["perf_success"] == 0.27
     np.testing.assert_allclose(got["perf"], want["perf"], rtol=1e-9)
@@ -189,6 +196,39 @@ def test_acrobot_policy_only_validation_record():
         assert rec["wall_time_s"] <= 30 * 60 and rec["interaction_s"] <= 60.0
         assert Path(row["policy"]).name == Path(rec["deploy"]["policy"]).name
         assert row["policy_only"]["perf_success"] < 0.5
+
+
+def test_acrobot_gated_head_record():
+    """Nineteenth round (acrobot/pipeline_seed{0..3}/validation_round19_seed0.json, pipeline_seed3/
+    validation_round19_seed12.json): the rule's choice is recomputed from the seed-0 grid (per retrain the highest
+    policy-only success within 0.009 of its best avg with the LQR; of those with at least half, the highest avg with
+    the LQR) and is deploy.yml's; its seed-12 test rows (policy-only success >= 0.5, avg >= 0.60 with the LQR) are
+    recomputed for the performance runs; without the head the same files balance alone in 3 % of seed 0's runs."""
+    picks = []
+    for seed in range(4):
+        rows = _record(POLICY_DIR / "acrobot" / f"pipeline_seed{seed}" / "validation_round19_seed0.json")
+        by = {}
+        for r in rows:
+            by.setdefault(r["options"]["balance_head_level"], {})[r["options"]["use_lqr"]] = r
+        assert sorted(by, key=str) == sorted([None, 4, 8, 16], key=str) and all(len(v) == 2 for v in by.values())
+        best = max(v[True]["avg"] for v in by.values())
+        alone, avg, level = max((v[False]["perf_success"], v[True]["avg"], lv) for lv, v in by.items()
+                                if v[True]["avg"] >= best - 0.009)
+        picks.append((avg, seed, level, alone, by[level][True]))
+    assert all(p[3] >= 0.5 for p in picks)  # every retrain's pick balances alone in at least half of the runs
+    _, seed, level, _, row = max(p for p in picks if p[3] >= 0.5)
+    cfg = controller_config("mcpilco", "acrobot")
+    assert (seed, level) == (3, 4) and cfg["balance_head_level"] == level
+    assert cfg["policy"] == row["policy"] and cfg["recovery_policy"] == row["recovery_policy"]
+    test = _record(POLICY_DIR / "acrobot" / "pipeline_seed3" / "validation_round19_seed12.json")
+    with_lqr, alone_row = (next(r for r in test if r["options"]["use_lqr"] is u) for u in (True, False))
+    assert alone_row["perf_success"] >= 0.5 and with_lqr["avg"] >= 0.60
+    for use, want in ((True, with_lqr), (False, alone_row)):
+        got = _validate("acrobot", {**cfg, "use_lqr": use}, 0, 100, 12)
+        assert got["perf_success"] == want["perf_success"]
+        np.testing.assert_allclose(got["perf"], want["perf"], rtol=1e-9)
+    without = _validate("acrobot", {**cfg, "use_lqr": False, "balance_head_level": None}, 0, 100, 0)
+    assert without["perf_success"] == 0.03
 
 
 def test_pendubot_lqr_options_record():

@@ -27,6 +27,9 @@ each variant's policy lives in ``trained_policies/<robot>/<variant>/``.
   ``delay_compensation`` (simulator steps; null: off) identifies a measurement delay of up to that many steps from
   the onset of the motion and feeds the whole controller the state predicted over it on the nominal plant
   (:mod:`controllers.mcpilco.delay`).
+  ``balance_head_level`` (null: off) gives both policies, in place of their own balance heads, the stabiliser's
+  design as a head: the LQR gain of ``lqr_Q`` / ``lqr_R`` on the nominal equations, gated by its Riccati ellipse at
+  this many times its computed region of attraction (:func:`gated_head`), so that the policies alone hold the top.
 """
 
 from __future__ import annotations
@@ -131,6 +134,8 @@ class EnergyBrake:
         head = getattr(policy, "head", None)
         # (gain, log width) of the head that the gate reads; None: the brake acts wherever the energy is over
         self.gate = None if head_gate is None or head is None else (float(head_gate), np.exp(-head[1]))
+        # a gated head (NumpyPolicy.with_gated_head) has a precision matrix instead of widths: its own gate is read
+        self._gate_of = policy.head_gate if getattr(policy, "precision", None) is not None else None
         self.e_top = float(plant.total_energy(np.array([[np.pi, 0.0, 0.0, 0.0]]), params)[0])
         c = plant.constants(params)
         self._c = np.array([c.m11, c.m12, c.m22, c.h, c.m1gr1, c.m2gl1, c.m2g * c.r2], dtype=float)
@@ -154,6 +159,8 @@ class EnergyBrake:
         from controllers.mcpilco.policy import head_error_numpy
 
         level, inv_width = self.gate
+        if self._gate_of is not None:
+            return self._gate_of(X) > level
         z = head_error_numpy(X) * inv_width
         return np.exp(-0.5 * (z * z).sum(1)) > level
 
@@ -197,6 +204,38 @@ def data_files(robot: str, config: dict[str, Any]) -> list[Path]:
     return [q for p in paths if p is not None for q in (p, p.with_suffix(".json"))]
 
 
+def _stabiliser_design(robot: str, params: ModelParameters, config: dict[str, Any]) -> tuple[Any, Any]:
+    """The deployment's stabiliser design: its Q and R (``lqr_Q`` / ``lqr_R``, null: ``controllers/lqr.yml``'s)."""
+    from controllers.registry import controller_config
+
+    lcfg = controller_config("lqr", robot)
+    Q = lcfg["Q"] if config.get("lqr_Q") is None else config["lqr_Q"]
+    R = lcfg["R"] if config.get("lqr_R") is None else config["lqr_R"]
+    return Q, R
+
+
+def gated_head(robot: str, params: ModelParameters, config: dict[str, Any]) -> tuple[np.ndarray, np.ndarray] | None:
+    """``balance_head_level`` (null: None): the balance head both policies get in place of their own, as
+    (gain k [4], gate precision W [4, 4]) for :meth:`controllers.mcpilco.policy.NumpyPolicy.with_gated_head`. It is
+    the stabiliser's design (Q, R as the LQR's) on the prior-mean model, the nominal plant's equations linearised at
+    the top in continuous time: k = -K of the actuated joint, and the gate exp(-1/2 e^T W e) with W = S / (level rho),
+    S the Riccati matrix and rho its computed region of attraction (:func:`controllers.roa.region_of_attraction`), so
+    the gate is exp(-1/2) on the boundary of ``level`` x that region. Computed from the equations alone, no data."""
+    level = config.get("balance_head_level")
+    if level is None:
+        return None
+    if isinstance(level, bool) or not isinstance(level, (int, float)) or not 0.0 < float(level) < float("inf"):
+        raise HarnessError(f"balance_head_level must be a positive number (x the stabiliser's region), got {level!r}")
+    from controllers.lqr import LQRController
+    from controllers.roa import region_of_attraction
+
+    Q, R = _stabiliser_design(robot, params, config)
+    lqr = LQRController(params, Q=Q, R=R, goal=(np.pi, 0.0, 0.0, 0.0))
+    active = 0 if params.actuation[0] == 1.0 else 1
+    rho = float(region_of_attraction(robot, params=params, Q=Q, R=R))
+    return -np.asarray(lqr.K, dtype=float)[active], np.asarray(lqr.S, dtype=float) / (float(level) * rho)
+
+
 def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[str, Any]:
     """The deployment's pieces for ``robot`` (config from ``deploy.yml``): the policy controller ``first``, the LQR
     ``lqr`` (None with ``use_lqr: false``), the switch level ``rho``, the switch backs ``back`` (rad) and
@@ -209,7 +248,10 @@ def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[
     arrays, meta = load_policy(policy_path(robot, config))
     u_max = float(config.get("u_max") or meta.get("u_max") or 1.5)
     active = 0 if params.actuation[0] == 1.0 else 1
+    head = gated_head(robot, params, config)
     fn = NumpyPolicy.from_arrays(arrays, u_max)
+    if head is not None:
+        fn = fn.with_gated_head(*head)
     gate = config.get("brake_head_gate")
     if gate is not None and not 0.0 < float(gate) <= 1.0:
         raise HarnessError(f"brake_head_gate must be in (0, 1] (the balance head's gate level), got {gate}")
@@ -225,6 +267,8 @@ def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[
         r_arrays, r_meta = load_policy(recovery)
         r_max = float(r_meta.get("u_max") or 1.5)
         later = NumpyPolicy.from_arrays(r_arrays, r_max)
+        if head is not None:
+            later = later.with_gated_head(*head)
         if config.get("recovery_brake_energy") is not None:
             later = EnergyBrake(later, params, active, float(config["recovery_brake_energy"]),
                                 float(config.get("brake_torque") or r_max), gate)
@@ -243,8 +287,7 @@ def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[
         parts["lqr_steps"] = None  # use_lqr: false, the policy alone: the limit acts on every step
         return parts
     lcfg = controller_config("lqr", robot)
-    Q = lcfg["Q"] if config.get("lqr_Q") is None else config["lqr_Q"]  # the deployment's own stabiliser, if given
-    R = lcfg["R"] if config.get("lqr_R") is None else config["lqr_R"]
+    Q, R = _stabiliser_design(robot, params, config)  # the deployment's own stabiliser, if given
     parts["lqr"] = LQRController(
         params,
         Q=Q,

@@ -31,6 +31,9 @@ common:
   lqr_lead: null               # s: the LQR sees the state predicted this far ahead (controllers/mcpilco/lead.py); null: off
   delay_compensation: null     # steps: a measurement delay up to this many is identified and predicted over
                                # (controllers/mcpilco/delay.py); null: off
+  balance_head_level: null     # both policies get, in place of their own head, the stabiliser's design (lqr_Q / lqr_R
+                               # on the prior-mean model) as a balance head gated by exp(-1/2 e^T S e / (level rho))
+                               # (deploy.gated_head); null: the policies' own heads
 # Per robot, chosen on the validation runs (python -m controllers.mcpilco.validate, n 100, n-perf 100; the json
 # files named below; README: trained_policies/README.md), never on scoring results. A key given again further
 # down replaces the earlier one (each round's comment and value are kept as its record):
@@ -166,6 +169,16 @@ acrobot:
   # 0.758 -> 0.761 was not (robust/validation_round8_delay_seed4.json,
   # ../pendubot/ablation_cost/validation_round8_delay_seed4.json)
   delay_compensation: 25
+  # nineteenth round: the shipped deployment from one run within the budget, balancing by itself. Rule written
+  # before the grid (trained_policies/README.md): the four budget retrains (pipeline_seed{0..3}/) x
+  # balance_head_level {null, 4, 8, 16} on validation seed 0; per retrain the highest policy-only success within
+  # 0.009 of its best avg with the LQR; of those with >= 50 %, the highest avg with the LQR; adopted if on seed 12
+  # (unseen) it balances alone in >= 50 % of the performance runs with an avg >= 0.60 with the LQR. Chosen:
+  # pipeline_seed3/ at level 4 (seed 0: 0.638 with the LQR, policy-only 62 %; without the head 0.639, 3 %); seed 12:
+  # 0.633, 55 %: adopted (pipeline_seed{0..3}/validation_round19_seed0.json, pipeline_seed3/validation_round19_seed12.json)
+  policy: trained_policies/acrobot/pipeline_seed3/robust/trials/trial_4.npz
+  recovery_policy: trained_policies/acrobot/pipeline_seed3/head/trials/trial_0.npz
+  balance_head_level: 4.0
 types:                       # the type of every option, null defaults included (checked for --set KEY=VALUE)
   variant: str
   policy: path
@@ -189,3 +202,4 @@ types:                       # the type of every option, null defaults included 
   lqr_R: floats
   lqr_lead: float
   delay_compensation: int
+  balance_head_level: float

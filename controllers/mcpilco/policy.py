@@ -17,6 +17,10 @@ a gated linear feedback about the upright that takes over from the sum of Gaussi
 needs (trained_policies/README.md, "Self-balancing policy"); the head can, and it is trained like every other policy
 parameter by the particle rollouts. Policies without the head keys are the plain form, bit for bit. In training the
 gain is held as k / GAIN_SCALE, so that Adam's step of about lr per step moves k by GAIN_SCALE x lr.
+
+Deployment only (:meth:`NumpyPolicy.with_gated_head`, the ``balance_head_level`` option of ``deploy.yml``): a head
+whose gate has a full precision matrix W instead of the diagonal widths, g = exp(-1/2 e^T W e); the deployment
+puts there the stabiliser's Riccati ellipse, W = S / (level rho), and its gain (:func:`controllers.mcpilco.deploy`).
 """
 
 from __future__ import annotations
@@ -65,6 +69,15 @@ def blend_head_numpy(x: np.ndarray, a: np.ndarray, gain: np.ndarray, log_width: 
     g = np.exp(-0.5 * q)
     lin = e[:, 0] * gain[0] + e[:, 1] * gain[1] + e[:, 2] * gain[2] + e[:, 3] * gain[3]
     return (1.0 - g) * a + g * lin
+
+
+def gate_precision_numpy(e: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """-1/2 e^T W e per row of e [n, 4], as 16 elementwise products summed in a fixed order (row-independent)."""
+    q = np.zeros(len(e))
+    for i in range(4):
+        for j in range(4):
+            q = q + e[:, i] * W[i, j] * e[:, j]
+    return -0.5 * q
 
 
 def features_torch(x: torch.Tensor) -> torch.Tensor:
@@ -211,6 +224,7 @@ class NumpyPolicy:
         self.w = np.ascontiguousarray(linear_weights, dtype=float)
         self.u_max = float(u_max)
         self.head = None if head is None else tuple(np.asarray(h, dtype=float).copy() for h in head)
+        self.precision: np.ndarray | None = None  # with_gated_head's gate precision W [4, 4] (the head then has no widths)
         self._csT = np.ascontiguousarray(self.cs.T)  # feature-major, as squared_distances reads it
         self._inv_w = None if self.head is None else np.exp(-self.head[1])  # blend_head_numpy's exp(-log_width)
 
@@ -218,6 +232,32 @@ class NumpyPolicy:
     def from_arrays(cls, arrays: dict[str, np.ndarray], u_max: float) -> NumpyPolicy:
         head = tuple(arrays[k] for k in HEAD_KEYS) if HEAD_KEYS[0] in arrays else None
         return cls(arrays["log_lengthscales"], arrays["centers"], arrays["linear_weights"], u_max, head)
+
+    def with_gated_head(self, gain: np.ndarray, precision: np.ndarray) -> NumpyPolicy:
+        """A copy of this policy whose balance head (replacing any it has) has the gain ``gain`` [4] and the gate
+        exp(-1/2 e^T W e) with the symmetric positive definite ``precision`` W [4, 4]."""
+        k = np.asarray(gain, dtype=float).reshape(-1)
+        W = np.asarray(precision, dtype=float)
+        if k.shape != (4,) or W.shape != (4, 4) or not np.all(np.isfinite(k)) or not np.all(np.isfinite(W)):
+            raise ValueError("a gated head needs a finite gain [4] and precision [4, 4]")
+        if not np.allclose(W, W.T) or np.linalg.eigvalsh(0.5 * (W + W.T)).min() <= 0.0:
+            raise ValueError("the gate's precision matrix must be symmetric positive definite")
+        out = NumpyPolicy.__new__(NumpyPolicy)
+        out.__dict__.update(self.__dict__)
+        out.head = (k.copy(), np.zeros(4))  # the widths are not used: the gate reads ``precision``
+        out.precision = np.ascontiguousarray(W)
+        out._inv_w = None
+        return out
+
+    def head_gate(self, X: np.ndarray) -> np.ndarray | None:
+        """The balance head's gate g [n] at states X [n, 4] (None without a head)."""
+        if self.head is None:
+            return None
+        e = head_error_numpy(np.atleast_2d(np.asarray(X, dtype=float)))
+        if self.precision is not None:
+            return np.exp(gate_precision_numpy(e, self.precision))
+        z = e * np.exp(-self.head[1])
+        return np.exp(-0.5 * (z * z).sum(1))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """u [n] for states X [n, 4]: compiled squared distances and row sums, numpy's exp and tanh; bit-identical
@@ -234,8 +274,11 @@ class NumpyPolicy:
         ys, xs = np.empty((2, m)), np.empty((2, m))
         head_angles(X, ys, xs)
         e0, e1 = np.arctan2(ys[0], xs[0]), np.arctan2(ys[1], xs[1])
-        q = np.empty(m)
-        head_gate_exponent(e0, e1, X, self._inv_w, q)
+        if self.precision is not None:
+            q = gate_precision_numpy(np.stack([e0, e1, X[:, 2], X[:, 3]], 1), self.precision)
+        else:
+            q = np.empty(m)
+            head_gate_exponent(e0, e1, X, self._inv_w, q)
         arg = np.empty(m)
         head_blend(a, np.exp(q), e0, e1, X, self.head[0], self.u_max, arg)
         return self.u_max * np.tanh(arg)
@@ -249,6 +292,12 @@ class NumpyPolicy:
         for j in range(1, s.shape[1]):
             d2 = d2 + (s[:, None, j] - self.cs[None, :, j]) ** 2
         a = np.sum(np.exp(-d2) * self.w, axis=1)
-        if self.head is not None:
+        if self.head is not None and self.precision is not None:
+            x = np.atleast_2d(np.asarray(X, dtype=float))
+            e = head_error_numpy(x)
+            g = np.exp(gate_precision_numpy(e, self.precision))
+            k = self.head[0]
+            a = (1.0 - g) * a + g * (e[:, 0] * k[0] + e[:, 1] * k[1] + e[:, 2] * k[2] + e[:, 3] * k[3])
+        elif self.head is not None:
             a = blend_head_numpy(np.atleast_2d(np.asarray(X, dtype=float)), a, *self.head)
         return self.u_max * np.tanh(a / self.u_max)

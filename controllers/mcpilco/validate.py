@@ -143,7 +143,7 @@ def evaluate(make, runs: Sequence[dict[str, Any]], stage: Stage) -> dict[str, An
 
 OPTION_KEYS = ("use_lqr", "rho_factor", "hold_steps", "rate_limit", "rate_limit_lqr_steps", "switch_back_distance",
                "switch_back_rho_factor", "recovery_after", "recovery_brake_energy", "lqr_Q", "lqr_R", "lqr_lead",
-               "hold_mode", "velocity_from_positions", "delay_compensation")
+               "hold_mode", "velocity_from_positions", "delay_compensation", "balance_head_level")
 
 
 def _values(text: str, cast: type) -> list[Any]:
@@ -219,6 +219,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--delay-compensations", default="none",
                         help="delay_compensation values to try: the most simulator steps of measurement delay "
                         "identified and predicted over ('none': off), comma-separated")
+    parser.add_argument("--balance-head-levels", default=None,
+                        help="balance_head_level values to try: both policies get the stabiliser's design as their "
+                        "balance head, gated on level x its region ('none': their own heads), comma-separated "
+                        "(default: the deployed value)")
     parser.add_argument("--no-lqr-too", action="store_true",
                         help="also try use_lqr: false (with --recovery-policy: over the recovery grid, too)")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
@@ -245,10 +249,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             lqr_qs = _diagonals(args.lqr_Qs)
             leads = _values(args.lqr_leads, float)
             delays = _values(args.delay_compensations, int)
+            head_levels = [{}] if args.balance_head_levels is None else [
+                {"balance_head_level": v} for v in _values(args.balance_head_levels, float)]
         except ValueError:
             raise HarnessError("--rho-factors / --holds / --rate-limits / --lqr-steps / --switch-backs / "
                                "--back-rho-factors / --recovery-afters / --recovery-brakes / --lqr-Rs / --lqr-leads / "
-                               "--velocity-blends / --delay-compensations must be comma-separated numbers") from None
+                               "--velocity-blends / --delay-compensations / --balance-head-levels must be comma-separated "
+                               "numbers") from None
+        if any(v.get("balance_head_level") is not None and not 0 < v["balance_head_level"] < np.inf
+               for v in head_levels):
+            raise HarnessError("--balance-head-levels must be positive (or 'none')")
         if any(d is not None and not 1 <= d <= 1000 for d in delays):
             raise HarnessError("--delay-compensations must be whole numbers in [1, 1000] (or 'none')")
         if any(a is not None for a in afters) and args.recovery_policy is None:
@@ -285,17 +295,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         options = [{"use_lqr": True, "rho_factor": r, "hold_steps": h, "rate_limit": q, "rate_limit_lqr_steps": s,
                     "switch_back_distance": b, "switch_back_rho_factor": br, **rec,
                     "lqr_Q": lq, "lqr_R": None if lr is None else [lr, lr], "lqr_lead": ld, "hold_mode": m,
-                    "velocity_from_positions": vb, "delay_compensation": dc}
-                   for r, h, q, s, b, br, rec, lq, lr, ld, m, vb, dc in itertools.product(
+                    "velocity_from_positions": vb, "delay_compensation": dc, **hl}
+                   for r, h, q, s, b, br, rec, lq, lr, ld, m, vb, dc, hl in itertools.product(
                        rhos, holds, rates, lqr_steps, backs, back_rhos, recoveries, lqr_qs, lqr_rs, leads, modes,
-                       blends, delays)
+                       blends, delays, head_levels)
                    if q is not None or s is None]
         if args.no_lqr_too:
             # with --recovery-policy the policy-only rows run the recovery grid too (without: the deployed recovery)
             options += [{"use_lqr": False, "hold_steps": h, "rate_limit": q, "hold_mode": m, **rec,
-                         "velocity_from_positions": vb, "delay_compensation": dc}
-                        for h, q, m, rec, vb, dc in itertools.product(
-                            holds, rates, modes, recoveries if recovery is not None else [{}], blends, delays)]
+                         "velocity_from_positions": vb, "delay_compensation": dc, **hl}
+                        for h, q, m, rec, vb, dc, hl in itertools.product(
+                            holds, rates, modes, recoveries if recovery is not None else [{}], blends, delays,
+                            head_levels)]
         table = []
         for opt in options:
             cfg = {**base, **opt}
