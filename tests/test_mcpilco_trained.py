@@ -255,3 +255,19 @@ def test_pendubot_handover_record():
     got = _validate("pendubot", cfg, 0, 100, 9)
     assert got["perf_success"] == after["perf_success"] > before["perf_success"] + 0.05
     np.testing.assert_allclose(got["perf"], after["perf"], rtol=1e-9)
+
+
+def test_acrobot_retrain_with_the_recorded_seed_reproduces_the_shipped_files():
+    """Nineteenth round (acrobot/pipeline_seed3/retrain_check_round19.json): the pipeline run repeated with the
+    recorded seed, fresh, within 30 min and 60 s, chose the same trial under deploy.yml's options (the gated head
+    included) and wrote every shipped file byte for byte (sha256)."""
+    folder = POLICY_DIR / "acrobot" / "pipeline_seed3"
+    check = _record(folder / "retrain_check_round19.json")
+    rec = check["deployment"]
+    assert rec["fresh"] and rec["seed"] == 3 and rec["wall_time_s"] <= 30 * 60 and rec["interaction_s"] <= 60.0
+    shipped = json.loads((folder / "deployment.json").read_text())
+    for key in ("policy", "recovery_policy"):
+        assert Path(rec["deploy"][key]).name == Path(shipped["deploy"][key]).name
+    for rel, sha in check["sha256"].items():
+        assert _sha256(folder / rel) == sha, rel
+    assert {"robust/trials/trial_4.npz", "head/trials/trial_0.npz"} <= set(check["sha256"])
