@@ -271,3 +271,22 @@ def test_acrobot_retrain_with_the_recorded_seed_reproduces_the_shipped_files():
     for rel, sha in check["sha256"].items():
         assert _sha256(folder / rel) == sha, rel
     assert {"robust/trials/trial_4.npz", "head/trials/trial_0.npz"} <= set(check["sha256"])
+
+
+#: issue 9's average targets, (performance + robustness) / 2 over scoring.run seeds 0, 1, 2
+ISSUE_9_TARGETS = {"pendubot": 0.72, "acrobot": 0.63}
+
+
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_issue_9_score_bars(robot):
+    """The shipped mcpilco over seeds 0-2 (as python -m scoring.run --seeds 0-2 computes it): the average reaches
+    issue 9's target, and each robustness sub-score's mean is at least mcpilco_report's on the same seeds."""
+    import scoring
+
+    ev = {name: scoring.evaluate(name, robot, seeds=[0, 1, 2], jobs=1, plots=False, progress=False)
+          for name in ("mcpilco", "mcpilco_report")}
+    ours = ev["mcpilco"]
+    avg = 0.5 * (ours.performance["realai_score"] + ours.mean["overall"])
+    assert avg >= ISSUE_9_TARGETS[robot], avg
+    for family in ("model", "measurement_noise", "u_noise", "u_responsiveness", "delay", "perturbation"):
+        assert ours.mean[family] >= ev["mcpilco_report"].mean[family], family
