@@ -292,26 +292,35 @@ def test_issue_9_score_bars(robot):
         assert ours.mean[family] >= ev["mcpilco_report"].mean[family], family
 
 
-def test_acrobot_stabiliser_options_record():
-    """Twenty-first round (acrobot/pipeline_seed3/validation_round21_seed{0,14}.json): the grid's pick among the
-    candidates that balance alone in at least half of the runs is recomputed from the record, and on seed 14 it does
-    not beat the deployed point by more than 0.009, so deploy.yml keeps the deployed one; the seed-14 performance
-    rows of both are recomputed."""
-    folder = POLICY_DIR / "acrobot" / "pipeline_seed3"
-    by = {}
-    for r in _record(folder / "validation_round21_seed0.json"):
+def _rows_by_options(path: Path) -> dict[str, dict[bool, dict]]:
+    """A validation record's rows keyed by their options (json, sorted keys, use_lqr left out), then by use_lqr."""
+    by: dict[str, dict[bool, dict]] = {}
+    for r in _record(path):
         opts = {k: v for k, v in r["options"].items() if k != "use_lqr"}
         by.setdefault(json.dumps(opts, sort_keys=True), {})[r["options"]["use_lqr"]] = r
-    assert len(by) == 18 and all(len(v) == 2 for v in by.values())
+    return by
+
+
+@pytest.mark.parametrize("round_, test_seed, n_candidates", [(21, 14, 18), (22, 15, 24)])
+def test_acrobot_options_rounds_record(round_, test_seed, n_candidates):
+    """Twenty-first (stabiliser: rho_factor x lqr_R x balance_head_level) and twenty-second (handover) rounds,
+    acrobot/pipeline_seed3/validation_round{21,22}_seed*.json: the grid's pick among the candidates that balance
+    alone in at least half of the runs is recomputed from the record; on the unseen seed it does not beat the
+    deployed point by more than 0.009, so deploy.yml keeps the deployed one; the test seed's performance rows of
+    both are recomputed."""
+    folder = POLICY_DIR / "acrobot" / "pipeline_seed3"
+    by = _rows_by_options(folder / f"validation_round{round_}_seed0.json")
+    assert len(by) == n_candidates and all(len(v) == 2 for v in by.values())
     pick = json.loads(max((v[True]["avg"], k) for k, v in by.items() if v[False]["perf_success"] >= 0.5)[1])
     cfg = controller_config("mcpilco", "acrobot")
     deployed = {k: cfg[k] for k in pick}
+    if "hold_mode" in deployed and deployed["hold_mode"] is None:  # null: the policy json's, zoh here
+        _, meta = load_policy(POLICY_DIR.parent / cfg["policy"])
+        deployed["hold_mode"] = meta.get("hold_mode") or "zoh"
     assert pick != deployed and json.dumps(deployed, sort_keys=True) in by
-    test = _record(folder / "validation_round21_seed14.json")
-    rows = {(json.dumps({k: v for k, v in r["options"].items() if k != "use_lqr"}, sort_keys=True),
-             r["options"]["use_lqr"]): r for r in test}
-    old, new = (rows[(json.dumps(o, sort_keys=True), True)] for o in (deployed, pick))
+    test = _rows_by_options(folder / f"validation_round{round_}_seed{test_seed}.json")
+    old, new = (test[json.dumps(o, sort_keys=True)][True] for o in (deployed, pick))
     assert new["avg"] <= old["avg"] + 0.009
     for opts, row in ((deployed, old), (pick, new)):
-        got = _validate("acrobot", {**cfg, **opts, "use_lqr": True}, 0, 100, 14)
+        got = _validate("acrobot", {**cfg, **opts, "use_lqr": True}, 0, 100, test_seed)
         np.testing.assert_allclose(got["perf"], row["perf"], rtol=1e-9)
