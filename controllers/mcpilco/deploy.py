@@ -204,7 +204,7 @@ def data_files(robot: str, config: dict[str, Any]) -> list[Path]:
     return [q for p in paths if p is not None for q in (p, p.with_suffix(".json"))]
 
 
-def _stabiliser_design(robot: str, params: ModelParameters, config: dict[str, Any]) -> tuple[Any, Any]:
+def _stabiliser_design(robot: str, config: dict[str, Any]) -> tuple[Any, Any]:
     """The deployment's stabiliser design: its Q and R (``lqr_Q`` / ``lqr_R``, null: ``controllers/lqr.yml``'s)."""
     from controllers.registry import controller_config
 
@@ -229,7 +229,7 @@ def gated_head(robot: str, params: ModelParameters, config: dict[str, Any]) -> t
     from controllers.lqr import LQRController
     from controllers.roa import region_of_attraction
 
-    Q, R = _stabiliser_design(robot, params, config)
+    Q, R = _stabiliser_design(robot, config)
     lqr = LQRController(params, Q=Q, R=R, goal=(np.pi, 0.0, 0.0, 0.0))
     active = 0 if params.actuation[0] == 1.0 else 1
     rho = float(region_of_attraction(robot, params=params, Q=Q, R=R))
@@ -287,7 +287,7 @@ def _parts(robot: str, params: ModelParameters, config: dict[str, Any]) -> dict[
         parts["lqr_steps"] = None  # use_lqr: false, the policy alone: the limit acts on every step
         return parts
     lcfg = controller_config("lqr", robot)
-    Q, R = _stabiliser_design(robot, params, config)  # the deployment's own stabiliser, if given
+    Q, R = _stabiliser_design(robot, config)  # the deployment's own stabiliser, if given
     parts["lqr"] = LQRController(
         params,
         Q=Q,
