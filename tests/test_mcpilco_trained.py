@@ -206,10 +206,8 @@ def test_acrobot_gated_head_record():
     recomputed for the performance runs; without the head the same files balance alone in 3 % of seed 0's runs."""
     picks = []
     for seed in range(4):
-        rows = _record(POLICY_DIR / "acrobot" / f"pipeline_seed{seed}" / "validation_round19_seed0.json")
-        by = {}
-        for r in rows:
-            by.setdefault(r["options"]["balance_head_level"], {})[r["options"]["use_lqr"]] = r
+        grid = _rows_by_options(POLICY_DIR / "acrobot" / f"pipeline_seed{seed}" / "validation_round19_seed0.json")
+        by = {json.loads(k)["balance_head_level"]: v for k, v in grid.items()}
         assert sorted(by, key=str) == sorted([None, 4, 8, 16], key=str) and all(len(v) == 2 for v in by.values())
         best = max(v[True]["avg"] for v in by.values())
         alone, avg, level = max((v[False]["perf_success"], v[True]["avg"], lv) for lv, v in by.items()

@@ -131,11 +131,9 @@ class EnergyBrake:
 
         self.policy, self.params, self.active = policy, params, int(active)
         self.margin, self.torque = float(margin), float(torque)
-        head = getattr(policy, "head", None)
-        # (gain, log width) of the head that the gate reads; None: the brake acts wherever the energy is over
-        self.gate = None if head_gate is None or head is None else (float(head_gate), np.exp(-head[1]))
-        # a gated head (NumpyPolicy.with_gated_head) has a precision matrix instead of widths: its own gate is read
-        self._gate_of = policy.head_gate if getattr(policy, "precision", None) is not None else None
+        # the level above which the policy's own head gate (NumpyPolicy.head_gate) keeps the brake off; None: the
+        # brake acts wherever the energy is over
+        self.gate = None if head_gate is None or getattr(policy, "head", None) is None else float(head_gate)
         self.e_top = float(plant.total_energy(np.array([[np.pi, 0.0, 0.0, 0.0]]), params)[0])
         c = plant.constants(params)
         self._c = np.array([c.m11, c.m12, c.m22, c.h, c.m1gr1, c.m2gl1, c.m2g * c.r2], dtype=float)
@@ -156,13 +154,7 @@ class EnergyBrake:
         """Rows where the head's gate is above ``head_gate`` (not braked), or None without that option."""
         if self.gate is None:
             return None
-        from controllers.mcpilco.policy import head_error_numpy
-
-        level, inv_width = self.gate
-        if self._gate_of is not None:
-            return self._gate_of(X) > level
-        z = head_error_numpy(X) * inv_width
-        return np.exp(-0.5 * (z * z).sum(1)) > level
+        return self.policy.head_gate(X) > self.gate
 
     def call_numpy(self, X: np.ndarray) -> np.ndarray:
         """The same torques with numpy array operations (the reference for the compiled path)."""

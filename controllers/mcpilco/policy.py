@@ -256,7 +256,7 @@ class NumpyPolicy:
         e = head_error_numpy(np.atleast_2d(np.asarray(X, dtype=float)))
         if self.precision is not None:
             return np.exp(gate_precision_numpy(e, self.precision))
-        z = e * np.exp(-self.head[1])
+        z = e * self._inv_w
         return np.exp(-0.5 * (z * z).sum(1))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
