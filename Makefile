@@ -9,7 +9,7 @@ AOT := $(VENV)/.aot
 KERNEL_SOURCES := simulator/jit.py scoring/aot.py simulator/kernels.py controllers/lqr.py controllers/switching.py \
 	controllers/rate_limit.py controllers/mcpilco/kernels.py controllers/mcpilco/fused.py
 
-.PHONY: run test lint bench clean browser aot
+.PHONY: run test lint bench clean browser aot docs
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -42,6 +42,11 @@ test: $(AOT) browser
 
 lint: $(AOT)
 	$(PY) -m ruff check .
+
+# the documentation site (mkdocs.yml, docs/) into build/site; --strict: a warning (a broken link, a page or an API
+# object not found) fails the build
+docs: $(STAMP)
+	$(PY) -m mkdocs build --strict
 
 bench: $(AOT)
 	$(PY) benchmarks/bench_simulator.py
