@@ -1,4 +1,4 @@
-"""The README's Python API example runs as written and gives the scores.json the CLI gives."""
+"""The user guide's Python API example (docs/guide.md) runs as written and gives the scores.json the CLI gives."""
 
 from __future__ import annotations
 
@@ -9,17 +9,17 @@ import sys
 from tests.cli import ROOT, cli, env
 
 
-def readme_example() -> str:
-    text = (ROOT / "README.md").read_text()
+def guide_example() -> str:
+    text = (ROOT / "docs" / "guide.md").read_text()
     block = text.split("<!-- api-example:start -->", 1)[1].split("<!-- api-example:end -->", 1)[0]
     code = block.split("```python", 1)[1].split("```", 1)[0]
     assert "scoring.evaluate(" in code and "score_trajectory(" in code
     return code
 
 
-def test_readme_api_example_gives_the_cli_scores(tmp_path):
+def test_guide_api_example_gives_the_cli_scores(tmp_path):
     script = tmp_path / "example.py"
-    script.write_text(readme_example())
+    script.write_text(guide_example())
     proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env(), capture_output=True, text=True,
                           timeout=600, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]

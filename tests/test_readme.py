@@ -1,0 +1,94 @@
+"""The README is for users and says only what is measured: its example prints what the README says it prints, its
+score table is the stored leaderboard's, and it is short and points only to files in the repository."""
+
+from __future__ import annotations
+
+import csv
+import re
+import subprocess
+import sys
+
+from tests.cli import ROOT, env
+
+README = ROOT / "README.md"
+#: tolerance of the chaotic numbers the example prints (the robustness score and the average). On one machine they
+#: are exact; across CPUs the last bits of the arithmetic differ, and a few runs near the success boundary may end
+#: otherwise. One of the 210 model runs moves the robustness score by 1/1260, one level of a 21-level sweep by
+#: 1/126: 0.02 allows two or three such levels. The performance numbers (one nominal run, not chaotic over its 10 s:
+#: pinned to 1e-12 in tests/test_pinned_results.py) must match to the printed digits.
+CHAOTIC_TOL = 0.02
+
+
+def section(name: str) -> str:
+    text = README.read_text()
+    return text.split(f"<!-- {name}:start -->", 1)[1].split(f"<!-- {name}:end -->", 1)[0]
+
+
+def fenced(block: str, language: str) -> str:
+    return block.split(f"```{language}\n", 1)[1].split("```", 1)[0]
+
+
+def numbers(line: str) -> tuple[str, dict[str, float]]:
+    """('tvlqr', {'performance': 0.61, 'torque smoothness': 0.0107, ...}) of one printed line."""
+    label = line.split()[0]
+    found = re.findall(r"(performance|torque smoothness|robustness|average) (\d+\.\d+)", line)
+    return label, {key: float(value) for key, value in found}
+
+
+def test_readme_example_prints_what_the_readme_shows(tmp_path):
+    block = section("readme-example")
+    code, shown = fenced(block, "python"), fenced(block, "text").strip().splitlines()
+    assert "scoring.evaluate(" in code and "def get_control_batch" in code
+    script = tmp_path / "example.py"
+    script.write_text(code)
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env(), capture_output=True, text=True,
+                          timeout=900, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    printed = proc.stdout.strip().splitlines()
+    assert len(printed) == len(shown) == 2, (printed, shown)
+    for got_line, want_line in zip(printed, shown, strict=True):
+        got_label, got = numbers(got_line)
+        want_label, want = numbers(want_line)
+        assert got_label == want_label and set(got) == set(want) == {"performance", "torque smoothness",
+                                                                      "robustness", "average"}, (got_line, want_line)
+        assert got["performance"] == want["performance"], (got_line, want_line)
+        assert got["torque smoothness"] == want["torque smoothness"], (got_line, want_line)
+        for key in ("robustness", "average"):
+            assert abs(got[key] - want[key]) <= CHAOTIC_TOL, (key, got_line, want_line)
+    # what the text beside the example says: the filter lowers the smoothness cost and raises the performance
+    (_, plain), (_, smoothed) = (numbers(line) for line in shown)
+    assert smoothed["torque smoothness"] < plain["torque smoothness"]
+    assert smoothed["performance"] > plain["performance"]
+
+
+def test_readme_score_table_is_the_stored_leaderboard():
+    rows = re.findall(r"^\| (.+?) \| (\d\.\d{3}) \| (\d\.\d{3}) \|$", section("readme-scores"), flags=re.MULTILINE)
+    assert len(rows) >= 5, rows
+    stored = {}
+    for robot in ("pendubot", "acrobot"):
+        with open(ROOT / "leaderboard" / "tables" / f"{robot}_summary.csv") as fh:
+            stored[robot] = {row["Controller"]: row["Avg. score"] for row in csv.DictReader(fh)}
+    for name, pendubot, acrobot in rows:
+        name = name.strip("`")
+        assert stored["pendubot"][name] == pendubot, (name, stored["pendubot"].get(name), pendubot)
+        assert stored["acrobot"][name] == acrobot, (name, stored["acrobot"].get(name), acrobot)
+
+
+def test_readme_is_short_starts_with_its_title_and_points_inside_the_repository():
+    text = README.read_text()
+    lines = text.splitlines()
+    assert len(lines) <= 300, len(lines)
+    assert lines[0].startswith("# "), lines[0]
+    assert "../shared" not in text and not re.search(r"\bissue \d+", text, flags=re.IGNORECASE)
+    links = re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", text)
+    assert links
+    for link in links:
+        assert not link.startswith(("http://", "https://", "/")), link
+        assert (ROOT / link).exists(), link
+    for path in re.findall(r"`((?:docs|tests|benchmarks|simulator|leaderboard)/[\w./-]+\.(?:md|py|yml))`", text):
+        assert (ROOT / path).exists(), path
+
+
+def test_docs_name_no_file_outside_the_repository():
+    for page in sorted((ROOT / "docs").rglob("*.md")):
+        assert "../shared" not in page.read_text(), page
