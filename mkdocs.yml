@@ -37,7 +37,7 @@ markdown_extensions:
   - toc:
       permalink: true
   - pymdownx.snippets:
-      base_path: [leaderboard/tables]
+      base_path: [!relative $config_dir/leaderboard/tables]
       check_paths: true
 
 plugins:
