@@ -9,7 +9,7 @@ AOT := $(VENV)/.aot
 KERNEL_SOURCES := simulator/jit.py scoring/aot.py simulator/kernels.py controllers/lqr.py controllers/switching.py \
 	controllers/rate_limit.py controllers/mcpilco/kernels.py controllers/mcpilco/fused.py
 
-.PHONY: run test lint bench clean browser aot docs
+.PHONY: run test test-generic lint bench clean browser aot docs
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -39,6 +39,17 @@ browser:
 TEST_WORKERS ?= 2
 test: $(AOT) browser
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
+
+# the result-pinning tests once more in a second numeric environment, whatever the CPU: numba's JIT for its
+# generic x86-64 target instead of the kernels compiled ahead of time, numpy's loops at their x86-64-v2 baseline
+# (no AVX2 / AVX-512), OpenBLAS's SSE3 kernels. numpy's loops and OpenBLAS's kernels change the last bits of the
+# MC-PILCO and TVLQR runs, so a pin that holds only on the machine that made it fails here
+# (docs/reproducibility.md). .ci/run runs it after `make test`
+GENERIC_ENV := DPBENCH_JIT=1 NUMBA_CPU_NAME=generic NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4" OPENBLAS_CORETYPE=Prescott
+PINNING_TESTS := tests/test_pinned_results.py tests/test_mcpilco_trained.py tests/test_seeds.py tests/test_stages.py \
+	tests/test_stage_cli.py tests/test_v3.py tests/test_hw.py
+test-generic: $(AOT)
+	$(GENERIC_ENV) $(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup $(PINNING_TESTS)
 
 lint: $(AOT)
 	$(PY) -m ruff check .

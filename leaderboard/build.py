@@ -56,14 +56,16 @@ def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, 
               scheduler: Any = None) -> dict | None:
     """Stored scores when their inputs are unchanged, else a fresh evaluation. None if it failed."""
     from scoring.api import evaluate
+    from scoring.machine import reuse_note
 
     seed_key: int | list[int] = seeds[0] if len(seeds) == 1 else seeds
     fp = input_fingerprint(name, robot, stage, seed_key)
     inputs = folder / "inputs.json"
     scores = folder / "scores.json"
     if not force and inputs.is_file() and scores.is_file() and json.loads(inputs.read_text()).get("fingerprint") == fp:
-        print(f"[{robot}/{name}] unchanged, reusing stored result")
-        return json.loads(scores.read_text())
+        stored = json.loads(scores.read_text())
+        print(f"[{robot}/{name}] unchanged, reusing stored result{reuse_note(stored)}")
+        return stored
     print(f"[{robot}/{name}] scoring ...", flush=True)
     t0 = time.perf_counter()
     try:

@@ -57,6 +57,8 @@ def results_root(out: Path, stage: Stage) -> Path:
 
 def failure_scores(name: str, robot: str, stage: Stage, seeds: list[int], runs: int, reason: str) -> dict:
     """The scores.json of a controller that could not be built or run on the stage: every run scored 0."""
+    from scoring.machine import machine
+
     if stage.kind == "v3":
         part: dict[str, Any] = {k: 0.0 for k in ("score_mean", "score_std", "score_min", "score_max", "uptime_mean",
                                                  "swingups_mean", "swingups_std")}
@@ -65,7 +67,7 @@ def failure_scores(name: str, robot: str, stage: Stage, seeds: list[int], runs: 
     else:
         part = {"successes": 0, "n_experiments": runs, "best": 0.0, "mean": 0.0}
     return {"robot": robot, "controller": name, "stage": stage.name, "stage_sha256": stage.sha256, "kind": stage.kind,
-            "seeds": seeds, stage.kind: part, "error": reason}
+            "seeds": seeds, stage.kind: part, "error": reason, "machine": machine()}
 
 
 def read_json(path: Path) -> dict | None:
@@ -81,6 +83,7 @@ def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int
               force: bool) -> dict:
     """Stored scores when their inputs are unchanged, else a fresh evaluation (a failure row if it fails)."""
     from leaderboard.build import input_fingerprint
+    from scoring.machine import reuse_note
     from scoring.stages_cli import evaluate_stage
 
     n_runs = default_runs(stage) if runs is None else runs
@@ -88,7 +91,7 @@ def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int
     fp = input_fingerprint(name, robot, key, seeds[0] if len(seeds) == 1 else seeds, extra_files=STAGE_CODE)
     inputs, stored = read_json(folder / "inputs.json"), read_json(folder / "scores.json")
     if not force and inputs and stored and inputs.get("fingerprint") == fp:
-        print(f"[{stage.name} {robot}/{name}] unchanged, reusing stored result")
+        print(f"[{stage.name} {robot}/{name}] unchanged, reusing stored result{reuse_note(stored)}")
         return stored
     print(f"[{stage.name} {robot}/{name}] scoring ...", flush=True)
     t0 = time.perf_counter()

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from scoring.machine import machine
 from simulator.common import HarnessError, ParameterError, write_atomic
 
 PERF_KEYS = ("swingup_success", "swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost",
@@ -454,6 +455,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                     notes.append(f"{len(failed)} of {len(rows)} robustness runs failed in the controller ({top})")
             if scores["performance"] and scores["robustness"]:
                 scores["average"] = 0.5 * (scores["performance"]["realai_score"] + scores["robustness"]["overall"])
+            scores["machine"] = machine()  # what made it: docs/reproducibility.md
             evaluation = Evaluation(robot, label, st.name, seed_values, criteria, scores, rows, traj, plant, notes,
                                     bench.simulated, success_fraction)
             if out_path is not None:

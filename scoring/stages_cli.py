@@ -12,6 +12,7 @@ import multiprocessing
 from pathlib import Path
 from typing import Any
 
+from scoring.machine import machine
 from simulator.common import HarnessError, write_atomic
 from simulator.stage import Stage
 
@@ -58,6 +59,7 @@ def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: s
     if overrides:
         scores["set"] = dict(sorted(overrides.items()))  # as stage v2's scores.json: the options changed
     scores[stage.kind] = {k: summary[k] for k in SUMMARY_KEYS[stage.kind] if k in summary}
+    scores["machine"] = machine()  # what made it: docs/reproducibility.md
     write_atomic(Path(out) / "scores.json", json.dumps(scores, indent=1, default=float))
     return scores
 

@@ -59,16 +59,15 @@ def _child(names: str, **env: str) -> dict:
 
 
 @pytest.fixture(scope="module")
-def aot_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The built AOT module's folder (make builds it); built into a temporary folder where it is missing."""
-    if jit.aot_path() is not None:
-        return jit.AOT_DIR
-    folder = tmp_path_factory.mktemp("aot")
-    proc = subprocess.run(check=False, args=[sys.executable, "-m", "simulator.jit", "build"], cwd=ROOT, capture_output=True, text=True,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT), DPBENCH_AOT_DIR=str(folder)), timeout=900)
-    if proc.returncode != 0:
-        pytest.skip(f"numba.pycc cannot build the AOT module here: {proc.stderr.strip().splitlines()[-1:]}")
-    return folder
+def aot_dir() -> Path:
+    """The built AOT module's folder (``make`` builds it). The tests of the module skip, with the reason, where the
+    kernels are not in use (``DPBENCH_JIT=1``: .ci/run's second numeric environment) or not compiled."""
+    if os.environ.get("DPBENCH_JIT", "") not in ("", "0"):
+        pytest.skip("DPBENCH_JIT=1: this run uses numba's JIT, not the kernels compiled ahead of time")
+    if jit.aot_path() is None:
+        pytest.skip(f"the kernels are not compiled ahead of time for the current sources (no {jit.aot_name()} "
+                    f"module in {jit.AOT_DIR}; `make aot` builds it)")
+    return jit.AOT_DIR
 
 
 @pytest.mark.xdist_group("jit")
@@ -97,7 +96,7 @@ def test_a_benchmark_process_with_the_module_never_imports_numba(aot_dir, tmp_pa
 
 
 def test_a_module_built_from_other_sources_is_not_loaded(aot_dir, tmp_path, monkeypatch):
-    built = jit.aot_path() if aot_dir == jit.AOT_DIR else next(aot_dir.glob("_dpbench_kernels_*"))
+    built = jit.aot_path()
     stem = built.name.split(".")[0]
     shutil.copy(built, tmp_path / built.name.replace(stem, "_dpbench_kernels_0123456789abcdef"))
     monkeypatch.setattr(jit, "AOT_DIR", tmp_path)

@@ -1,5 +1,10 @@
 """Pinned results: what the project publishes (leaderboard/results, the README tables built from them, the sha256
-table of trained_policies/README.md) is recomputed here, so a change that moves a published number fails a test."""
+table of trained_policies/README.md) is recomputed here, so a change that moves a published number fails a test.
+
+What the arithmetic fixes on any machine is pinned to 1e-12 (the nominal runs, the TVLQR's robustness sweep); the
+scores of chaotic run families (the MC-PILCO robustness sweeps, stages v3 and hw) are compared within their stated
+tolerance (tests/tolerance.py), and a difference from the stored value is reported with the machine the stored
+result was made on (docs/reproducibility.md)."""
 
 from __future__ import annotations
 
@@ -12,9 +17,17 @@ from pathlib import Path
 import pytest
 
 from controllers.registry import make_controller
+from scoring.machine import LIBRARIES, differences
 from scoring.performance import PERFORMANCE_KEYS, score_trajectory
 from scoring.runner import Benchmark
 from simulator.stage import load_stage
+from tests.tolerance import (
+    assert_within,
+    fraction_tolerance,
+    mean_of_tolerance,
+    mean_tolerance,
+    score_tolerance,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "leaderboard" / "results"
@@ -27,6 +40,20 @@ COMMITTED = sorted(p.parent for p in RESULTS.glob("*/*/scores.json"))
 RTOL = {"ilqr_mpc": 1e-10}
 #: one fast controller per robot whose whole robustness result is recomputed
 ROBUSTNESS_PINNED = [("pendubot", "tvlqr"), ("acrobot", "tvlqr")]
+#: the MC-PILCO deployments, whose robustness runs are chaotic (swing-ups on changed plants, under noise and pulses):
+#: their robustness result is recomputed and compared within its tolerance
+ROBUSTNESS_CHAOTIC = [("pendubot", "mcpilco"), ("acrobot", "mcpilco")]
+#: stored results of chaotic run families recomputed here (seconds each): v3 of the global policies (the acrobot's
+#: is the issue's example, 0.310 +- 0.055 here and 0.293 +- 0.063 on another AMD EPYC) and hw of the hw policies
+CHAOTIC_PINNED = [("v3", "acrobot", "mcpilco_global"), ("v3", "pendubot", "mcpilco_global"),
+                  ("hw", "pendubot", "mcpilco_hw"), ("hw", "acrobot", "mcpilco_hw")]
+ALL_STORED = sorted(RESULTS.glob("**/scores.json"))
+
+
+def _made_on(stored: dict) -> str:
+    """Where a stored result was made, for the message of a comparison within a tolerance."""
+    other = differences(stored.get("machine"))
+    return f"(stored on another machine: {'; '.join(other)})" if other else "(stored on this machine)"
 
 
 def close(got: float, ref: float, rtol: float) -> bool:
@@ -75,6 +102,27 @@ def test_full_robustness_result_of_committed_result(robot, name, tmp_path):
     assert [r["seed"] for r in stored] == [r["seed"] for r in rows]
 
 
+@pytest.mark.parametrize(("robot", "name"), ROBUSTNESS_CHAOTIC)
+def test_chaotic_robustness_result_within_its_tolerance(robot, name, tmp_path):
+    """Each sub-score is a success fraction (the noise criteria: of the noise levels whose runs succeed in more
+    than half of their repetitions), so it is compared within its binomial tolerance over its runs (levels), and
+    the overall score (their mean) within the tolerance of a mean of six such estimates (tests/tolerance.py)."""
+    from scoring.robustness import CRITERIA, sub_scores
+
+    folder = RESULTS / robot / name
+    committed = json.loads((folder / "scores.json").read_text())
+    params = STAGE.robot_parameters(robot)
+    with Benchmark(name, robot, params, STAGE, 0, 1, progress_bar=False) as bench:
+        rows = bench.robustness(tmp_path / "checkpoint")
+    scores = sub_scores(rows, STAGE)
+    sizes = {c: len({r["value"] for r in rows if r["criterion"] == c}) if c in ("measurement_noise", "u_noise") else
+             sum(r["criterion"] == c for r in rows) for c in CRITERIA}
+    tolerance = {c: fraction_tolerance(committed["robustness"][c], sizes[c]) for c in CRITERIA}
+    tolerance["overall"] = mean_of_tolerance([tolerance[c] for c in CRITERIA])
+    for key, tol in tolerance.items():
+        assert_within(scores[key], committed["robustness"][key], tol, f"v2/{robot}/{name} {key} {_made_on(committed)}")
+
+
 def test_trained_policies_readme_sha256_table_matches_the_files():
     """Each row of the tables in trained_policies/README.md (one per variant, under its '### ... variant' heading)
     names the start of the sha256 of that robot's policy.npz of that variant."""
@@ -110,3 +158,52 @@ def test_deployed_mcpilco_files_match_the_readme_table():
         path = deploy.policy_path(robot, cfg) if option == "policy" else deploy.recovery_path(cfg)
         assert path == (ROOT / "trained_policies" / rel).resolve(), (robot, option, path)
         assert hashlib.sha256(path.read_bytes()).hexdigest().startswith(prefix), (robot, option)
+
+
+@pytest.mark.parametrize("path", ALL_STORED, ids=[str(p.parent.relative_to(RESULTS)) for p in ALL_STORED])
+def test_every_stored_result_names_its_machine(path):
+    """Each stored scores.json records the CPU model, numba's target and the versions it was made with."""
+    machine = json.loads(path.read_text()).get("machine")
+    assert isinstance(machine, dict), "no machine field"
+    assert {"cpu", "arch", "numba_cpu", "python", *LIBRARIES} <= set(machine) and all(machine.values()), machine
+
+
+def _stored_runs(folder: Path, kind: str) -> list[dict[str, str]]:
+    with open(folder / ("v3_runs.csv" if kind == "v3" else "hw_experiments.csv")) as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.parametrize(("kind", "robot", "name"), CHAOTIC_PINNED)
+def test_chaotic_stored_result_within_its_tolerance(kind, robot, name, tmp_path):
+    """The stored v3 / hw result recomputed: the runs' setups are fixed by the seed, but which of them swing up,
+    fall and recover is chaotic, so the mean score, the swing-up count and the success count are compared within
+    the tolerance of their own spread over the stored runs (tests/tolerance.py), never exactly; the best score of
+    an hw result (a maximum over 10 experiments) has no such tolerance and is not compared."""
+    from scoring.stages_cli import evaluate_stage
+
+    folder = RESULTS / kind / robot / name
+    stored = json.loads((folder / "scores.json").read_text())
+    runs = _stored_runs(folder, kind)
+    part = stored[kind]
+    n = len(runs)
+    assert n == (part["repetitions"] * len(stored["seeds"]) if kind == "v3" else part["n_experiments"])
+    per_seed = part["repetitions"] if kind == "v3" else n
+    got = evaluate_stage(name, robot, load_stage(kind), stored["seeds"], tmp_path, plots=False, quiet=True,
+                         runs=per_seed)[kind]
+    what = f"{kind}/{robot}/{name} {_made_on(stored)}"
+    if kind == "v3":
+        assert (got["repetitions"], got["controller_passive_limit"]) == (part["repetitions"],
+                                                                          part["controller_passive_limit"])
+        # uptime scores and swing-up counts: the sample spread of the stored runs
+        assert_within(got["score_mean"], part["score_mean"], mean_tolerance(part["score_std"], n), what + " score")
+        assert_within(got["swingups_mean"], part["swingups_mean"], mean_tolerance(part["swingups_std"], n),
+                      what + " swing-ups")
+        assert_within(got["n_failed"] / n, part["n_failed"] / n, fraction_tolerance(part["n_failed"] / n, n),
+                      what + " failed runs")  # binomial
+    else:
+        assert got["n_experiments"] == n
+        # successes: binomial; mean score (0 for a failed experiment): the spread of the stored scores
+        assert_within(got["successes"] / n, part["successes"] / n, fraction_tolerance(part["successes"] / n, n),
+                      what + " successes")
+        assert_within(got["mean"], part["mean"], score_tolerance([float(r["score"]) for r in runs]),
+                      what + " mean score")
