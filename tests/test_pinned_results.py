@@ -83,16 +83,22 @@ def test_nominal_performance_of_committed_result(folder):
         assert close(perf[key], committed["performance"][key], rtol), (key, perf[key], committed["performance"][key])
 
 
-@pytest.mark.parametrize(("robot", "name"), ROBUSTNESS_PINNED)
-def test_full_robustness_result_of_committed_result(robot, name, tmp_path):
-    folder = RESULTS / robot / name
-    committed = json.loads((folder / "scores.json").read_text())
-    params = STAGE.robot_parameters(robot)
-    with Benchmark(name, robot, params, STAGE, 0, 1, progress_bar=False) as bench:
-        rows = bench.robustness(tmp_path / "checkpoint")
+def _robustness(robot: str, name: str, checkpoint: Path) -> tuple[dict, list[dict], dict[str, float]]:
+    """The stored result of ``name`` on ``robot``, and its 722 robustness runs and sub-scores recomputed."""
     from scoring.robustness import sub_scores
 
-    scores = sub_scores(rows, STAGE)
+    committed = json.loads((RESULTS / robot / name / "scores.json").read_text())
+    with Benchmark(name, robot, STAGE.robot_parameters(robot), STAGE, 0, 1, progress_bar=False) as bench:
+        rows = bench.robustness(checkpoint)
+    return committed, rows, sub_scores(rows, STAGE)
+
+
+@pytest.mark.parametrize(("robot", "name"), ROBUSTNESS_PINNED)
+def test_full_robustness_result_of_committed_result(robot, name, tmp_path):
+    """Exact: the TVLQR's outcomes are not chaotic. Its runs' last bits change with OpenBLAS's kernels (make
+    test-generic), its 722 outcomes and sub-scores do not (docs/reproducibility.md)."""
+    folder = RESULTS / robot / name
+    committed, rows, scores = _robustness(robot, name, tmp_path / "checkpoint")
     for key, value in committed["robustness"].items():
         assert close(scores[key], value, 1e-12), (key, scores[key], value)
     with open(folder / "robustness_runs.csv") as fh:
@@ -107,14 +113,9 @@ def test_chaotic_robustness_result_within_its_tolerance(robot, name, tmp_path):
     """Each sub-score is a success fraction (the noise criteria: of the noise levels whose runs succeed in more
     than half of their repetitions), so it is compared within its binomial tolerance over its runs (levels), and
     the overall score (their mean) within the tolerance of a mean of six such estimates (tests/tolerance.py)."""
-    from scoring.robustness import CRITERIA, sub_scores
+    from scoring.robustness import CRITERIA
 
-    folder = RESULTS / robot / name
-    committed = json.loads((folder / "scores.json").read_text())
-    params = STAGE.robot_parameters(robot)
-    with Benchmark(name, robot, params, STAGE, 0, 1, progress_bar=False) as bench:
-        rows = bench.robustness(tmp_path / "checkpoint")
-    scores = sub_scores(rows, STAGE)
+    committed, rows, scores = _robustness(robot, name, tmp_path / "checkpoint")
     sizes = {c: len({r["value"] for r in rows if r["criterion"] == c}) if c in ("measurement_noise", "u_noise") else
              sum(r["criterion"] == c for r in rows) for c in CRITERIA}
     tolerance = {c: fraction_tolerance(committed["robustness"][c], sizes[c]) for c in CRITERIA}
