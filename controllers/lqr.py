@@ -28,15 +28,11 @@ import numpy as np
 
 from controllers.base import BatchController
 from simulator import plant
-from simulator.errors import HarnessError
+from simulator.errors import LQRConfigError
 from simulator.jit import njit
 from simulator.parameters import ModelParameters
 
 GOAL = (np.pi, 0.0, 0.0, 0.0)
-
-
-class LQRConfigError(HarnessError, ValueError):
-    """A Q or R weight that is not a valid positive (semi-)definite matrix of the right size."""
 
 
 def weight_matrix(value: Any, n: int, name: str) -> np.ndarray:

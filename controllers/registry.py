@@ -17,7 +17,6 @@ from __future__ import annotations
 import copy
 import importlib
 import importlib.util
-import math
 import sys
 import warnings
 from collections.abc import Iterable, Mapping
@@ -26,11 +25,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from simulator.common import HarnessError, load_packaged_yaml
 from simulator.controller import CONTROLLER_FAULTS, fault_text
+from simulator.errors import ControllerSpecError, HarnessError, YAMLInputError, shown
 from simulator.parameters import ModelParameters
+from simulator.validate import coerce as _coerce
+from simulator.yaml_loader import load_yaml
 
 #: name -> (module, short description)
 CONTROLLERS: dict[str, tuple[str, str]] = {
@@ -59,10 +59,6 @@ INPUTS: dict[str, tuple[str, ...]] = {
 BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco", "mcpilco_report")
 
 
-class ControllerSpecError(HarnessError, ValueError):
-    """Unknown controller name or an unusable ``file.py:NAME`` spec."""
-
-
 def _defaults_yaml(name: str) -> dict[str, Any]:
     module = CONTROLLERS[name][0]
     package, _, leaf = module.rpartition(".")
@@ -70,7 +66,7 @@ def _defaults_yaml(name: str) -> dict[str, Any]:
         text = resources.files(package).joinpath(f"{leaf}.yml").read_text()
     except FileNotFoundError:
         return {}
-    return load_packaged_yaml(text) or {}
+    return load_yaml(text, f"{module.replace('.', '/')}.yml") or {}
 
 
 def controller_config(name: str, robot: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -81,55 +77,24 @@ def controller_config(name: str, robot: str, overrides: Mapping[str, Any] | None
 
 
 # ------------------------------------------------------------------------------------------------ option types
-BASE_TYPES = ("float", "int", "bool", "str", "path", "floats", "mapping")
-
-
 def option_types(name: str) -> dict[str, str]:
-    """``{option: type}`` declared in the controller's YAML (``types:``)."""
+    """``{option: type}`` declared in the controller's YAML (``types:``; checked by :func:`simulator.validate.coerce`)."""
     return {str(k): str(v) for k, v in (_defaults_yaml(name).get("types") or {}).items()}
 
 
-def _coerce(value: Any, type_spec: str) -> Any:
-    """``value`` as ``type_spec`` (a ``|`` union), or raise ValueError naming what was expected."""
-    for kind in (k.strip() for k in type_spec.split("|")):
-        if kind not in BASE_TYPES:
-            if value == kind:
-                return kind
-            continue
-        if kind == "float" and isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
-            return float(value)
-        if kind == "int" and isinstance(value, int) and not isinstance(value, bool):
-            return int(value)
-        if kind == "bool" and isinstance(value, bool):
-            return value
-        if kind == "str" and isinstance(value, str):
-            return value
-        if kind == "path" and isinstance(value, (str, Path)) and str(value):
-            path = Path(value).expanduser()
-            if not path.is_file():
-                raise ValueError(f"file '{value}' does not exist")
-            return str(path.resolve())
-        if kind == "floats" and isinstance(value, (list, tuple)) and value and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value
-        ):
-            return [float(v) for v in value]
-        if kind == "mapping" and isinstance(value, dict):
-            return dict(value)
-    raise ValueError(f"expected {type_spec.replace('|', ' or ')}, got {value!r}")
-
-
-def _parse_text(text: str, type_spec: str) -> Any:
-    """A ``--set`` value as YAML (``1`` a number, ``[1, 2]`` or ``1,2`` a list, ``{a: 1}`` a mapping)."""
+def _parse_text(text: str, type_spec: str) -> tuple[Any, str | None]:
+    """A ``--set`` value as YAML (``1`` a number, ``[1, 2]`` or ``1,2`` a list, ``{a: 1}`` a mapping): (the value,
+    None), or (the text, why the YAML loader refused it)."""
     try:
-        parsed = yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
+        parsed = load_yaml(text)
+    except YAMLInputError as err:
+        return text, str(err)
     if "floats" in type_spec and isinstance(parsed, str) and "," in text:
         try:
-            parsed = yaml.safe_load(f"[{text}]")
-        except yaml.YAMLError:
+            parsed = load_yaml(f"[{text}]")
+        except YAMLInputError:
             pass
-    return parsed
+    return parsed, None
 
 
 def check_overrides(name: str, overrides: Mapping[str, Any] | Iterable[str] | None) -> dict[str, Any]:
@@ -151,28 +116,32 @@ def check_overrides(name: str, overrides: Mapping[str, Any] | Iterable[str] | No
         for text in overrides:
             key, sep, value = str(text).partition("=")
             if not sep or not key.strip():
-                raise ControllerSpecError(f"--set {text!r}: expected KEY=VALUE")
+                raise ControllerSpecError(f"--set {shown(text)}: expected KEY=VALUE")
             items.append((key.strip(), value, True))
     out: dict[str, Any] = {}
     for key, value, from_text in items:
         if key not in types:
-            raise ControllerSpecError(f"--set {key}: unknown option of '{name}' (valid: {', '.join(sorted(types))})")
+            raise ControllerSpecError(f"--set {shown(key, 40)}: unknown option of '{name}' (valid: "
+                                      f"{', '.join(sorted(types))})")
         type_spec = types[key]
         if value is None or (from_text and value.strip().lower() in ("null", "none", "~")):
             if key not in nullable:
                 raise ControllerSpecError(f"--set {key}: expected {type_spec.replace('|', ' or ')}, got null")
             out[key] = None
             continue
+        refused = None
         if from_text:
+            parsed, refused = _parse_text(value, type_spec)
             try:
-                out[key] = _coerce(_parse_text(value, type_spec), type_spec)
+                out[key] = _coerce(parsed, type_spec)
                 continue
             except ValueError:
                 pass  # a string-like type may still take the raw text (a path named '1', a literal)
         try:
             out[key] = _coerce(value, type_spec)
         except ValueError as err:
-            raise ControllerSpecError(f"--set {key}: {err}") from None
+            why = f"not valid yaml ({refused})" if refused is not None else str(err)
+            raise ControllerSpecError(f"--set {key}: {why}") from None
     return out
 
 

@@ -22,12 +22,8 @@ import numpy as np
 
 from controllers.base import BatchController
 from controllers.lqr import GOAL, gain_times
-from simulator.errors import HarnessError, TrajectoryError
+from simulator.errors import TrajectoryError, TrajectoryUnavailableError
 from simulator.parameters import ModelParameters
-
-
-class TrajectoryUnavailableError(HarnessError, RuntimeError):
-    """The project's own swing-up trajectory (controllers.ilqr) is not available."""
 
 
 def check_trajectory(T: Any, X: Any, U: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

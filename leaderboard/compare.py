@@ -27,9 +27,10 @@ def stored_scores(robot: str, name: str, results: Path = RESULTS) -> dict[str, A
 @functools.cache
 def published() -> dict[str, Any]:
     """The published v2 table, read through importlib.resources (it ships in the wheel)."""
-    from simulator.common import load_packaged_yaml
+    from simulator.yaml_loader import load_yaml
 
-    return load_packaged_yaml(resources.files("leaderboard").joinpath("published_v2.yml").read_text()) or {}
+    return load_yaml(resources.files("leaderboard").joinpath("published_v2.yml").read_text(),
+                     "leaderboard/published_v2.yml") or {}
 
 
 def _seeds_text(scores: dict[str, Any]) -> str:

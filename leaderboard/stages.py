@@ -40,11 +40,12 @@ PUBLISHED_FILE = {"v3": "published_v3.yml", "hw": "published_hw.yml"}
 @functools.cache
 def published(kind: str) -> dict[str, Any]:
     """The published rows of a stage kind (``published_v3.yml`` / ``published_hw.yml``; ships in the wheel)."""
-    import yaml
+    from simulator.yaml_loader import load_yaml
 
     if kind not in PUBLISHED_FILE:
         return {}
-    return yaml.safe_load(resources.files("leaderboard").joinpath(PUBLISHED_FILE[kind]).read_text()) or {}
+    text = resources.files("leaderboard").joinpath(PUBLISHED_FILE[kind]).read_text()
+    return load_yaml(text, f"leaderboard/{PUBLISHED_FILE[kind]}") or {}
 
 
 def default_runs(stage: Stage) -> int:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from simulator.common import HarnessError
+from simulator.errors import ScoringError
 from simulator.parameters import ModelParameters
 from simulator.stage import load_stage
 from simulator.trajectory import Trajectory, read_trajectory_csv
@@ -36,10 +36,6 @@ SCORED_CRITERIA = ("swingup_time", "energy", "torque_cost", "torque_smoothness",
 WEIGHTED_CRITERIA = SCORED_CRITERIA + ("max_torque", "integrated_torque")
 #: the keys of the ``performance`` object of scores.json, in order
 PERFORMANCE_KEYS = ("swingup_success",) + SCORED_CRITERIA + ("realai_score",)
-
-
-class ScoringError(HarnessError, ValueError):
-    """A trajectory or score configuration that cannot be scored (shapes, unknown version, missing weight)."""
 
 
 def _default_cfg(perf_cfg: dict[str, Any] | None, stage: str = "v2") -> tuple[dict[str, Any], float]:

@@ -24,6 +24,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from simulator.errors import NotAController
+
 
 @runtime_checkable
 class Controller(Protocol):
@@ -125,10 +127,6 @@ class ReferenceStyleController:
 
     def get_control(self, t: float, x: np.ndarray) -> np.ndarray:
         return np.asarray(self.inner.get_control_output(x, t), dtype=float)
-
-
-class NotAController(TypeError):
-    """An object that follows neither controller protocol (or both, ambiguously)."""
 
 
 def as_controller(obj: Any, what: str = "the controller") -> Any:

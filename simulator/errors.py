@@ -1,6 +1,85 @@
-"""Domain exceptions (compatibility re-export): they live in :mod:`simulator.common`, the one module of shared
-helpers every layer imports."""
+"""The harness's exceptions, all in one hierarchy under :class:`HarnessError`, and the two helpers that keep their
+messages on one line.
 
-from simulator.common import HarnessError, ParameterError, StageError, TrajectoryError, one_line
+A :class:`HarnessError` is a user-facing error: its message fits on one line, and the CLIs print it and exit with
+status 2. Each subclass also derives from the built-in exception a caller would expect (``ValueError`` for a bad
+value, ``TypeError`` for an object of the wrong kind, ``RuntimeError`` for a missing resource), so code that
+catches those keeps working.
 
-__all__ = ["HarnessError", "ParameterError", "StageError", "TrajectoryError", "one_line"]
+Every layer imports this module (it imports nothing of the project); the old import paths (``simulator.common``,
+``controllers.registry.ControllerSpecError``, ``controllers.lqr.LQRConfigError``,
+``controllers.riccati.TrajectoryUnavailableError``, ``scoring.performance.ScoringError``,
+``simulator.controller.NotAController``) re-export these classes.
+"""
+
+from __future__ import annotations
+
+import reprlib
+
+
+class HarnessError(Exception):
+    """Base class: a user-facing error whose message fits on one line (CLIs print it and exit with status 2)."""
+
+
+class ParameterError(HarnessError, ValueError):
+    """A model-parameter file or value is missing, non-numeric or out of range."""
+
+
+class StageError(HarnessError, ValueError):
+    """An unknown stage or robot name, or a malformed stage file."""
+
+
+class TrajectoryError(HarnessError, ValueError):
+    """A trajectory CSV file that cannot be read or has the wrong layout."""
+
+
+class YAMLInputError(HarnessError, ValueError):
+    """A YAML text that is not valid YAML or that :mod:`simulator.yaml_loader` refuses (a repeated key, an
+    alias). The message is the problem and where it is (line, column), without the file's name: the caller adds
+    that, with its own error class."""
+
+
+class ConfigError(HarnessError, ValueError):
+    """A value of a typed YAML document (or a typed option) that fails its check (:mod:`simulator.validate`)."""
+
+
+class NotAController(HarnessError, TypeError):
+    """An object that follows neither controller protocol (or both, ambiguously)."""
+
+
+class ControllerSpecError(HarnessError, ValueError):
+    """Unknown controller name, an unusable ``file.py:NAME`` spec, or a bad controller option."""
+
+
+class LQRConfigError(HarnessError, ValueError):
+    """A Q or R weight that is not a valid positive (semi-)definite matrix of the right size."""
+
+
+class TrajectoryUnavailableError(HarnessError, RuntimeError):
+    """The project's own swing-up trajectory (controllers.ilqr) is not available."""
+
+
+class ScoringError(HarnessError, ValueError):
+    """A trajectory or score configuration that cannot be scored (shapes, unknown version, missing weight)."""
+
+
+def one_line(text: object) -> str:
+    """``text`` on one printable line: line breaks and other control characters (e.g. from a file name or a key
+    in a user's file) are shown escaped, as in a Python string literal."""
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in str(text))
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxstring, _SHORT.maxother = 3, 40, 40
+_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxdict = _SHORT.maxset = 6
+
+
+def shown(value: object, limit: int = 60) -> str:
+    """``repr(value)`` for an error message, at most ``limit`` characters. The value is cut *before* it is
+    formatted (a few items of each container, a few levels deep, the start of a long string or number), so a huge
+    value costs no more than a small one."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        text = f"an integer of {value.bit_length()} bits"  # repr() of a huge int is slow, or refused
+    else:
+        text = one_line(_SHORT.repr(value))
+    return text if len(text) <= limit else text[: limit - 3] + "..."

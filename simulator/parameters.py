@@ -19,8 +19,8 @@ from typing import Any
 
 import yaml
 
-from simulator.common import load_packaged_yaml
-from simulator.errors import ParameterError
+from simulator.errors import ParameterError, YAMLInputError, shown
+from simulator.yaml_loader import load_yaml
 
 #: a plain decimal number (5e-1, -2.5E3, 7.): what YAML 1.1 leaves a string when it has an exponent but no dot
 _DECIMAL = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?")
@@ -56,7 +56,7 @@ class ModelParameters:
         for key in KEYS:
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ParameterError(f"parameter '{key}' must be a number, got {value!r}")
+                raise ParameterError(f"parameter '{key}' must be a number, got {shown(value)}")
             if not math.isfinite(value):
                 raise ParameterError(f"parameter '{key}' must be finite, got {value!r}")
             object.__setattr__(self, key, float(value))
@@ -107,7 +107,7 @@ class ModelParameters:
             raise ParameterError(f"{source}: expected a mapping of parameter keys, got {type(data).__name__}")
         unknown = sorted(str(k) for k in data if k not in KEYS)
         if unknown:
-            raise ParameterError(f"{source}: unknown key '{unknown[0]}' (valid keys: {' '.join(KEYS)})")
+            raise ParameterError(f"{source}: unknown key {shown(unknown[0])} (valid keys: {' '.join(KEYS)})")
         values: dict[str, Any] = {}
         for key in KEYS:
             if key in data:
@@ -137,10 +137,9 @@ class ModelParameters:
         except UnicodeDecodeError as err:
             raise ParameterError(f"{path}: not a UTF-8 text file (byte {err.start})") from None
         try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as err:
-            first = str(err).splitlines()[0] if str(err) else "invalid yaml"
-            raise ParameterError(f"{path}: not valid yaml ({first})") from None
+            data = load_yaml(text)
+        except YAMLInputError as err:
+            raise ParameterError(f"{path}: not valid yaml ({err})") from None
         if isinstance(data, dict):  # YAML 1.1 reads an exponent without a dot (5e-1) as a string: a number here
             data = {k: float(v) if isinstance(v, str) and _DECIMAL.fullmatch(v.strip()) else v for k, v in data.items()}
         return cls.from_dict(data, source=str(path))
@@ -153,12 +152,6 @@ class ModelParameters:
 def identified_parameters() -> ModelParameters:
     """Design C.1, model 1.0 identified parameters (with friction, damping and motor inertia; tl = [10, 10])."""
     text = resources.files("simulator").joinpath("data/design_C.1_model_1.0.yml").read_text()
-    return ModelParameters.from_dict(load_packaged_yaml(text), source="design_C.1_model_1.0.yml")
+    return ModelParameters.from_dict(load_yaml(text, "simulator/data/design_C.1_model_1.0.yml"),
+                                     source="design_C.1_model_1.0.yml")
 
-
-def stage_v2_robot(robot: str) -> ModelParameters:
-    """The stage-v2 leaderboard plant: model 1.0 with Ir = 0, b = 0, cf = 0 and tl = [6, 0] (pendubot) or
-    [0, 6] (acrobot). Same as :func:`simulator.stage.load_stage` ('v2').robot_parameters(robot)."""
-    from simulator.stage import load_stage
-
-    return load_stage("v2").robot_parameters(robot)

@@ -24,18 +24,17 @@ import copy
 import dataclasses
 import functools
 import hashlib
-import math
 from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from simulator.common import load_packaged_yaml
-from simulator.errors import ParameterError, StageError, one_line
+from simulator.errors import ParameterError, StageError, YAMLInputError, one_line, shown
 from simulator.parameters import KEYS, ModelParameters
+from simulator.validate import Checker
+from simulator.yaml_loader import load_yaml
 
 KINDS = ("v2", "v3", "hw")
 ROBOTS = ("pendubot", "acrobot")
@@ -130,84 +129,16 @@ def available_models() -> list[str]:
 @functools.cache
 def _model_file(name: str) -> ModelParameters:
     text = resources.files("simulator").joinpath(f"data/{name}.yml").read_text()
-    return ModelParameters.from_dict(load_packaged_yaml(text), source=f"{name}.yml")
+    return ModelParameters.from_dict(load_yaml(text, f"simulator/data/{name}.yml"), source=f"{name}.yml")
 
 
 # ------------------------------------------------------------------------------------------------ validation
-class _Check:
-    """Type checks of one stage file; every failure is a one-line StageError naming the file and the key."""
-
-    def __init__(self, where: str):
-        self.where = where
-
-    def fail(self, key: str, text: str) -> None:
-        raise StageError(one_line(f"stage file {self.where}: '{key}' {text}"))
-
-    def mapping(self, data: Any, key: str, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> dict:
-        if not isinstance(data, dict):
-            self.fail(key, f"must be a mapping, got {_show(data)}")
-        for k in required:
-            if k not in data:
-                self.fail(f"{key}.{k}" if key else k, "is missing")
-        for k in data:
-            if k not in required and k not in optional:
-                valid = ", ".join(required + optional)
-                self.fail(f"{key}.{k}" if key else str(k), f"is not a key of this section (valid: {valid})")
-        return data
-
-    def number(self, value: Any, key: str, low: float | None = None, positive: bool = False,
-               integer: bool = False) -> float:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        if integer and ok and value != int(value):
-            ok = False
-        if not ok:
-            self.fail(key, f"must be {'an integer' if integer else 'a finite number'}, got {_show(value)}")
-        if positive and value <= 0:
-            self.fail(key, f"must be positive, got {value!r}")
-        if low is not None and value < low:
-            self.fail(key, f"must be >= {low:g}, got {value!r}")
-        return float(value)
-
-    def numbers(self, value: Any, key: str, n: int, low: float | None = None, positive: bool = False) -> list:
-        if not isinstance(value, (list, tuple)) or len(value) != n:
-            self.fail(key, f"must be a list of {n} numbers, got {_show(value)}")
-        return [self.number(v, f"{key}[{i}]", low=low, positive=positive) for i, v in enumerate(value)]
-
-    def text(self, value: Any, key: str, choices: tuple[str, ...] | None = None) -> str:
-        if not isinstance(value, str) or not value:
-            self.fail(key, f"must be a non-empty string, got {_show(value)}")
-        if choices is not None and value not in choices:
-            self.fail(key, f"must be one of {', '.join(choices)}, got {value!r}")
-        return value
-
-    def flag(self, value: Any, key: str) -> bool:
-        if not isinstance(value, bool):
-            self.fail(key, f"must be true or false, got {_show(value)}")
-        return value
-
-    def params(self, value: Any, key: str) -> None:
-        """A mapping of model-parameter keys to numbers."""
-        if not isinstance(value, dict):
-            self.fail(key, f"must be a mapping of model-parameter keys, got {_show(value)}")
-        for k, v in value.items():
-            if k not in KEYS:
-                self.fail(f"{key}.{k}", f"is not a model parameter (valid: {' '.join(KEYS)})")
-            self.number(v, f"{key}.{k}")
-
-
-def _show(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _check_performance(c: _Check, perf: Any) -> None:
+def _check_performance(c: Checker, perf: Any) -> None:
     from_names = ("swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost", "max_torque",
                   "integrated_torque")
     c.mapping(perf, "performance", ("weights", "normalisations"), ("height_fraction", "score_version"))
     if "height_fraction" in perf:
-        hf = c.number(perf["height_fraction"], "performance.height_fraction", positive=True)
-        if hf > 1.0:
-            c.fail("performance.height_fraction", f"must be at most 1, got {hf!r}")
+        c.number(perf["height_fraction"], "performance.height_fraction", positive=True, high=1.0)
     if "score_version" in perf:
         c.text(perf["score_version"], "performance.score_version", ("v1", "v2"))
     c.mapping(perf["weights"], "performance.weights", (), from_names)
@@ -220,7 +151,7 @@ def _check_performance(c: _Check, perf: Any) -> None:
         c.number(v, f"performance.normalisations.{k}", positive=True)
 
 
-def _check_sweep(c: _Check, data: Any, key: str, extra: tuple[str, ...] = (), reps: bool = False) -> None:
+def _check_sweep(c: Checker, data: Any, key: str, extra: tuple[str, ...] = (), reps: bool = False) -> None:
     c.mapping(data, key, ("lo", "hi", "n") + (("repetitions",) if reps else ()) + extra)
     c.number(data["lo"], f"{key}.lo")
     c.number(data["hi"], f"{key}.hi")
@@ -229,19 +160,15 @@ def _check_sweep(c: _Check, data: Any, key: str, extra: tuple[str, ...] = (), re
         c.number(data["repetitions"], f"{key}.repetitions", positive=True, integer=True)
 
 
-def _check_pulses(c: _Check, data: Any, key: str, required: tuple[str, ...], optional: tuple[str, ...]) -> None:
+def _check_pulses(c: Checker, data: Any, key: str, required: tuple[str, ...], optional: tuple[str, ...]) -> None:
     c.mapping(data, key, required, optional)
     c.number(data["n_per_joint"], f"{key}.n_per_joint", positive=True, integer=True)
     c.number(data["min_t_dist"], f"{key}.min_t_dist", low=0.0)
-    lo, hi = c.numbers(data["sigma"], f"{key}.sigma", 2, positive=True)
-    if hi < lo:
-        c.fail(f"{key}.sigma", f"must be [low, high] with low <= high, got {data['sigma']!r}")
-    lo, hi = c.numbers(data["amplitude"], f"{key}.amplitude", 2, low=0.0)
-    if hi < lo:
-        c.fail(f"{key}.amplitude", f"must be [low, high] with low <= high, got {data['amplitude']!r}")
+    c.interval(data["sigma"], f"{key}.sigma", positive=True)
+    c.interval(data["amplitude"], f"{key}.amplitude", low=0.0)
 
 
-def _check_robustness(c: _Check, rob: Any) -> None:
+def _check_robustness(c: Checker, rob: Any) -> None:
     c.mapping(rob, "robustness", ("success_epsilon", "cost", "model", "measurement_noise", "torque_noise",
                                   "responsiveness", "delay", "perturbation"), ("noise_success_fraction",))
     c.numbers(rob["success_epsilon"], "robustness.success_epsilon", 4, positive=True)
@@ -255,7 +182,7 @@ def _check_robustness(c: _Check, rob: Any) -> None:
     model = c.mapping(rob["model"], "robustness.model", ("n_values", "parameters"))
     c.number(model["n_values"], "robustness.model.n_values", positive=True, integer=True)
     if not isinstance(model["parameters"], list) or not model["parameters"]:
-        c.fail("robustness.model.parameters", f"must be a non-empty list, got {_show(model['parameters'])}")
+        c.fail("robustness.model.parameters", f"must be a non-empty list, got {shown(model['parameters'])}")
     swept = ("Ir", "m1r1", "I1", "b1", "cf1", "m2r2", "m2", "I2", "b2", "cf2", "r1", "r2", "m1", "l1", "l2", "g")
     for i, p in enumerate(model["parameters"]):
         key = f"robustness.model.parameters[{i}]"
@@ -277,7 +204,7 @@ def _check_robustness(c: _Check, rob: Any) -> None:
         c.flag(rob["perturbation"]["passive_joint_effect"], "robustness.perturbation.passive_joint_effect")
 
 
-def _check_v3(c: _Check, v3: Any) -> None:
+def _check_v3(c: Checker, v3: Any) -> None:
     c.mapping(v3, "v3", ("plant_torque_limit", "controller_passive_limit", "n_resets", "reset_length",
                          "reset_jitter", "n_targets_factor", "pid", "repetitions", "height_fraction",
                          "swingup_deadtime"))
@@ -294,13 +221,11 @@ def _check_v3(c: _Check, v3: Any) -> None:
     c.numbers(pid["torque_limit"], "v3.pid.torque_limit", 2, low=0.0)
     c.flag(pid["gravity_compensation"], "v3.pid.gravity_compensation")
     c.number(v3["repetitions"], "v3.repetitions", positive=True, integer=True)
-    hf = c.number(v3["height_fraction"], "v3.height_fraction", positive=True)
-    if hf > 1.0:
-        c.fail("v3.height_fraction", f"must be at most 1, got {hf!r}")
+    c.number(v3["height_fraction"], "v3.height_fraction", positive=True, high=1.0)
     c.number(v3["swingup_deadtime"], "v3.swingup_deadtime", low=0.0)
 
 
-def _check_hw(c: _Check, hw: Any) -> None:
+def _check_hw(c: Checker, hw: Any) -> None:
     c.mapping(hw, "hw", ("n_experiments", "controller_passive_limit", "pulses", "measurement_noise", "delay",
                          "responsiveness"), ("controller_overrides",))
     c.number(hw["n_experiments"], "hw.n_experiments", positive=True, integer=True)
@@ -316,10 +241,10 @@ def _check_hw(c: _Check, hw: Any) -> None:
     rs = c.mapping(hw["responsiveness"], "hw.responsiveness", ("k",))
     c.number(rs["k"], "hw.responsiveness.k")
     if "controller_overrides" in hw:
-        c.params(hw["controller_overrides"], "hw.controller_overrides")
+        c.numbers_by_key(hw["controller_overrides"], "hw.controller_overrides", KEYS, "model parameter")
 
 
-_KIND_SECTIONS: dict[str, tuple[tuple[str, ...], Callable[[_Check, dict], None]]] = {
+_KIND_SECTIONS: dict[str, tuple[tuple[str, ...], Callable[[Checker, dict], None]]] = {
     "v2": (("performance", "robustness"), lambda c, raw: (_check_performance(c, raw["performance"]),
                                                          _check_robustness(c, raw["robustness"]))),
     "v3": (("v3",), lambda c, raw: _check_v3(c, raw["v3"])),
@@ -333,9 +258,9 @@ def validate(raw: Any, where: str) -> dict[str, Any]:
     """Check a stage file's contents (module docstring); returns it unchanged or raises :class:`StageError`."""
     from simulator.integrators import INTEGRATORS
 
-    c = _Check(where)
+    c = Checker(f"stage file {where}", StageError)
     if not isinstance(raw, dict):
-        raise StageError(one_line(f"stage file {where}: expected a mapping of stage keys, got {_show(raw)}"))
+        raise StageError(one_line(f"stage file {where}: expected a mapping of stage keys, got {shown(raw)}"))
     kind = c.text(raw.get("kind"), "kind", KINDS) if "kind" in raw else c.fail("kind", "is missing")
     sections, check_sections = _KIND_SECTIONS[kind]
     c.mapping(raw, "", _COMMON + sections, _COMMON_OPTIONAL)
@@ -344,7 +269,7 @@ def validate(raw: Any, where: str) -> dict[str, Any]:
         c.text(raw["description"], "description")
     c.text(raw["model"], "model", tuple(available_models()))
     if "overrides" in raw:
-        c.params(raw["overrides"], "overrides")
+        c.numbers_by_key(raw["overrides"], "overrides", KEYS, "model parameter")
     robots = c.mapping(raw["robots"], "robots", (), ROBOTS)
     if not robots:
         c.fail("robots", "must name at least one robot (pendubot, acrobot)")
@@ -391,16 +316,15 @@ def _build(raw: dict[str, Any], source: str, sha: str, where: str) -> Stage:
     )
 
 
-def _parse(data: bytes, where: str, packaged: bool = False) -> Any:
+def _parse(data: bytes, where: str, packaged: str | None = None) -> Any:
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as err:
         raise StageError(one_line(f"stage file {where}: not a UTF-8 text file (byte {err.start})")) from None
     try:
-        return load_packaged_yaml(text) if packaged else yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        first = str(err).splitlines()[0] if str(err) else "invalid yaml"
-        raise StageError(one_line(f"stage file {where}: not valid yaml ({first})")) from None
+        return load_yaml(text, packaged)
+    except YAMLInputError as err:
+        raise StageError(one_line(f"stage file {where}: not valid yaml ({err})")) from None
 
 
 def is_stage_path(name_or_path: str | Path) -> bool:
@@ -447,7 +371,7 @@ def stage_from_dict(raw: Any, source: str, label: str | None = None, sha256: str
 def _builtin(name: str) -> tuple[dict[str, Any], str]:
     """A packaged stage file, validated once per process: (contents, sha256)."""
     data = resources.files("simulator").joinpath(f"stages/{name}.yml").read_bytes()
-    return validate(_parse(data, f"{name}.yml", packaged=True), f"{name}.yml"), hashlib.sha256(data).hexdigest()
+    return validate(_parse(data, f"{name}.yml", packaged=f"simulator/stages/{name}.yml"), f"{name}.yml"), hashlib.sha256(data).hexdigest()
 
 
 #: the validated contents of the users' stage files loaded in this process, by (resolved path, sha256 of the bytes);

@@ -1,19 +1,22 @@
-"""simulator.common.load_packaged_yaml (libyaml's parser for the files shipped with the package) reads every
-shipped YAML file to the same objects as yaml.safe_load, types included, and a text it rejects to the same error."""
+"""simulator.yaml_loader.load_yaml, the one loader of the project's YAML: the objects ``yaml.safe_load`` reads
+(types included) for every YAML file shipped in the repository, one-line errors, and two refusals (a repeated
+key, an alias); simulator.errors.shown cuts a value before it formats it."""
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
 
-from simulator.common import load_packaged_yaml
+from simulator.errors import YAMLInputError, shown
+from simulator.yaml_loader import REPEATED_KEYS_ALLOWED, _StrictLoader, load_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGED = sorted(p for folder in ("simulator", "controllers", "leaderboard", "scoring")
-                  for p in (ROOT / folder).rglob("*.yml"))
+SHIPPED = sorted(subprocess.run(["git", "ls-files", "*.yml", "*.yaml"], cwd=ROOT, capture_output=True, text=True,
+                                check=True).stdout.split())
 
 
 def typed(value: Any) -> Any:
@@ -25,43 +28,107 @@ def typed(value: Any) -> Any:
     return (type(value).__name__, repr(value))
 
 
-def test_the_packaged_files_are_many():
-    names = {p.name for p in PACKAGED}
-    assert {"v2.yml", "v3.yml", "hw.yml", "deploy.yml", "published_v2.yml"} <= names
-    assert len(PACKAGED) >= 15
+def laughs(levels: int = 9, width: int = 9) -> str:
+    """A "billion laughs" document: ``width ** levels`` strings from a few hundred bytes of nested aliases."""
+    lines = [f"l0: &l0 [{', '.join(['lol'] * width)}]"]
+    lines += [f"l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * width)}]" for i in range(1, levels + 1)]
+    return "\n".join(lines) + f"\nname: *l{levels}\n"
 
 
-@pytest.mark.parametrize("path", PACKAGED, ids=lambda p: str(p.relative_to(ROOT)))
-def test_same_objects_as_safe_load(path):
-    text = path.read_text(encoding="utf-8")
-    assert typed(load_packaged_yaml(text)) == typed(yaml.safe_load(text))
+def test_the_shipped_files_are_many():
+    names = {Path(p).name for p in SHIPPED}
+    assert {"v2.yml", "v3.yml", "hw.yml", "deploy.yml", "published_v2.yml", "lqr.yml", "trajopt.yml"} <= names
+    assert len(SHIPPED) >= 30
+
+
+@pytest.mark.parametrize("path", SHIPPED)
+def test_every_shipped_file_reads_as_safe_load_reads_it(path):
+    text = (ROOT / path).read_text(encoding="utf-8")
+    assert typed(load_yaml(text, path)) == typed(yaml.safe_load(text))
+
+
+@pytest.mark.parametrize("path", SHIPPED)
+def test_no_shipped_file_repeats_a_key_but_the_temporary_list(path):
+    """A file of REPEATED_KEYS_ALLOWED must still repeat a key (the list empties as the files are rewritten);
+    every other shipped file reads under the strict rules."""
+    text = (ROOT / path).read_text(encoding="utf-8")
+    if path in REPEATED_KEYS_ALLOWED:
+        with pytest.raises(YAMLInputError, match="repeated key"):
+            load_yaml(text)
+    else:
+        load_yaml(text)
+
+
+def test_the_temporary_list_names_shipped_files_only():
+    assert set(REPEATED_KEYS_ALLOWED) <= set(SHIPPED)
 
 
 @pytest.mark.parametrize("text", ["a: 1\nb: [2, 3.0, yes, null, '4', 1e-3, 0x10, .inf, 2026-12-16]\n",
-                                  "- {x: ~}\n- !!str 5\n- 010\n", ""])
+                                  "- {x: ~}\n- !!str 5\n- 010\n", "", "a: &x 1\nb: 2\n", "<<: {a: 1}\nb: 2\n"])
 def test_same_objects_for_yaml_1_1_corner_cases(text):
-    assert typed(load_packaged_yaml(text)) == typed(yaml.safe_load(text))
+    assert typed(load_yaml(text)) == typed(yaml.safe_load(text))
 
 
-@pytest.mark.parametrize("text", ["a: [1, 2\n", "a: 1\n a: 2\n", "a: !!python/object:os.system x\n", "\tb: 1\n"])
-def test_a_rejected_text_fails_as_safe_load_fails(text):
-    with pytest.raises(yaml.YAMLError) as expected:
-        yaml.safe_load(text)
-    with pytest.raises(yaml.YAMLError) as got:
-        load_packaged_yaml(text)
-    assert str(got.value) == str(expected.value)
+@pytest.mark.parametrize(("text", "problem"), [
+    ("a: 1\na: 2\n", "repeated key 'a' at line 2, column 1"),
+    ("top:\n  x: 1\n  y: 2\n  x: 3\n", "repeated key 'x' at line 4, column 3"),
+    ("- {k: 1, k: 1}\n", "repeated key 'k'"),
+    ("1: a\n1.0: b\n", "repeated key 1.0"),  # equal keys to Python: the dict would keep one
+    ("a: &x [1, 2]\nb: *x\n", "aliases are not allowed"),
+    ("base: &b {dt: 0.002}\nstage:\n  <<: *b\n", "aliases are not allowed"),
+    ("x: &a [*a]\n", "aliases are not allowed"),
+    ("a: [1, 2\n", "while parsing a flow sequence"),
+    ("a: !!python/object:os.system x\n", "could not determine a constructor"),
+    ("\tb: 1\n", "found character that cannot start any token"),
+    ("d: 2026-13-45\n", "a value cannot be read (ValueError: month must be in 1..12)"),
+    ("n: " + "9" * 5000 + "\n", "a value cannot be read (ValueError: Exceeds the limit"),
+    ("- a\n---\n- b\n", "expected a single document"),
+])
+def test_a_refused_text_is_one_line_naming_the_problem(text, problem):
+    with pytest.raises(YAMLInputError) as err:
+        load_yaml(text)
+    message = str(err.value)
+    assert problem in message and len(message.splitlines()) == 1 and len(message) < 200, message
 
 
-def test_the_c_parser_is_used_where_pyyaml_has_it(monkeypatch):
+def test_safe_load_takes_what_the_loader_refuses():
+    """What the two refusals change: safe_load keeps the last repeated key, and expands aliases."""
+    assert yaml.safe_load("a: 1\na: 2\n") == {"a": 2}
+    assert yaml.safe_load("a: &x [1]\nb: *x\n") == {"a": [1], "b": [1]}
+
+
+def test_a_billion_laughs_is_refused_before_any_value_is_expanded():
+    text = laughs()
+    assert len(text) < 600
+    with pytest.raises(YAMLInputError, match="aliases are not allowed") as err:
+        load_yaml(text)
+    assert len(str(err.value)) < 200
+
+
+def test_the_lenient_read_is_only_for_the_listed_files():
+    text = "a: 1\na: 2\n"
+    for path in REPEATED_KEYS_ALLOWED:
+        assert load_yaml(text, path) == {"a": 2}
+        with pytest.raises(YAMLInputError, match="aliases"):
+            load_yaml("a: &x 1\nb: *x\n", path)  # aliases stay refused there
+    with pytest.raises(YAMLInputError, match="repeated key"):
+        load_yaml(text, "simulator/stages/v2.yml")
+
+
+def test_the_c_parser_is_used_where_pyyaml_has_it():
     if not getattr(yaml, "__with_libyaml__", False):
         pytest.skip("PyYAML without libyaml here")
-    calls = []
-    real = yaml.load
+    assert issubclass(_StrictLoader, yaml.CSafeLoader)
 
-    def spy(text, Loader):
-        calls.append(Loader)
-        return real(text, Loader=Loader)
 
-    monkeypatch.setattr(yaml, "load", spy)
-    assert load_packaged_yaml("a: 1\n") == {"a": 1}
-    assert calls == [yaml.CSafeLoader]
+def test_shown_cuts_a_value_before_formatting_it():
+    """A value standing for 9**9 strings (as an expanded billion laughs would be) is shown in at most 60
+    characters; formatting all of it would take minutes and gigabytes."""
+    value: Any = ["lol"] * 9
+    for _ in range(8):
+        value = [value] * 9
+    text = shown(value)
+    assert len(text) <= 60 and text.startswith("[[[") and text.endswith("...")
+    assert shown({"k" * 10**6: "v" * 10**6}).startswith("{'kkkk") and len(shown("x" * 10**7)) <= 60
+    assert shown(10**100_000) == "an integer of 332193 bits"  # repr() of it raises ValueError
+    assert shown("a\nb") == "'a\\nb'" and shown(1.5) == "1.5"

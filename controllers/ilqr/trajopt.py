@@ -35,11 +35,11 @@ from importlib import resources
 from typing import Any
 
 import numpy as np
-import yaml
 
 from controllers.ilqr import dynamics
 from simulator.jit import njit
 from simulator.parameters import ModelParameters
+from simulator.yaml_loader import load_yaml
 
 #: iteration outcomes (``status``)
 STATUS = {0: "max_iter", 1: "converged", 2: "regularisation limit"}
@@ -287,7 +287,8 @@ class TrajoptResult:
 
 def default_settings(robot: str) -> dict[str, Any]:
     """Settings of the stored swing-ups (``data/trajopt.yml``: ``common`` merged with the robot's section)."""
-    raw = yaml.safe_load(resources.files("controllers.ilqr").joinpath("data/trajopt.yml").read_text())
+    text = resources.files("controllers.ilqr").joinpath("data/trajopt.yml").read_text()
+    raw = load_yaml(text, "controllers/ilqr/data/trajopt.yml")
     if robot not in raw:
         raise ValueError(f"no iLQR trajectory settings for robot '{robot}' (valid: pendubot, acrobot)")
     return {**raw["common"], **raw[robot]}
