@@ -10,7 +10,9 @@ from simulator.controller import (
     ZeroController,
     fault_text,
     has_batch,
+    pause_kind,
+    snapshot_rows,
 )
 
 __all__ = ["CONTROLLER_FAULTS", "BatchController", "Controller", "LinearFeedback", "OpenLoopController",
-           "ZeroController", "fault_text", "has_batch"]
+           "ZeroController", "fault_text", "has_batch", "pause_kind", "snapshot_rows"]

@@ -217,6 +217,8 @@ class LQRController(BatchController):
     4], S [4, 4], E [4]. Stateless: ``reset_batch`` does nothing.
     """
 
+    pause_kind = "stateless"
+
     def __init__(
         self,
         params: ModelParameters,

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import BatchController, has_batch
+from controllers.base import BatchController, has_batch, pause_kind, snapshot_rows
 from simulator.jit import njit
 
 
@@ -78,15 +78,29 @@ def quotient_rows(X, use, q1, q2, n_prev, h, two, blend, Xh):
 
 
 class Forwarding:
-    """A wrapper's mixin: the attributes the wrapper lacks are read from the wrapped controller ``self.inner``."""
+    """A wrapper's mixin: the attributes the wrapper lacks are read from the wrapped controller ``self.inner``, and
+    the per-run state a step changes on paused rows is the wrapped controller's (``snapshot_rows``). The
+    wrapper's ``pause_kind`` is its own: :class:`~simulator.controller.BatchController`'s None unless it says."""
 
     def __getattr__(self, name: str) -> Any:  # only called for attributes the wrapper lacks
         if name == "inner":
             raise AttributeError(name)
         return getattr(self.inner, name)
 
+    def snapshot_rows(self) -> Any:
+        return snapshot_rows(self.inner)
 
-class RateLimited(Forwarding, BatchController):
+
+class MaskedWrapper:
+    """The ``pause_kind`` of a wrapper that honours ``active`` itself: ``masked`` when the wrapped controller has
+    a kind (so its paused rows keep their state too), else None."""
+
+    @property
+    def pause_kind(self) -> str | None:
+        return "masked" if pause_kind(self.inner) else None
+
+
+class RateLimited(MaskedWrapper, Forwarding, BatchController):
     """``inner``'s torques with |u_k - u_{k-1}| <= ``step`` Nm per call (per run and joint).
 
     ``second_steps`` (for a :class:`controllers.switching.SwitchingController`): None, the limit acts on every

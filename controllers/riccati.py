@@ -60,6 +60,7 @@ class RiccatiController(BatchController):
     """
 
     supports_active = True
+    pause_kind = "stateless"
 
     def __init__(
         self,

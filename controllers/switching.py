@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers.base import BatchController, has_batch
+from controllers.base import BatchController, has_batch, pause_kind, snapshot_rows
 from controllers.lqr import _quadratic_row
 from simulator.jit import njit
 
@@ -147,6 +147,26 @@ class SwitchingController(BatchController):
         self.second.reset_batch(n)
         self.active_second = np.zeros(n, dtype=bool)
         self.switch_times = np.full(n, np.nan)
+
+    @property
+    def pause_kind(self) -> str | None:
+        """``switch`` when both sub-controllers can be paused (its flags update on every row, and
+        :meth:`snapshot_rows` restores them on the paused ones), else None."""
+        return "switch" if pause_kind(self.first) and pause_kind(self.second) else None
+
+    def snapshot_rows(self) -> Any:
+        """The flags and switch times now (and the sub-controllers' snapshots): ``restore(rows)`` puts them
+        back on ``rows`` after a step."""
+        flags, times = self.active_second.copy(), self.switch_times.copy()
+        inner = [r for r in (snapshot_rows(self.first), snapshot_rows(self.second)) if r is not None]
+
+        def restore(rows: np.ndarray) -> None:
+            self.active_second[rows] = flags[rows]
+            self.switch_times[rows] = times[rows]
+            for r in inner:
+                r(rows)
+
+        return restore
 
     @staticmethod
     def _call(controller: Any, t: float, X: np.ndarray, mask: np.ndarray) -> np.ndarray:

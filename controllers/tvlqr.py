@@ -118,6 +118,7 @@ class TVLQRController(BatchController):
     Stateless and vectorised over runs; computes only the rows of ``active`` when given."""
 
     supports_active = True
+    pause_kind = "stateless"
 
     def __init__(
         self,

@@ -29,11 +29,11 @@ from typing import Any
 import numpy as np
 
 from controllers.base import BatchController, has_batch
-from controllers.rate_limit import Forwarding, quotient_rows
+from controllers.rate_limit import Forwarding, MaskedWrapper, quotient_rows
 from simulator.jit import specialise
 
 
-class VelocityFromPositions(Forwarding, BatchController):
+class VelocityFromPositions(MaskedWrapper, Forwarding, BatchController):
     """``inner`` fed with velocities from the positions' difference quotient, blended with the measured
     velocities by ``blend`` in [0, 1] (0: the quotient alone)."""
 

@@ -21,10 +21,12 @@ steps 0.002 s, and the error history is never cleared: the integral runs over al
 gap between two resets.
 
 The controller under test is not called while its run is resetting (as in the reference, its internal state does
-not advance then). For a batch of runs this needs a controller whose rows can be paused: stateless controllers and
-those that honour ``active`` masks are called once per step for all runs (a :class:`~controllers.switching.
-SwitchingController`'s own flags are restored for the paused rows); any other controller gets one copy per run,
-called only on that run's own steps. Either way a run inside a batch is bit-identical to the same run alone.
+not advance then). For a batch of runs this needs a controller whose rows can be paused, which it declares by its
+``pause_kind`` (:data:`simulator.controller.PAUSE_KINDS`): stateless controllers and those that honour ``active``
+masks are called once per step for all runs (what a ``switch`` controller changes on the paused rows, its flags,
+is restored by its ``snapshot_rows``); any other controller gets one copy per run, called only on that run's own
+steps. Either way a run inside a batch is bit-identical to the same run alone. This module knows no controller
+class: it asks the protocol.
 """
 
 from __future__ import annotations
@@ -36,7 +38,14 @@ from typing import Any
 import numpy as np
 
 from simulator import plant
-from simulator.controller import CONTROLLER_FAULTS, BatchController, fault_text, has_batch
+from simulator.controller import (
+    CONTROLLER_FAULTS,
+    BatchController,
+    fault_text,
+    has_batch,
+    pause_kind,
+    snapshot_rows,
+)
 from simulator.parameters import ModelParameters
 
 
@@ -65,49 +74,9 @@ def draw_schedule(rng: np.random.Generator, cfg: dict[str, Any], t_final: float)
 
 
 # ------------------------------------------------------------------------------------------------ pausing rows
-def _pause_kind(controller: Any) -> str | None:
-    """'stateless', 'masked' (honours ``active``: rows outside it keep their state), 'switch' or None."""
-    from controllers.base import LinearFeedback, OpenLoopController, ZeroController
-    from controllers.lqr import LQRController
-    from controllers.mcpilco.delay import DelayCompensation
-    from controllers.mcpilco.deploy import PolicyController
-    from controllers.mcpilco.fused import FusedDeployment
-    from controllers.rate_limit import RateLimited
-    from controllers.riccati import RiccatiController
-    from controllers.switching import SwitchingController
-    from controllers.tvlqr import TVLQRController
-    from controllers.velocity_estimate import VelocityFromPositions
-
-    kind = type(controller)
-    if kind in (LQRController, ZeroController, LinearFeedback, OpenLoopController, RiccatiController,
-                TVLQRController):
-        return "stateless"
-    if kind in (PolicyController, FusedDeployment):  # FusedDeployment: every piece of its state is per row
-        return "masked"
-    if kind in (RateLimited, VelocityFromPositions, DelayCompensation) and _pause_kind(controller.inner):
-        return "masked"  # VelocityFromPositions / DelayCompensation: a paused row's quotient / torque history
-        # starts again (its positions jump)
-    if kind is SwitchingController and _pause_kind(controller.first) and _pause_kind(controller.second):
-        return "switch"
-    return None
-
-
-def _switch_states(controller: Any, out: list) -> list:
-    """Every SwitchingController inside ``controller`` (itself included) with copies of its flags."""
-    from controllers.rate_limit import RateLimited
-    from controllers.switching import SwitchingController
-
-    if type(controller) is RateLimited:
-        _switch_states(controller.inner, out)
-    if type(controller) is SwitchingController:
-        out.append((controller, controller.active_second.copy(), controller.switch_times.copy()))
-        _switch_states(controller.first, out)
-        _switch_states(controller.second, out)
-    return out
-
-
 class _Paused:
-    """Calls a pausable batch controller for the active rows only, restoring the switch flags of the others."""
+    """Calls a pausable batch controller for the active rows only, restoring what it changed on the others
+    (:func:`~simulator.controller.snapshot_rows`)."""
 
     def __init__(self, controller: Any):
         self.controller = controller
@@ -119,14 +88,13 @@ class _Paused:
 
     def __call__(self, t: float, X: np.ndarray, active: np.ndarray) -> np.ndarray:
         paused = ~active
-        saved = _switch_states(self.controller, []) if paused.any() else []
+        restore = snapshot_rows(self.controller) if paused.any() else None
         if self.masked:
             u = self.controller.get_control_batch(t, X, active=active)
         else:
             u = self.controller.get_control_batch(t, X)
-        for ctrl, flags, times in saved:
-            ctrl.active_second[paused] = flags[paused]
-            ctrl.switch_times[paused] = times[paused]
+        if restore is not None:
+            restore(paused)
         return np.asarray(u, dtype=float)
 
 
@@ -192,7 +160,7 @@ class ResetController(BatchController):
 
     def __init__(self, controller: Any, schedules: list[ResetSchedule], cfg: dict[str, Any],
                  plant_params: ModelParameters, robot_params: ModelParameters, n_steps: int):
-        self.inner = _Paused(controller) if has_batch(controller) and _pause_kind(controller) else _PerRun(controller)
+        self.inner = _Paused(controller) if has_batch(controller) and pause_kind(controller) else _PerRun(controller)
         self.schedules = list(schedules)
         self.n = len(self.schedules)
         self.times = np.stack([s.times for s in self.schedules]) if self.n else np.zeros((0, 1))

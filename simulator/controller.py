@@ -12,7 +12,9 @@ torque limits and zeroes the passive joint). Optional:
 * a batch controller that sets the class attribute ``supports_active = True`` also accepts
   ``get_control_batch(t, X, active=mask)`` with ``mask`` bool (n,): only the rows where ``mask`` is True are
   used (the others may be anything), so it may skip them. :class:`controllers.switching.SwitchingController`
-  passes the mask of the runs currently using that sub-controller.
+  passes the mask of the runs currently using that sub-controller;
+* ``pause_kind`` says how a batch controller's runs can be paused, for stage v3's resets (:func:`pause_kind`),
+  and ``snapshot_rows()`` restores what a ``switch`` controller changes on paused runs (:func:`snapshot_rows`).
 
 Note the argument order: time first, ``get_control(t, x)``.
 """
@@ -44,6 +46,34 @@ def fault_text(err: BaseException) -> str:
     return f"{type(err).__name__}: {err}".splitlines()[0] if str(err) else type(err).__name__
 
 
+#: how the runs of a batch controller can be paused. Stage v3 resets some runs of a batch (a PID drives them) while
+#: the others go on, and a paused run's controller state must not advance (:mod:`scoring.v3_resets`). A controller
+#: declares one of these as its ``pause_kind`` (the default, None: the harness calls one copy per run instead):
+#:
+#: * ``stateless``: its torques depend on (t, X) alone; it is called for every run;
+#: * ``masked``: it honours ``active`` (``supports_active``): the rows outside the mask keep their state;
+#: * ``switch``: it is called for every run (with ``active`` if it supports it) and changes nothing on a paused
+#:   row but what :meth:`snapshot_rows` restores (the switch flags of :class:`controllers.switching.
+#:   SwitchingController`).
+#:
+#: A wrapper's kind depends on what it wraps (e.g. ``masked`` if its inner controller has a kind, else None); a
+#: subclass that adds per-run state must declare its own kind.
+PAUSE_KINDS = ("stateless", "masked", "switch")
+
+
+def pause_kind(controller: Any) -> str | None:
+    """The controller's ``pause_kind`` (one of :data:`PAUSE_KINDS`), or None if it declares none."""
+    kind = getattr(controller, "pause_kind", None)
+    return kind if kind in PAUSE_KINDS else None
+
+
+def snapshot_rows(controller: Any) -> Callable[[np.ndarray], None] | None:
+    """``controller.snapshot_rows()``: a function that, called with a bool mask [n] after a step, restores the
+    masked rows of the per-run state the step changed on every row (None: nothing to restore)."""
+    method = getattr(controller, "snapshot_rows", None)
+    return method() if callable(method) else None
+
+
 def has_batch(controller: Any) -> bool:
     """True if the controller steps many runs at once (``get_control_batch`` and ``reset_batch``)."""
     return callable(getattr(controller, "get_control_batch", None)) and callable(
@@ -53,7 +83,13 @@ def has_batch(controller: Any) -> bool:
 
 class BatchController:
     """Base class for controllers written for batches: implement ``get_control_batch`` and ``reset_batch``;
-    ``get_control``/``reset`` are derived (a batch of one)."""
+    ``get_control``/``reset`` are derived (a batch of one). ``pause_kind``: see :data:`PAUSE_KINDS`."""
+
+    pause_kind: str | None = None
+
+    def snapshot_rows(self) -> Callable[[np.ndarray], None] | None:
+        """See :func:`snapshot_rows`: nothing to restore unless a subclass says otherwise."""
+        return None
 
     def reset(self) -> None:
         self.reset_batch(1)
@@ -71,6 +107,8 @@ class BatchController:
 class ZeroController(BatchController):
     """Always zero torque."""
 
+    pause_kind = "stateless"
+
     def reset_batch(self, n: int) -> None:
         pass
 
@@ -80,6 +118,8 @@ class ZeroController(BatchController):
 
 class OpenLoopController(BatchController):
     """Open-loop torque ``u(t)``: ``function(t) -> (2,)`` of the time before the step."""
+
+    pause_kind = "stateless"
 
     def __init__(self, function: Callable[[float], Any]):
         self.function = function
@@ -94,6 +134,8 @@ class OpenLoopController(BatchController):
 
 class LinearFeedback(BatchController):
     """u = u0 - K (x - x_goal) with K of shape (2, 4); no wrapping (a simple test controller)."""
+
+    pause_kind = "stateless"
 
     def __init__(self, K: np.ndarray, goal: np.ndarray, u0: np.ndarray | None = None):
         self.K = np.asarray(K, dtype=float).reshape(2, 4)

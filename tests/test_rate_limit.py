@@ -10,7 +10,7 @@ from controllers.rate_limit import RateLimited
 from controllers.registry import make_controller
 from controllers.switching import SwitchingController
 from scoring.v3 import simulate_v3
-from scoring.v3_resets import _pause_kind
+from simulator.controller import pause_kind
 from tests.test_v3 import slow_v3
 
 
@@ -105,7 +105,7 @@ def test_the_deployment_without_a_limit_is_the_plain_switching_controller():
 def test_a_rate_limited_deployment_is_batched_on_v3_and_equals_the_slow_loop():
     overrides = {"rate_limit": 0.1, "rate_limit_lqr_steps": 5}
     ctrl = make_controller("mcpilco", "acrobot", stage="v3", overrides=overrides)
-    assert _pause_kind(ctrl) == "masked"  # not the per-run fallback
+    assert pause_kind(ctrl) == "masked"  # not the per-run fallback
     run_ = simulate_v3(ctrl, "acrobot", seeds=(1,), repetitions=1)
     X_slow, *_ = slow_v3(make_controller("mcpilco", "acrobot", stage="v3", overrides=overrides), "acrobot", 1)
     assert np.max(np.abs(run_.result.X[0] - X_slow)) <= 1e-9

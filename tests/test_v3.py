@@ -20,6 +20,7 @@ from scoring.v3 import (
     uptime,
 )
 from simulator import plant
+from simulator.controller import BatchController, pause_kind
 from simulator.integrators import rk4_step
 from simulator.stage import load_stage
 
@@ -140,6 +141,41 @@ def test_a_plain_stateful_controller_is_paused_per_run_while_resetting():
     X_slow, *_ = slow_v3(ctrl, "pendubot", 2)
     assert ctrl.calls == steps - alone.in_reset[0].sum()
     assert np.max(np.abs(X_slow - alone.result.X[0])) <= 1e-9
+
+
+class MaskedCounter(BatchController):
+    """A stateful batch controller that declares it honours ``active`` (pause kind ``masked``): its torque depends
+    on how often each run's row was used."""
+
+    supports_active = True
+    pause_kind = "masked"
+
+    def reset_batch(self, n):
+        self.calls = np.zeros(n, dtype=int)
+
+    def get_control_batch(self, t, X, active=None):
+        use = np.ones(len(X), dtype=bool) if active is None else active
+        self.calls[use] += 1
+        u = np.zeros((len(X), 2))
+        u[:, 0] = 0.5 * np.sin(0.01 * self.calls) - 0.3 * X[:, 2]
+        return u
+
+
+def test_the_reset_wrapper_asks_the_controller_how_its_runs_pause():
+    """scoring.v3_resets knows no controller class: a controller of pause kind ``masked`` is stepped as one batch
+    (its rows counted only outside their resets), one without a kind gets a copy per run; the runs are the same."""
+    masked = MaskedCounter()
+    batch = simulate_v3(masked, "pendubot", seeds=(1, 2), repetitions=1)
+    steps = batch.result.X.shape[1] - 1
+    np.testing.assert_array_equal(masked.calls, steps - batch.in_reset.sum(axis=1))
+    undeclared = MaskedCounter()
+    undeclared.pause_kind = None
+    per_run = simulate_v3(undeclared, "pendubot", seeds=(1, 2), repetitions=1)
+    assert not hasattr(undeclared, "calls")  # never stepped itself: its copies were
+    np.testing.assert_array_equal(per_run.result.X, batch.result.X)
+    assert per_run.intervals == batch.intervals
+    assert pause_kind(make_controller("tvlqr", "pendubot", stage="v3")) == "switch"
+    assert pause_kind(make_controller("ilqr_mpc", "pendubot", stage="v3")) is None
 
 
 def test_reset_schedule_follows_the_stage_file():

@@ -28,13 +28,13 @@ from typing import Any
 import numpy as np
 
 from controllers.mcpilco.fused import delay_record, delay_rows
-from controllers.rate_limit import Forwarding
+from controllers.rate_limit import Forwarding, MaskedWrapper
 from simulator.controller import BatchController, has_batch
 from simulator.jit import specialise
 from simulator.parameters import ModelParameters
 
 
-class DelayCompensation(Forwarding, BatchController):
+class DelayCompensation(MaskedWrapper, Forwarding, BatchController):
     """``inner`` fed the measured state predicted over the identified measurement delay (see the module), on the
     nominal plant ``params``; delays up to ``max_steps`` simulator steps are identified. ``delays`` holds each
     row's identified delay in steps (-1: not yet)."""

@@ -76,6 +76,7 @@ class PolicyController(BatchController):
     period's last step. While a run is on the LQR its counter and both commands stay frozen, as in ``zoh``."""
 
     supports_active = True
+    pause_kind = "masked"
 
     def __init__(self, fn: Callable[[np.ndarray], np.ndarray], active: int, hold: int = 10, mode: str = "zoh",
                  later: Callable[[np.ndarray], np.ndarray] | None = None, later_from: float = np.inf):

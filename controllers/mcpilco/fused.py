@@ -225,6 +225,7 @@ class FusedDeployment(BatchController):
     Attributes as the composed form's: ``active_second``, ``switch_times``, ``last``, ``on_second``."""
 
     supports_active = True
+    pause_kind = "masked"  # every piece of its state is per row, and rows outside ``active`` keep theirs
 
     def __init__(self, first: Any, second: Any = None, rho: float | None = None, back_distance: float | None = None,
                  back_level: float | None = None, rate_step: float | None = None,
