@@ -36,7 +36,7 @@ def record_signatures() -> dict[str, list[Any]]:
     robustness runs (:func:`scoring.warm.sample_runs`) for every registered controller of
     :data:`AOT_CONTROLLERS` on both robots, compiled by numba's JIT."""
     from controllers.registry import make_controller
-    from scoring.runner import nominal_run, simulate_chunk
+    from scoring.chunks import nominal_run, simulate_chunk
     from scoring.warm import sample_runs
     from simulator.stage import load_stage
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import os
 import shutil
 import sys
@@ -25,29 +24,14 @@ from typing import Any
 
 import numpy as np
 
+from scoring.outputs import FINAL_OUTPUTS, RUN_MARKER, clear_stale_outputs, json_safe, open_out
+from scoring.seeds import parse_seeds, seed_list
 from simulator.common import HarnessError, ParameterError, write_atomic
 
 PERF_KEYS = ("swingup_success", "swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost",
              "realai_score")
 ROB_KEYS = ("model", "measurement_noise", "u_noise", "u_responsiveness", "delay", "perturbation", "overall")
 CRITERIA = ("all", "performance", "robustness")
-#: the final outputs of a run in ``out`` (removed when a run with another fingerprint starts there)
-FINAL_OUTPUTS = ("trajectory.csv", "scores.json", "robustness_runs.csv", "model_robustness.png",
-                 "meas_noise_robustness.png", "u_noise_robustness.png", "u_responsivenesses.png",
-                 "delay_robustness.png", "score_plot.png", "timeseries.png", "swingup.gif")
-RUN_MARKER = ".run.json"
-
-
-def json_safe(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if hasattr(value, "item"):
-        return json_safe(value.item())
-    return value
 
 
 def controller_label(spec: str) -> str:
@@ -55,36 +39,6 @@ def controller_label(spec: str) -> str:
         path, name = spec.rsplit(":", 1)
         return f"{Path(path).stem}.{name}"
     return spec
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``"0-9"``, ``"0,3,7"`` or a mix (``"0-2,5"``) -> distinct seeds in the order given; one-line error."""
-    seeds: list[int] = []
-    for part in str(text).split(","):
-        part = part.strip()
-        lo, sep, hi = part.partition("-")
-        try:
-            values = list(range(int(lo), int(hi) + 1)) if sep else [int(part)]
-        except ValueError:
-            raise HarnessError(f"--seeds {text!r}: expected seeds such as 0-9 or 0,3,7") from None
-        if sep and int(hi) < int(lo):
-            raise HarnessError(f"--seeds {text!r}: range {part} is empty")
-        seeds += values
-    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
-        raise HarnessError(f"--seeds {text!r}: seeds must be distinct and >= 0")
-    return seeds
-
-
-def _seeds(seeds: int | str | Iterable[int]) -> list[int]:
-    if isinstance(seeds, str):
-        return parse_seeds(seeds)
-    if isinstance(seeds, (int, np.integer)):
-        seeds = [int(seeds)]
-    out = list(seeds)
-    if not out or not all(isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s >= 0 for s in out) \
-            or len(set(out)) != len(out):
-        raise HarnessError(f"seeds must be distinct integers >= 0, got {out!r}")
-    return [int(s) for s in out]
 
 
 # ------------------------------------------------------------------------------------------------ inputs
@@ -134,54 +88,6 @@ def _resolve_controller(controller: Any, robot: str) -> tuple[str, Any]:
     if not _check_copyable(name, made, factory=factory is not None):
         made = FactoryPerRun(name, lambda r: as_controller(factory(r), f"controller {name}"), robot, made)
     return name, made
-
-
-def open_out(out: Path, program: str = "scoring.run") -> Any:
-    """Create ``out`` and take its lock (held until released): a second concurrent run is an error (its message
-    names ``program``, the command that holds the folder)."""
-    import fcntl
-
-    if out.exists() and not out.is_dir():
-        raise HarnessError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        lock = open(out / ".lock", "a+")  # noqa: SIM115 - held for the whole run
-    except OSError as err:
-        raise HarnessError(f"--out {out}: cannot write there ({err.strerror or err})") from None
-    if not os.access(out, os.W_OK):
-        raise HarnessError(f"--out {out}: cannot write there (permission denied)")
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        lock.seek(0)
-        pid = lock.read().strip() or "?"
-        lock.close()
-        raise HarnessError(f"--out {out}: another {program} (pid {pid}) is writing there; wait for it or use "
-                           "another --out") from None
-    lock.seek(0)
-    lock.truncate()
-    lock.write(str(os.getpid()))
-    lock.flush()
-    return lock
-
-
-def clear_stale_outputs(out: Path, fp_hash: str, criteria: str) -> None:
-    """Remove the final outputs of an earlier run with another fingerprint (or other criteria) from ``out`` and
-    record this run's fingerprint. (The checkpoint verifies itself chunk by chunk, see :mod:`scoring.runner`.)"""
-    marker = out / RUN_MARKER
-    try:
-        old = json.loads(marker.read_text())
-        old = old if isinstance(old, dict) else {}
-    except (OSError, ValueError):
-        old = {}
-    if old.get("fingerprint") != fp_hash or old.get("criteria") != criteria:
-        present = [name for name in FINAL_OUTPUTS if (out / name).exists()]
-        for name in present:
-            (out / name).unlink()
-        if present:
-            print(f"note: removed {len(present)} outputs of an earlier run with other inputs from {out}/",
-                  file=sys.stderr)
-    write_atomic(marker, json.dumps({"fingerprint": fp_hash, "criteria": criteria}) + "\n")
 
 
 # ------------------------------------------------------------------------------------------------ results
@@ -276,7 +182,7 @@ class Evaluation:
     def save(self, out: str | Path, plots: bool = True, nominal_plots: bool = True, skip: Iterable[str] = ()) -> Path:
         """Write the files ``python -m scoring.run`` writes into ``out`` (``nominal_plots=False``: all but the
         plots of the nominal run, :meth:`plot_nominal`; ``skip``: criteria whose robustness figure is drawn)."""
-        from scoring.runner import rows_to_csv
+        from scoring.chunks import rows_to_csv
 
         out = Path(out)
         if self.trajectory is not None:
@@ -371,7 +277,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
 
     if criteria not in CRITERIA:
         raise HarnessError(f"criteria {criteria!r}: expected one of {', '.join(CRITERIA)}")
-    seed_values = _seeds(seeds)
+    seed_values = seed_list(seeds)
     st = load_stage(stage)
     plant = load_params(robot, params, st)
     spec, obj = _resolve_controller(controller, robot)
@@ -501,4 +407,5 @@ def score_trajectory(path_or_frame: Any, robot: str, *, stage: str = "v2", param
     return json_safe({k: perf[k] for k in PERF_KEYS})
 
 
-__all__ = ["Evaluation", "evaluate", "parse_seeds", "score_trajectory"]
+__all__ = ["FINAL_OUTPUTS", "RUN_MARKER", "Evaluation", "clear_stale_outputs", "evaluate", "json_safe", "open_out",
+           "parse_seeds", "score_trajectory"]

@@ -26,7 +26,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from simulator.common import HarnessError
+from simulator.errors import ControllerSpecError, HarnessError
 
 _CACHE: dict[str, Any] = {}  # worker side: setup hash -> (controller, params, stage, jobs) or the setup error
 
@@ -38,7 +38,8 @@ def _setup_key(setup: dict[str, Any]) -> str:
 def _load(setup: dict[str, Any], obj: Any) -> Any:
     """Worker side: (controller, params, stage, jobs, info) for ``setup``, built once per worker process."""
     from controllers.registry import data_files, load_controller_spec
-    from scoring.runner import build_jobs, seed_list
+    from scoring.jobs import build_jobs
+    from scoring.seeds import seed_list
     from simulator.controller import CONTROLLER_FAULTS, fault_text
     from simulator.parameters import ModelParameters
     from simulator.stage import load_stage, stage_from_dict
@@ -79,7 +80,7 @@ def setup_task(setup: dict[str, Any], obj: Any = None) -> tuple[str, Any]:
 
 def run_task(setup: dict[str, Any], obj: Any, kind: str, payload: Any) -> tuple[str, Any]:
     """Worker side: one task of the benchmark, ("done", result) or ("fault", text) / ("setup_error", text)."""
-    from scoring.runner import nominal_run, simulate_chunk
+    from scoring.chunks import nominal_run, simulate_chunk
     from simulator.controller import CONTROLLER_FAULTS, fault_text
 
     loaded = _load(setup, obj)
@@ -110,7 +111,7 @@ def parse_scheduler(text: str) -> tuple[str, int | None]:
 
 
 class DaskBackend:
-    """The executor interface of :class:`scoring.runner.WorkerPool` (``start``, ``run``, ``close``) on Dask."""
+    """The executor interface of :class:`scoring.pool.WorkerPool` (``start``, ``run``, ``close``) on Dask."""
 
     def __init__(self, scheduler: Any, jobs: int, notice: Callable[[str], None]):
         self.notice = notice
@@ -159,9 +160,7 @@ class DaskBackend:
 
     def start(self, setup: dict[str, Any], obj: Any = None) -> dict[str, Any]:
         """Connect (or start the local cluster) and load the controller on a worker: its declared data files, or a
-        one-line :class:`~controllers.registry.ControllerSpecError`."""
-        from controllers.registry import ControllerSpecError
-
+        one-line :class:`~simulator.errors.ControllerSpecError`."""
         self._connect()
         self.setup, self.obj, self.started = setup, obj, True
         try:
@@ -178,8 +177,6 @@ class DaskBackend:
             label: Callable[[int], str] = str) -> None:
         from distributed import as_completed
         from distributed.scheduler import KilledWorker
-
-        from controllers.registry import ControllerSpecError
 
         futures = {self.client.submit(run_task, self.setup, self.obj, kind, payload, pure=False): tid
                    for tid, (kind, payload) in sorted(tasks.items())}

@@ -206,7 +206,7 @@ def _start_workers_early(argv: list[str]) -> None:
         return
     file_spec = ":" in args.controller and args.controller.split(":", 1)[0].endswith(".py")  # registry.is_file_spec
     if file_spec or (args.criteria != "performance" and (jobs or os.cpu_count() or 1) > 1):
-        from scoring.workers import start_fork_server
+        from scoring.pool import start_fork_server
 
         start_fork_server()
 

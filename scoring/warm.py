@@ -1,4 +1,4 @@
-"""Imported by the worker pool's fork server (``scoring.workers.context``): loads the compiled simulator kernels
+"""Imported by the worker pool's fork server (``scoring.pool.context``): loads the compiled simulator kernels
 once, for every kind of run of the robustness benchmark (plant changes with and without friction, noise, delay,
 responsiveness, pulses), by simulating a few of those runs for a few steps. Workers forked from the server then
 start with the kernels in memory instead of each loading them from numba's cache before its first chunk.

@@ -75,14 +75,14 @@ def test_workers_import_no_torch_matplotlib_or_pandas_for_a_numpy_deployment(tmp
 
 
 def _serve(monkeypatch, tmp_path, runs_flag, tasks, contents=False):
-    """Run a pool worker's main loop (scoring.runner._worker_main) in this process over a pipe with ``tasks``
+    """Run a pool worker's main loop (scoring.pool._worker_main) in this process over a pipe with ``tasks``
     queued, and record when it builds its run list: (after how many of its messages, how many tasks it had read).
     ``contents``: the setup carries the stage file's contents (as Benchmark._setup sends them) and the file is
     moved away before the worker starts."""
     import multiprocessing
     import signal
 
-    from scoring import runner
+    from scoring import jobs, pool
     from simulator.stage import load_stage
 
     stage = str(small_stage_file(tmp_path, reps=1, profiles=1, t_final=0.05))
@@ -90,7 +90,7 @@ def _serve(monkeypatch, tmp_path, runs_flag, tasks, contents=False):
     here, there = multiprocessing.Pipe()
     sent: list[tuple] = []
     builds: list[tuple[int, int]] = []
-    real = runner.build_jobs
+    real = jobs.build_jobs
 
     def recording(*args, **kwargs):
         while here.poll():
@@ -105,7 +105,7 @@ def _serve(monkeypatch, tmp_path, runs_flag, tasks, contents=False):
         read[0] += 1
         return real_recv()
 
-    monkeypatch.setattr(runner, "build_jobs", recording)
+    monkeypatch.setattr(jobs, "build_jobs", recording)  # the worker imports it from there when it starts
     monkeypatch.setattr(there, "recv", counting_recv, raising=False)
     for task in tasks:
         here.send(task)
@@ -117,7 +117,7 @@ def _serve(monkeypatch, tmp_path, runs_flag, tasks, contents=False):
         Path(stage).rename(tmp_path / "moved.yml")
     old = signal.getsignal(signal.SIGINT)
     try:
-        runner._worker_main(there, setup)
+        pool._worker_main(there, setup)
     finally:
         signal.signal(signal.SIGINT, old)
     while here.poll():
