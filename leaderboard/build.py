@@ -16,7 +16,6 @@ refreshes the tables in README.md (default ``--out`` only).
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 import time
@@ -24,33 +23,10 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from leaderboard.store import COMMON, README_END, README_START, ROOT, input_fingerprint, update_readme
 from simulator.common import HarnessError, one_line, write_atomic
 
-ROOT = Path(__file__).resolve().parents[1]
-#: what every result depends on (the gymnasium env and the simulator CLI do not enter any score)
-COMMON = ["simulator/parameters.py", "simulator/plant.py", "simulator/integrators.py", "simulator/disturbances.py",
-          "simulator/simulate.py", "simulator/kernels.py", "simulator/stage.py", "simulator/trajectory.py",
-          "simulator/errors.py", "simulator/common.py", "simulator/controller.py", "simulator/jit.py",
-          "simulator/yaml_loader.py", "simulator/validate.py", "simulator/data",
-          "simulator/stages",
-          "scoring/robustness.py", "scoring/performance.py", "scoring/runner.py", "scoring/run.py", "scoring/api.py",
-          "controllers/base.py", "controllers/registry.py", "controllers/lqr.py", "controllers/lqr.yml",
-          "controllers/roa.py", "controllers/switching.py", "controllers/data"]
-README_START, README_END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
-
-
-def input_fingerprint(name: str, robot: str, stage: str, seed: int | list[int], extra_files: list[str] = ()) -> str:
-    from controllers.registry import input_files
-
-    h = hashlib.sha256(json.dumps([name, robot, stage, seed]).encode())
-    for rel in COMMON + list(extra_files) + input_files(name):
-        path = ROOT / rel
-        files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
-        for p in files:
-            if p.is_file() and "__pycache__" not in p.parts and p.suffix not in (".pyc",) and p.name != "README.md":
-                h.update(str(p.relative_to(ROOT)).encode())
-                h.update(p.read_bytes())
-    return h.hexdigest()
+__all__ = ["COMMON", "README_END", "README_START", "input_fingerprint", "main", "score_one", "update_readme"]
 
 
 def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, stage: str, force: bool,
@@ -77,19 +53,6 @@ def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, 
     record |= {"seed": seeds[0]} if len(seeds) == 1 else {"seeds": seeds}
     write_atomic(inputs, json.dumps(record, indent=1) + "\n")
     return ev.scores
-
-
-def update_readme(tables_md: str, readme: Path | None = None,
-                  markers: tuple[str, str] = (README_START, README_END)) -> None:
-    readme = readme or ROOT / "README.md"
-    if not readme.is_file():  # an installed package has no README beside it
-        return
-    text = readme.read_text()
-    start, end = markers
-    if start in text and end in text:
-        head, rest = text.split(start, 1)
-        _, tail = rest.split(end, 1)
-        write_atomic(readme, head + start + "\n" + tables_md + end + tail)
 
 
 def _client(scheduler: str | None, jobs: int) -> tuple[Any, Any]:
@@ -172,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     if stage.kind != "v2":  # v3 / hw: leaderboard/stages.py
         return stages.build_stage(stage, args.robots, names, out, seeds, runs, args.force,
-                                  update_readme=out.resolve() == (ROOT / "leaderboard").resolve())
+                                  readme=out.resolve() == (ROOT / "leaderboard").resolve())
     published = compare.published()
     results: dict[str, dict[str, dict]] = {robot: {} for robot in args.robots}
     todo: list[tuple[str, str, Path]] = []

@@ -15,6 +15,8 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from leaderboard.stage_tables import stage_table
+from leaderboard.store import read_runs, results_root, stored_results
 from leaderboard.tables import MARKED, all_tables, seeds_note
 from simulator.common import write_atomic
 from simulator.stage import Stage
@@ -157,8 +159,6 @@ def build_stage_site(site: Path, results_dir: Path, charts_dir: Path, stage: Sta
                      ) -> list[Path]:
     """The page of a v3 / hw stage (``<stage>.html``) and its controller pages; ``results[robot][controller]`` are
     scores.json contents, stored under ``results_dir/<robot>/<controller>``. Returns the pages written."""
-    from leaderboard.stages import stage_table
-
     cfg = stage.v3 if stage.kind == "v3" else stage.hw
     pages = []
     body = [f"<h1>Double pendulum swing-up leaderboard (stage {html.escape(stage.name)})</h1>",
@@ -183,8 +183,6 @@ def build_stage_site(site: Path, results_dir: Path, charts_dir: Path, stage: Sta
 
 
 def _stage_controller_page(site: Path, results_dir: Path, stage: Stage, robot: str, name: str, scores: dict) -> Path:
-    from leaderboard.stages import read_runs
-
     folder = results_dir / robot / name
     page = site / stage.name / robot / f"{name}.html"
     body = [f'<p><a href="../../{stage_page(stage.name)}">&larr; stage {html.escape(stage.name)} leaderboard</a></p>',
@@ -213,7 +211,6 @@ def refresh_other_pages(out: Path, current: str) -> list[Path]:
 
     from controllers.registry import CONTROLLERS
     from leaderboard.compare import published
-    from leaderboard.stages import results_root, stored_results
     from simulator.stage import load_stage
 
     pages: list[Path] = []

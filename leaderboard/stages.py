@@ -16,44 +16,26 @@ experiments, beside the published real-robot results (``published_hw.yml``), mar
 
 from __future__ import annotations
 
-import csv
-import functools
 import json
 import sys
 import time
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from leaderboard.tables import MEASURED, PUBLISHED_V3
+from leaderboard.site import build_stage_site, refresh_other_pages
+from leaderboard.stage_tables import chart_bars, stage_table
+from leaderboard.store import input_fingerprint, read_json, results_root, stored_results, update_readme
+from leaderboard.tables import csv_text, markdown
 from simulator.common import HarnessError, one_line, write_atomic
 from simulator.stage import Stage
 
-#: the scoring code of these stages (besides build.COMMON, which every result depends on)
+#: the scoring code of these stages (besides store.COMMON, which every result depends on)
 STAGE_CODE = ["scoring/v3.py", "scoring/v3_resets.py", "scoring/hw.py", "scoring/stages_cli.py"]
 #: what one evaluation writes into its folder (cleared before a failure row is written)
 OUTPUTS = ("scores.json", "v3_runs.csv", "hw_experiments.csv", "trajectory.csv", "v3_timeseries.png",
            "v3_uptime.png", "hw_scores.png", "timeseries.png", "swingup.gif")
-PUBLISHED_FILE = {"v3": "published_v3.yml", "hw": "published_hw.yml"}
-
-
-@functools.cache
-def published(kind: str) -> dict[str, Any]:
-    """The published rows of a stage kind (``published_v3.yml`` / ``published_hw.yml``; ships in the wheel)."""
-    from simulator.yaml_loader import load_yaml
-
-    if kind not in PUBLISHED_FILE:
-        return {}
-    text = resources.files("leaderboard").joinpath(PUBLISHED_FILE[kind]).read_text()
-    return load_yaml(text, f"leaderboard/{PUBLISHED_FILE[kind]}") or {}
-
-
 def default_runs(stage: Stage) -> int:
     return int(stage.v3["repetitions"] if stage.kind == "v3" else stage.hw["n_experiments"])
-
-
-def results_root(out: Path, stage: Stage) -> Path:
-    return out / "results" / stage.name
 
 
 def failure_scores(name: str, robot: str, stage: Stage, seeds: list[int], runs: int, reason: str) -> dict:
@@ -69,19 +51,9 @@ def failure_scores(name: str, robot: str, stage: Stage, seeds: list[int], runs: 
             "seeds": seeds, stage.kind: part, "error": reason}
 
 
-def read_json(path: Path) -> dict | None:
-    """A stored JSON object, or None when the file is missing or unreadable (then it is rescored / left out)."""
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
 def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int], runs: int | None,
               force: bool) -> dict:
     """Stored scores when their inputs are unchanged, else a fresh evaluation (a failure row if it fails)."""
-    from leaderboard.build import input_fingerprint
     from scoring.stages_cli import evaluate_stage
 
     n_runs = default_runs(stage) if runs is None else runs
@@ -110,92 +82,6 @@ def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int
     return scores
 
 
-def stored_results(out: Path, stage: Stage, robots: list[str]) -> dict[str, dict[str, dict]]:
-    """``{robot: {controller: scores}}`` of the stored results of a stage, in registry order."""
-    from controllers.registry import CONTROLLERS
-
-    res: dict[str, dict[str, dict]] = {}
-    for robot in robots:
-        res[robot] = {}
-        for name in CONTROLLERS:
-            scores = read_json(results_root(out, stage) / robot / name / "scores.json")
-            if scores and isinstance(scores.get(stage.kind), dict):
-                res[robot][name] = scores
-    return res
-
-
-# ------------------------------------------------------------------------------------------------------ tables
-
-
-def _seeds_text(scores: dict) -> str:
-    seeds = scores.get("seeds") or [0]
-    return f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {','.join(map(str, seeds))}"
-
-
-def v3_table(results: dict[str, dict], pub: dict[str, dict], t_final: float) -> tuple[tuple[str, ...], list]:
-    """Ours (mean ± std over the runs) and the published rows, by mean score (descending)."""
-    from scoring.v3 import recovery_text
-
-    header = ("Controller", f"Score (uptime / {t_final:g} s)", "Swing-ups per run", "Score range", "Runs",
-              "Passive-joint limit [Nm]", "Control segments (scoring.v3.recovery)", "Source")
-    limit = float(published("v3").get("controller_passive_limit", 6.0))
-    rows = []
-    for name, s in results.items():
-        p = s["v3"]
-        n = p["repetitions"] * len(s.get("seeds") or [0])
-        note = "ours" + (f"; failed: {s['error']}" if s.get("error") else
-                         f"; {p['n_failed']} runs failed (scored 0)" if p.get("n_failed") else "")
-        rows.append((p["score_mean"], [
-            name, f"{p['score_mean']:.3f} ± {p['score_std']:.3f}",
-            f"{p['swingups_mean']:.1f} ± {p.get('swingups_std', 0.0):.1f}",
-            f"{p['score_min']:.3f}–{p['score_max']:.3f}", f"{n} ({_seeds_text(s)})",
-            f"{p['controller_passive_limit']:g}", recovery_text(p), note]))
-    for name, p in pub.items():
-        rows.append((float(p["score"]), [name + PUBLISHED_V3, f"{float(p['score']):.3f}", "", "", "1 (unseeded)",
-                                         f"{limit:g}", "", "published (ICRA 2025), one run"]))
-    rows.sort(key=lambda r: -r[0])
-    return header, [r[1] for r in rows]
-
-
-def hw_table(results: dict[str, dict], pub: dict[str, dict]) -> tuple[tuple[str, ...], list]:
-    """Ours (simulated hardware-like stage) and the real-robot rows, by mean score then successes."""
-    header = ("Controller", "Successes", "Best score", "Mean score", "Where")
-    rows = []
-    for name, s in results.items():
-        p = s["hw"]
-        where = f"simulated (hw stage, {_seeds_text(s)})" + (f"; failed: {s['error']}" if s.get("error") else "")
-        rows.append(((p["mean"], p["successes"]), [name, f"{p['successes']}/{p['n_experiments']}", f"{p['best']:.3f}",
-                                                   f"{p['mean']:.3f}", where]))
-    for name, p in pub.items():
-        rows.append(((float(p["mean"]), int(p["successes"])), [
-            name + MEASURED, f"{p['successes']}/{p['experiments']}", f"{float(p['best']):.3f}",
-            f"{float(p['mean']):.3f}", "measured on the robot (IROS 2024)"]))
-    rows.sort(key=lambda r: (-r[0][0], -r[0][1]))
-    return header, [r[1] for r in rows]
-
-
-def stage_table(stage: Stage, results: dict[str, dict], robot: str) -> tuple[tuple[str, ...], list]:
-    pub = published(stage.kind).get(robot, {})
-    return v3_table(results, pub, stage.t_final) if stage.kind == "v3" else hw_table(results, pub)
-
-
-def chart_bars(stage: Stage, robot: str, results: dict[str, dict]) -> list[tuple[str, float, float | None, str, bool]]:
-    """(label, value, error, note, published) of each bar: ours (v3: mean score and std; hw: mean score, the success
-    count as the note) in registry order, then the published rows."""
-    pub = published(stage.kind).get(robot, {})
-    bars: list[tuple[str, float, float | None, str, bool]] = []
-    for name, s in results.items():
-        p = s[stage.kind]
-        if stage.kind == "v3":
-            bars.append((name, p["score_mean"], p["score_std"], "", False))
-        else:
-            bars.append((name, p["mean"], None, f"{p['successes']}/{p['n_experiments']}", False))
-    for name, p in pub.items():
-        if stage.kind == "v3":
-            bars.append((name + " (published)", float(p["score"]), None, "", True))
-        else:
-            bars.append((name + " (robot)", float(p["mean"]), None, f"{p['successes']}/{p['experiments']}", True))
-    return bars
 
 
 def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path) -> Path:
@@ -230,30 +116,11 @@ def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path)
     return path
 
 
-def read_runs(folder: Path, kind: str) -> tuple[list[str], list[list[str]]]:
-    """The per-run table of a result (v3_runs.csv / hw_experiments.csv), numbers shortened for the page."""
-    path = folder / ("v3_runs.csv" if kind == "v3" else "hw_experiments.csv")
-    if not path.is_file():
-        return [], []
-    with path.open(newline="") as fh:
-        rows = list(csv.reader(fh))
-
-    def short(v: str) -> str:
-        try:
-            return v if v.lstrip("-").isdigit() else f"{float(v):.4g}"
-        except ValueError:
-            return v
-
-    return rows[0], [[short(v) for v in r] for r in rows[1:]]
-
-
 # -------------------------------------------------------------------------------------------------------- build
 def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, seeds: list[int], runs: int | None,
-                force: bool, update_readme: bool) -> int:
+                force: bool, readme: bool) -> int:
     """Score, tabulate and publish one v3 / hw stage (module docstring). Returns the exit status."""
     from controllers.registry import CONTROLLERS, is_available
-    from leaderboard.site import build_stage_site, refresh_other_pages
-    from leaderboard.tables import csv_text, markdown
 
     # the robots not asked for keep their stored results on the page and in the tables
     stored = stored_results(out, stage, list(dict.fromkeys([*robots, *stage.robots])))
@@ -277,10 +144,8 @@ def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, se
         scores_chart(stage, robot, res, out / "charts" / f"{stage.name}_{robot}_scores.png")
     pages = build_stage_site(out / "site", results_root(out, stage), out / "charts", stage, results)
     pages += refresh_other_pages(out, stage.name)
-    if update_readme:
-        from leaderboard.build import update_readme as write_readme
-
-        write_readme("\n".join(md_parts), markers=readme_markers(stage.name))
+    if readme:
+        update_readme("\n".join(md_parts), markers=readme_markers(stage.name))
     print(f"wrote {len(pages)} pages; open {out / 'site' / f'{stage.name}.html'}")
     return 0
 
