@@ -27,6 +27,7 @@ import numpy as np
 from scoring.outputs import FINAL_OUTPUTS, RUN_MARKER, clear_stale_outputs, json_safe, open_out
 from scoring.seeds import parse_seeds, seed_list
 from simulator.common import HarnessError, ParameterError, write_atomic
+from simulator.errors import shown
 
 PERF_KEYS = ("swingup_success", "swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost",
              "realai_score")
@@ -276,7 +277,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
     from simulator.stage import load_stage
 
     if criteria not in CRITERIA:
-        raise HarnessError(f"criteria {criteria!r}: expected one of {', '.join(CRITERIA)}")
+        raise HarnessError(f"criteria {shown(criteria)}: expected one of {', '.join(CRITERIA)}")
     seed_values = seed_list(seeds)
     st = load_stage(stage)
     plant = load_params(robot, params, st)

@@ -26,7 +26,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from simulator.errors import ControllerSpecError, HarnessError
+from simulator.errors import ControllerSpecError, HarnessError, shown
 
 _CACHE: dict[str, Any] = {}  # worker side: setup hash -> (controller, params, stage, jobs) or the setup error
 
@@ -106,7 +106,7 @@ def parse_scheduler(text: str) -> tuple[str, int | None]:
         return "local", n
     if re.fullmatch(r"(tcp|tls|ws|wss|inproc|ucx)://\S+", text.strip()):
         return text.strip(), None
-    raise HarnessError(f"--scheduler {text!r}: expected local, local:N or a scheduler address such as "
+    raise HarnessError(f"--scheduler {shown(text)}: expected local, local:N or a scheduler address such as "
                        "tcp://HOST:8786")
 
 

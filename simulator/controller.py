@@ -26,7 +26,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from simulator.errors import NotAController
+from simulator.errors import NotAController, shown
 
 
 @runtime_checkable
@@ -42,7 +42,7 @@ CONTROLLER_FAULTS: tuple[type[BaseException], ...] = (Exception, SystemExit)
 def fault_text(err: BaseException) -> str:
     """One-line reason of a controller fault (``sys.exit(3)`` for SystemExit, else ``Type: message``)."""
     if isinstance(err, SystemExit):
-        return f"sys.exit({err.code!r}) called"
+        return f"sys.exit({shown(err.code)}) called"
     return f"{type(err).__name__}: {err}".splitlines()[0] if str(err) else type(err).__name__
 
 

@@ -11,7 +11,6 @@ Parameters are immutable; :func:`dataclasses.replace` makes a changed copy (vali
 from __future__ import annotations
 
 import dataclasses
-import math
 import re
 from importlib import resources
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 import yaml
 
 from simulator.errors import ParameterError, YAMLInputError, shown
+from simulator.validate import is_number
 from simulator.yaml_loader import load_yaml
 
 #: a plain decimal number (5e-1, -2.5E3, 7.): what YAML 1.1 leaves a string when it has an exponent but no dot
@@ -57,8 +57,8 @@ class ModelParameters:
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ParameterError(f"parameter '{key}' must be a number, got {shown(value)}")
-            if not math.isfinite(value):
-                raise ParameterError(f"parameter '{key}' must be finite, got {value!r}")
+            if not is_number(value):  # (an int too large for a float included)
+                raise ParameterError(f"parameter '{key}' must be finite, got {shown(value)}")
             object.__setattr__(self, key, float(value))
         for key in _POSITIVE:
             if getattr(self, key) <= 0.0:

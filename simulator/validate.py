@@ -23,8 +23,13 @@ BASE_TYPES = ("float", "int", "bool", "str", "path", "floats", "mapping")
 
 
 def is_number(value: Any) -> bool:
-    """A finite int or float (not a bool)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """A finite int or float (not a bool, nor an int too large for a float)."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 class Checker:
@@ -59,11 +64,11 @@ class Checker:
         if not ok:
             self.fail(key, f"must be {'an integer' if integer else 'a finite number'}, got {shown(value)}")
         if positive and value <= 0:
-            self.fail(key, f"must be positive, got {value!r}")
+            self.fail(key, f"must be positive, got {shown(value)}")
         if low is not None and value < low:
-            self.fail(key, f"must be >= {low:g}, got {value!r}")
+            self.fail(key, f"must be >= {low:g}, got {shown(value)}")
         if high is not None and value > high:
-            self.fail(key, f"must be at most {high:g}, got {value!r}")
+            self.fail(key, f"must be at most {high:g}, got {shown(value)}")
         return float(value)
 
     def numbers(self, value: Any, key: str, n: int, low: float | None = None, positive: bool = False) -> list:
