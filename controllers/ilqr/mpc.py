@@ -99,6 +99,7 @@ class ILQRMPC(BatchController):
     """
 
     supports_active = True
+    pause_kind = None  # each run's call counter and warm start advance with its calls: stage v3 copies it per run
 
     def __init__(self, params: ModelParameters, x_ref: np.ndarray, u_ref: np.ndarray, config: dict[str, Any]):
         self.active_joint = dynamics.active_joint(params)
