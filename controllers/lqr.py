@@ -28,15 +28,11 @@ import numpy as np
 
 from controllers.base import BatchController
 from simulator import plant
-from simulator.errors import HarnessError
+from simulator.errors import LQRConfigError
 from simulator.jit import njit
 from simulator.parameters import ModelParameters
 
 GOAL = (np.pi, 0.0, 0.0, 0.0)
-
-
-class LQRConfigError(HarnessError, ValueError):
-    """A Q or R weight that is not a valid positive (semi-)definite matrix of the right size."""
 
 
 def weight_matrix(value: Any, n: int, name: str) -> np.ndarray:
@@ -220,6 +216,8 @@ class LQRController(BatchController):
     controlled) and ``failure_value`` [Nm] (both torques, before clipping; NaN propagates). Attributes K [2,
     4], S [4, 4], E [4]. Stateless: ``reset_batch`` does nothing.
     """
+
+    pause_kind = "stateless"
 
     def __init__(
         self,
