@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # compiler, say) every kernel compiles with numba's JIT, with the same results and about 1 s more start-up
 AOT := $(VENV)/.aot
 KERNEL_SOURCES := simulator/jit.py scoring/aot.py simulator/kernels.py controllers/lqr.py controllers/switching.py \
-	controllers/rate_limit.py controllers/mcpilco/kernels.py controllers/mcpilco/fused.py
+	controllers/rate_limit.py controllers/mcpilco/policy/kernels.py controllers/mcpilco/deployment/kernels.py
 
 .PHONY: run test lint bench clean browser aot docs
 

@@ -6,7 +6,7 @@ Nm from one simulator step to the next.
 The RealAI smoothness criterion is std(diff(u)) over the whole run, so a few large jumps dominate it (the
 MC-PILCO policy's bang-bang switches at its 50 Hz updates, the jump to the LQR torque at the switch); the limit
 spreads each jump over several 2 ms steps. It is a deployment option like the switch level: chosen on validation
-runs (``python -m controllers.mcpilco.validate --rate-limits``), never on scoring results.
+runs (``python -m controllers.mcpilco.learning.validate --rate-limits``), never on scoring results.
 
 The wrapper honours ``active`` (the rows an enclosing switch or the v3 reset wrapper uses): the other rows keep
 their last output, as a paused run keeps its state. Attributes it does not have are read from the wrapped

@@ -38,11 +38,15 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "tvlqr": ("controllers.tvlqr", "TVLQR along the project's iLQR swing-up trajectory + LQR"),
     "ilqr_riccati": ("controllers.riccati", "iLQR Riccati feedback gains along the swing-up trajectory + LQR"),
     "ilqr_mpc": ("controllers.ilqr.mpc", "iLQR MPC tracking the swing-up trajectory + LQR"),
-    "mcpilco": ("controllers.mcpilco.deploy", "MC-PILCO, robust variant (randomised particles, score cost) + LQR"),
-    "mcpilco_report": ("controllers.mcpilco.deploy_report", "MC-PILCO as in the report (GP model-based RL) + LQR"),
-    "mcpilco_hw": ("controllers.mcpilco.deploy_hw", "MC-PILCO retrained on the hardware-like plant (stage hw) + LQR"),
-    "mcpilco_global": ("controllers.mcpilco.deploy_global", "MC-PILCO global policy (stage v3: swing-up from anywhere) + LQR"),
+    "mcpilco": ("controllers.mcpilco.deployment.deploy", "MC-PILCO, robust variant (randomised particles, score cost) + LQR"),
+    "mcpilco_report": ("controllers.mcpilco.deployment.deploy", "MC-PILCO as in the report (GP model-based RL) + LQR"),
+    "mcpilco_hw": ("controllers.mcpilco.deployment.deploy", "MC-PILCO retrained on the hardware-like plant (stage hw) + LQR"),
+    "mcpilco_global": ("controllers.mcpilco.deployment.deploy", "MC-PILCO global policy (stage v3: swing-up from anywhere) + LQR"),
 }
+#: what an MC-PILCO deployment runs: the deployment and policy code, the wrappers it uses and the shipped policies
+_MCPILCO_INPUTS = ("controllers/mcpilco/__init__.py", "controllers/mcpilco/typed_yaml.py", "controllers/mcpilco/deployment",
+                   "controllers/mcpilco/policy", "controllers/rate_limit.py", "controllers/velocity_estimate.py",
+                   "trained_policies")
 #: name -> the files and folders (relative to the project root) a registered controller's results depend on
 #: besides the harness's shared code (its module, YAML, data; the leaderboard fingerprints them to reuse results)
 INPUTS: dict[str, tuple[str, ...]] = {
@@ -50,10 +54,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "tvlqr": ("controllers/tvlqr.py", "controllers/tvlqr.yml", "controllers/riccati.py", "controllers/ilqr"),
     "ilqr_riccati": ("controllers/riccati.py", "controllers/riccati.yml", "controllers/ilqr"),
     "ilqr_mpc": ("controllers/ilqr",),
-    "mcpilco": ("controllers/mcpilco", "controllers/rate_limit.py", "controllers/velocity_estimate.py", "trained_policies"),
-    "mcpilco_report": ("controllers/mcpilco", "controllers/rate_limit.py", "controllers/velocity_estimate.py", "trained_policies"),
-    "mcpilco_hw": ("controllers/mcpilco", "controllers/rate_limit.py", "controllers/velocity_estimate.py", "trained_policies"),
-    "mcpilco_global": ("controllers/mcpilco", "controllers/rate_limit.py", "controllers/velocity_estimate.py", "trained_policies"),
+    **{name: _MCPILCO_INPUTS for name in ("mcpilco", "mcpilco_report", "mcpilco_hw", "mcpilco_global")},
 }
 #: the published baselines the report compares against (shown next to a user's controller)
 BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco", "mcpilco_report")
@@ -64,13 +65,17 @@ class ControllerSpecError(HarnessError, ValueError):
 
 
 def _defaults_yaml(name: str) -> dict[str, Any]:
+    """The controller's defaults: ``<module>.yml`` beside its module, else ``<name>.yml`` there (one module that
+    serves several registered names, each with its own file: MC-PILCO's deployments)."""
     module = CONTROLLERS[name][0]
     package, _, leaf = module.rpartition(".")
-    try:
-        text = resources.files(package).joinpath(f"{leaf}.yml").read_text()
-    except FileNotFoundError:
-        return {}
-    return load_packaged_yaml(text) or {}
+    for stem in dict.fromkeys((leaf, name)):
+        try:
+            text = resources.files(package).joinpath(f"{stem}.yml").read_text()
+        except FileNotFoundError:
+            continue
+        return load_packaged_yaml(text) or {}
+    return {}
 
 
 def controller_config(name: str, robot: str, overrides: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -85,8 +90,19 @@ BASE_TYPES = ("float", "int", "bool", "str", "path", "floats", "mapping")
 
 
 def option_types(name: str) -> dict[str, str]:
-    """``{option: type}`` declared in the controller's YAML (``types:``)."""
-    return {str(k): str(v) for k, v in (_defaults_yaml(name).get("types") or {}).items()}
+    """``{option: type}`` declared in the controller's YAML (``types:``), or by its module (``OPTION_TYPES``: a
+    controller whose options are a typed record, MC-PILCO's deployments)."""
+    declared = _defaults_yaml(name).get("types")
+    if declared is None:
+        declared = getattr(importlib.import_module(CONTROLLERS[name][0]), "OPTION_TYPES", {})
+    return {str(k): str(v) for k, v in declared.items()}
+
+
+def _nullable(name: str) -> set[str]:
+    """The options that take null: those null in some section of the YAML, or the module's ``NULLABLE_OPTIONS``."""
+    raw = _defaults_yaml(name)
+    found = {k for sec in ("common", "pendubot", "acrobot") for k, v in (raw.get(sec) or {}).items() if v is None}
+    return found | set(getattr(importlib.import_module(CONTROLLERS[name][0]), "NULLABLE_OPTIONS", ()))
 
 
 def _coerce(value: Any, type_spec: str) -> Any:
@@ -142,8 +158,7 @@ def check_overrides(name: str, overrides: Mapping[str, Any] | Iterable[str] | No
     if name not in CONTROLLERS:
         raise ControllerSpecError(f"--set is for registered controllers ({', '.join(CONTROLLERS)}), not '{name}'")
     types = option_types(name)
-    raw = _defaults_yaml(name)  # null is a value of an option that is null in some section (e.g. common, not a robot)
-    nullable = {k for sec in ("common", "pendubot", "acrobot") for k, v in (raw.get(sec) or {}).items() if v is None}
+    nullable = _nullable(name)  # null is a value of an option that is null in some section (e.g. common, not a robot)
     items: list[tuple[str, Any, bool]] = []
     if isinstance(overrides, Mapping):
         items = [(str(k), v, False) for k, v in overrides.items()]

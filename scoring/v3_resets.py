@@ -69,9 +69,9 @@ def _pause_kind(controller: Any) -> str | None:
     """'stateless', 'masked' (honours ``active``: rows outside it keep their state), 'switch' or None."""
     from controllers.base import LinearFeedback, OpenLoopController, ZeroController
     from controllers.lqr import LQRController
-    from controllers.mcpilco.delay import DelayCompensation
-    from controllers.mcpilco.deploy import PolicyController
-    from controllers.mcpilco.fused import FusedDeployment
+    from controllers.mcpilco.deployment.delay import DelayCompensation
+    from controllers.mcpilco.deployment.fused import FusedDeployment
+    from controllers.mcpilco.deployment.hold import PolicyController
     from controllers.rate_limit import RateLimited
     from controllers.riccati import RiccatiController
     from controllers.switching import SwitchingController

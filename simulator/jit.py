@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 AOT_DIR = Path(os.environ.get("DPBENCH_AOT_DIR") or ROOT / "simulator" / "_aot")
 #: the modules whose kernels the AOT module holds (their source files enter its hash)
 AOT_MODULES = ("simulator.kernels", "controllers.lqr", "controllers.switching", "controllers.rate_limit",
-               "controllers.mcpilco.kernels", "controllers.mcpilco.fused")
+               "controllers.mcpilco.policy.kernels", "controllers.mcpilco.deployment.kernels")
 
 _KERNELS: list[Kernel] = []
 _LOCK = threading.RLock()

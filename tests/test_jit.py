@@ -145,14 +145,14 @@ print(json.dumps({"aot_first": used_aot, "numba_after": "numba" in sys.modules,
 def test_jit_all_puts_dispatchers_in_place_of_the_kernels():
     """In this (test) process: after the switch every kernel module's globals hold numba dispatchers, so kernels
     that call kernels compile, and Kernel objects still held elsewhere call the same dispatcher."""
-    from controllers.mcpilco import fused
+    from controllers.mcpilco.deployment import kernels as deployment_kernels
     from simulator import kernels
 
     held = jit._KERNELS[0]
     jit.jit_all()
     import numba
 
-    for module in (kernels, fused):
+    for module in (kernels, deployment_kernels):
         for name, value in vars(module).items():
             assert not isinstance(value, jit.Kernel), f"{module.__name__}.{name} is still a Kernel"
     assert isinstance(kernels.measure, numba.core.dispatcher.Dispatcher)

@@ -163,9 +163,9 @@ def test_switching_conditions_equal_array_expressions():
 
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
 def test_policy_kernels_equal_array_form_and_are_row_independent(robot):
-    from controllers.mcpilco.deploy import POLICY_DIR
-    from controllers.mcpilco.io import load_policy
-    from controllers.mcpilco.policy import NumpyPolicy
+    from controllers.mcpilco.deployment.deploy import POLICY_DIR
+    from controllers.mcpilco.policy.files import load_policy
+    from controllers.mcpilco.policy.sum_of_gaussians import NumpyPolicy
 
     arrays, _ = load_policy(POLICY_DIR / robot / "robust" / "policy.npz")
     pol = NumpyPolicy.from_arrays(arrays, 1.5)
@@ -183,7 +183,7 @@ def test_policy_kernels_equal_array_form_and_are_row_independent(robot):
 
 
 def test_pairwise_sum_matches_numpy_for_long_rows():
-    from controllers.mcpilco.kernels import weighted_row_sums
+    from controllers.mcpilco.policy.kernels import weighted_row_sums
 
     rng = np.random.default_rng(4)
     for nb in (1, 7, 8, 127, 128, 129, 200, 257, 1000, 5000):

@@ -1,4 +1,4 @@
-"""The measurement delay's identification and compensation (controllers/mcpilco/delay.py, deploy.yml
+"""The measurement delay's identification and compensation (controllers/mcpilco/deployment/delay.py, deploy.yml
 ``delay_compensation``): the delay read off the onset of the motion, the prediction against the true state, that
 runs without a delay get the deployment's torques bit for bit, the row memory (paused rows, gaps in the calls)
 and the input checks. The fused deployment against the composed one with it: tests/test_mcpilco_fused.py."""
@@ -12,8 +12,8 @@ import sys
 import numpy as np
 import pytest
 
-from controllers.mcpilco import deploy
-from controllers.mcpilco.delay import DelayCompensation
+from controllers.mcpilco.deployment import deploy
+from controllers.mcpilco.deployment.delay import DelayCompensation
 from controllers.registry import controller_config
 from scoring.robustness import noise_rngs, run_definitions
 from simulator.common import HarnessError
@@ -176,6 +176,6 @@ def test_cli_bad_bound_exits_2(tmp_path):
                         str(tmp_path)], check=False, capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "delay_compensation" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
-    from controllers.mcpilco import validate
+    from controllers.mcpilco.learning import validate
 
     assert validate.main(["--robot", "acrobot", "--delay-compensations", "0"]) == 2

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from controllers.mcpilco.deploy import PolicyController, build
-from controllers.mcpilco.io import PolicyFileError, load_policy, save_policy
-from controllers.mcpilco.policy import NumpyPolicy, TorchPolicy
+from controllers.mcpilco.deployment.deploy import build
+from controllers.mcpilco.deployment.hold import PolicyController
+from controllers.mcpilco.policy.files import PolicyFileError, load_policy, save_policy
+from controllers.mcpilco.policy.sum_of_gaussians import NumpyPolicy, TorchPolicy
 from controllers.registry import controller_config
 from simulator import plant
 from simulator.simulate import SimConfig, simulate, simulate_batch
@@ -146,7 +147,7 @@ def test_recovery_policy_takes_over_new_actions_from_recovery_after():
 
 
 def test_recovery_policy_option_builds_and_fingerprints_its_file(tmp_path):
-    from controllers.mcpilco import deploy
+    from controllers.mcpilco.deployment import deploy
 
     main = _save(tmp_path, _random_policy(1).arrays(), "main.npz")
     rec = _save(tmp_path, _random_policy(2).arrays(), "rec.npz")

@@ -1,4 +1,4 @@
-"""The MC-PILCO deployment's fused step (controllers/mcpilco/fused.py) against the same controller composed of its
+"""The MC-PILCO deployment's fused step (controllers/mcpilco/deployment/fused.py) against the same controller composed of its
 general parts (deploy.build_composed: RateLimited(SwitchingController(PolicyController, LQR))): the same torques and
 trajectories bit for bit on disturbed v2 runs of every shipped variant and of options the shipped ones do not
 combine, on v3 episodes (resets pause rows) and on the hw stage; and the compiled energy brake against its array
@@ -9,19 +9,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.mcpilco import deploy
-from controllers.mcpilco.deploy import EnergyBrake
-from controllers.mcpilco.fused import FusedDeployment
+from controllers.mcpilco.deployment import deploy
+from controllers.mcpilco.deployment.brake import EnergyBrake
+from controllers.mcpilco.deployment.fused import FusedDeployment
 from controllers.registry import controller_config
 from scoring.robustness import noise_rngs, run_definitions
 from simulator.simulate import SimConfig, simulate_batch
 from simulator.stage import load_stage
 
-VARIANTS = {"mcpilco": {}, "mcpilco_report": {"variant": "report"}, "mcpilco_global": {"variant": "global"}}
-
 
 def _config(name: str, robot: str, **changes) -> dict:
-    return {**VARIANTS[name], **controller_config(name, robot), **changes}
+    return {**controller_config(name, robot), **changes}
 
 
 def _sample(robot: str, every: int = 20):
@@ -105,12 +103,11 @@ def test_fused_step_equals_the_composed_controller_on_v3_episodes_with_resets(ro
 
 
 def test_fused_step_equals_the_composed_controller_on_the_hw_stage():
-    from controllers.mcpilco.deploy_hw import _config as hw_config
     from scoring.hw import simulate_hw
 
     stage = load_stage("hw")
     params = stage.controller_parameters("acrobot")
-    cfg = hw_config("acrobot", controller_config("mcpilco_hw", "acrobot"))
+    cfg = controller_config("mcpilco_hw", "acrobot")
     runs = [simulate_hw(build("acrobot", params, cfg), "acrobot", stage, seed=3, n_experiments=4)
             for build in (deploy.build, deploy.build_composed)]
     assert runs[0].result.X.tobytes() == runs[1].result.X.tobytes()
@@ -134,7 +131,7 @@ def test_energy_brake_leaves_the_balance_heads_catch_alone():
     """brake_head_gate: where the braked policy's balance head has its gate above the level, the policy's torque
     passes the brake unchanged (an arrival at the top with some speed is over the margin); elsewhere the brake acts
     as without the option; the compiled path equals the array form; a policy without a head is braked as before."""
-    from controllers.mcpilco.policy import NumpyPolicy, head_error_numpy
+    from controllers.mcpilco.policy.sum_of_gaussians import NumpyPolicy, head_error_numpy
 
     params = load_stage("v2").robot_parameters("pendubot")
     rng = np.random.default_rng(5)

@@ -1,9 +1,10 @@
-"""The global MC-PILCO policy for stage v3 (controllers/mcpilco/global_v3.py, registry mcpilco_global): the start-state
-distribution, the RK4 prior, a tiny training run end to end (library and CLI), the registered controller on v3
-and the switch back to the policy."""
+"""The global MC-PILCO recipe for stage v3 (registry mcpilco_global): the start-state mixture, the RK4 prior, a tiny
+training run end to end (the command), the registered controller on v3, the switch back to the policy and the
+absorbing switch region in the particle cost."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -11,9 +12,18 @@ import sys
 import numpy as np
 import pytest
 import torch
+import yaml
 
-from controllers.mcpilco import global_v3
-from controllers.mcpilco.global_v3 import RK4PriorModel, Starts, reset_states, start_states
+from controllers.mcpilco.learning.costs import AbsorbingRegion
+from controllers.mcpilco.learning.rollout import (
+    _model_noise_and_masks,
+    make_step,
+    particle_costs,
+    rollout_cost,
+)
+from controllers.mcpilco.learning.settings import SettingsError, base_model, base_opt, recipe
+from controllers.mcpilco.learning.starts import GivenStates, mixture_states, reset_states
+from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 from simulator.stage import load_stage
 
 TINY = {"n_trials": 2, "steps": [4], "explore_seconds": 1.0, "trial_seconds": 1.0, "n_basis": 20,
@@ -29,6 +39,10 @@ def _float64():
     torch.set_default_dtype(old)
 
 
+def _mixture(**fractions):
+    return dataclasses.replace(recipe("global", "pendubot").starts, **fractions)
+
+
 def test_reset_states_are_the_v3_hand_overs_and_seeded():
     a = reset_states("pendubot", 200, np.random.default_rng(3))
     b = reset_states("pendubot", 200, np.random.default_rng(3))
@@ -42,12 +56,12 @@ def test_reset_states_are_the_v3_hand_overs_and_seeded():
 
 
 def test_start_states_cover_the_pose_space_and_are_reproducible():
-    starts = Starts(hanging=0.2, pose=0.5, reset=0.3)
+    starts = _mixture(hanging=0.2, pose=0.5, reset=0.3)
     pool = torch.as_tensor(reset_states("pendubot", 50, np.random.default_rng(0)))
-    x = start_states(starts, pool, 4000, 1e-4, torch.Generator().manual_seed(5))
-    y = start_states(starts, pool, 4000, 1e-4, torch.Generator().manual_seed(5))
+    x = mixture_states(starts, pool, 4000, 1e-4, torch.Generator().manual_seed(5))
+    y = mixture_states(starts, pool, 4000, 1e-4, torch.Generator().manual_seed(5))
     assert torch.equal(x, y) and x.shape == (4000, 4)
-    assert not torch.equal(x, start_states(starts, pool, 4000, 1e-4, torch.Generator().manual_seed(6)))
+    assert not torch.equal(x, mixture_states(starts, pool, 4000, 1e-4, torch.Generator().manual_seed(6)))
     assert float(x[:, :2].min()) >= -math.pi and float(x[:, :2].max()) < math.pi
     hang, pose = x[:800], x[800:2800]
     assert float(hang.abs().max()) < 0.1  # hanging at rest (+ N(0, 1e-4))
@@ -59,8 +73,8 @@ def test_start_states_cover_the_pose_space_and_are_reproducible():
     diff = reset[:, None, :] - pool[None, :, :]
     diff[..., :2] = torch.remainder(diff[..., :2] + math.pi, 2 * math.pi) - math.pi  # angles modulo 2 pi
     assert float(diff.norm(dim=2).min(1).values.max()) < 1.5  # pool states + N(0, reset_sigma^2)
-    with pytest.raises(ValueError, match="summing to 1"):
-        Starts(hanging=0.5, pose=0.5, reset=0.5)
+    with pytest.raises(SettingsError, match="summing to 1"):
+        recipe("global", "pendubot", {"starts": {"hanging": 0.5, "pose": 0.5, "reset": 0.5}})
 
 
 def test_rk4_prior_is_the_plant_over_one_control_period():
@@ -68,46 +82,58 @@ def test_rk4_prior_is_the_plant_over_one_control_period():
     from simulator.simulate import SimConfig, simulate
 
     params = load_stage("v3").robot_parameters("acrobot")
-    model = RK4PriorModel(params, substeps=2)
+    model = SpeedIntegrationModel(params, base_model(prior_substeps=2))
     x0 = np.array([1.0, -2.0, 8.0, -5.0])
     tr = simulate(ZeroController(), params, config=SimConfig(t_final=0.02, x0=tuple(x0)))
     d = model.prior_mean(torch.as_tensor(x0)[None], torch.zeros(1))[:, 0].numpy()
     assert np.abs(d - (tr.X[-1, 2:] - x0[2:])).max() < 1e-3
-    euler = global_v3.SpeedIntegrationModel(params).prior_mean(torch.as_tensor(x0)[None], torch.zeros(1))[:, 0].numpy()
-    assert np.abs(euler - (tr.X[-1, 2:] - x0[2:])).max() > 10 * np.abs(d - (tr.X[-1, 2:] - x0[2:])).max()
+    euler = SpeedIntegrationModel(params, base_model()).prior_mean(torch.as_tensor(x0)[None], torch.zeros(1))[:, 0]
+    assert np.abs(euler.numpy() - (tr.X[-1, 2:] - x0[2:])).max() > 10 * np.abs(d - (tr.X[-1, 2:] - x0[2:])).max()
 
 
-def test_settings_are_the_yaml_with_the_v3_stage():
-    cfg = global_v3.settings("pendubot")
-    assert cfg.loop.stage == "v3" and cfg.loop.u_max == 1.5 and cfg.starts.reset > 0 and cfg.starts.pose > 0
-    assert global_v3.settings("acrobot", {"opt": {"horizon": 7}}).loop.opt.horizon == 7
+def test_the_global_recipe_is_the_v3_stage_with_the_rk4_prior():
+    cfg = recipe("global", "pendubot")
+    assert cfg.stage == "v3" and cfg.u_max == 1.5 and cfg.starts.reset > 0 and cfg.starts.pose > 0
+    assert cfg.model.prior_substeps == 2 and cfg.choice == "model_check" and cfg.region_rho_factor is None
+    assert recipe("global", "acrobot", {"opt": {"horizon": 7}}).opt.horizon == 7
 
 
-def test_tiny_training_runs_end_to_end_and_the_controller_runs_on_v3(tmp_path):
-    from controllers.mcpilco.io import load_policy
+def _train(tmp_path, out, *extra: str) -> dict:
+    """``train --stage v3`` with the TINY settings (eager torch), in this process; the run's policy json."""
+    import json
+
+    from controllers.mcpilco import train
+
+    settings = tmp_path / "tiny.yml"
+    settings.write_text(yaml.safe_dump({"common": TINY}))
+    train.main(["--robot", "pendubot", "--stage", "v3", "--out", str(out), "--settings", str(settings), *extra])
+    return json.loads((out / "policy.json").read_text())
+
+
+def test_tiny_training_runs_end_to_end_and_the_controller_runs_on_v3(tmp_path, torch_globals):
+    from controllers.mcpilco.policy.files import load_policy
     from controllers.registry import make_controller
     from scoring.v3 import score_v3, simulate_v3
 
-    meta = global_v3.train_main("pendubot", 3, tmp_path, "python -m controllers.mcpilco.train --robot pendubot "
-                                "--stage v3", no_compile=True, overrides=TINY)
-    arrays, saved = load_policy(tmp_path / "policy.npz")
+    saved = _train(tmp_path, tmp_path / "a", "--seed", "3")
+    arrays, _ = load_policy(tmp_path / "a" / "policy.npz")
     assert arrays["centers"].shape == (20, 6) and saved["seed"] == 3 and saved["stage"] == "v3"
     for key in ("training_command", "wall_time_s", "interaction_s", "commit", "chosen_trial", "history", "config"):
         assert key in saved
     assert saved["interaction_s"] == 1.0 + 2 * 1.0
     assert saved["config"]["starts"]["reset_pool"] == 30 and len(saved["history"]) == 2
     assert all("model_check_cost" in h for h in saved["history"])
-    assert (tmp_path / "trials" / "trial_2.npz").is_file() and "chosen policy" in (tmp_path / "train.log").read_text()
-    assert meta["chosen_trial"] in (1, 2)
-    again = global_v3.train_main("pendubot", 3, tmp_path / "b", "x", no_compile=True, overrides=TINY)
+    assert (tmp_path / "a" / "trials" / "trial_2.npz").is_file()
+    assert "chosen policy" in (tmp_path / "a" / "train.log").read_text()
+    again = _train(tmp_path, tmp_path / "b", "--seed", "3")
     assert np.array_equal(load_policy(tmp_path / "b" / "policy.npz")[0]["linear_weights"], arrays["linear_weights"])
-    assert again["chosen_trial"] == meta["chosen_trial"]
+    assert again["chosen_trial"] == saved["chosen_trial"] in (1, 2)
     # continuing from the policy: the record adds the first run's interaction
-    cont = global_v3.train_main("pendubot", 4, tmp_path / "c", "x", no_compile=True, overrides=TINY,
-                                init=tmp_path / "policy.npz")
+    cont = _train(tmp_path, tmp_path / "c", "--seed", "4", "--init", str(tmp_path / "a" / "policy.npz"))
     assert cont["interaction_s"] == 2 * saved["interaction_s"] and cont["init_policy"]["training_command"]
     # the registered controller with this policy, on two 60 s v3 episodes
-    ctrl = make_controller("mcpilco_global", "pendubot", stage="v3", overrides={"policy": str(tmp_path / "policy.npz")})
+    ctrl = make_controller("mcpilco_global", "pendubot", stage="v3",
+                           overrides={"policy": str(tmp_path / "a" / "policy.npz")})
     s = score_v3(simulate_v3(ctrl, "pendubot", "v3", seeds=(11,), repetitions=2))
     assert s["repetitions"] == 2 and s["n_failed"] == 0 and 0.0 <= s["score_mean"] <= 1.0
 
@@ -134,15 +160,15 @@ def test_cli_stage_v3_rejects_v2_only_flags_and_bad_init(tmp_path, capsys, torch
     # a negative seed (no numpy generator takes one) is refused before any work, by train and by validate
     code, err = train_in_process(capsys, ["--robot", "acrobot", "--seed", "-1"])
     assert code == 2 and "--seed must be >= 0" in err and "Traceback" not in err
-    from controllers.mcpilco import validate
+    from controllers.mcpilco.learning import validate
 
     assert validate.main(["--robot", "acrobot", "--seed", "-1"]) == 2
     assert capsys.readouterr().err.strip() == "error: --seed must be >= 0, got -1"
 
 
 def test_switch_back_rho_factor_hands_back_to_the_policy():
-    from controllers.mcpilco import deploy
-    from controllers.mcpilco.deploy import POLICY_DIR
+    from controllers.mcpilco.deployment import deploy
+    from controllers.mcpilco.deployment.deploy import POLICY_DIR
     from controllers.registry import controller_config
 
     params = load_stage("v3").robot_parameters("pendubot")
@@ -167,19 +193,19 @@ def test_switch_back_rho_factor_hands_back_to_the_policy():
 
 
 def test_validate_v3_cli_bad_input_is_one_line():
-    r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.validate_v3", "--robot", "pendubot",
+    r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.learning.validate_v3", "--robot", "pendubot",
                         "--rho-factors", "a,b"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.startswith("error: --rho-factors") and "Traceback" not in r.stderr
-    r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.validate_v3", "--robot", "pendubot",
+    r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.learning.validate_v3", "--robot", "pendubot",
                         "--lqr-Rs", "none,-1"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.startswith("error: --lqr-Rs") and "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
 def test_shipped_global_policy_record_and_v3_validation_episodes(robot):
-    from controllers.mcpilco.deploy import POLICY_DIR
-    from controllers.mcpilco.io import load_policy
-    from controllers.mcpilco.validate import VALIDATION_ENTROPY
+    from controllers.mcpilco.deployment.deploy import POLICY_DIR
+    from controllers.mcpilco.learning.validate import VALIDATION_ENTROPY
+    from controllers.mcpilco.policy.files import load_policy
     from controllers.registry import make_controller
     from scoring.v3 import score_v3, simulate_v3
 
@@ -198,13 +224,12 @@ def test_shipped_global_policy_record_and_v3_validation_episodes(robot):
 
 # ------------------------------------------------------------------ the absorbing LQR region (region_rho_factor)
 def _region_setup(robot="pendubot", n_basis=20, horizon=40):
-    from controllers.mcpilco.particles import OptConfig
-    from controllers.mcpilco.policy import TorchPolicy
+    from controllers.mcpilco.policy.sum_of_gaussians import TorchPolicy
 
     params = load_stage("v3").robot_parameters(robot)
-    model = RK4PriorModel(params, substeps=2)  # no GP: the prior mean alone
+    model = SpeedIntegrationModel(params, base_model(prior_substeps=2))  # no GP: the prior mean alone
     policy = TorchPolicy.random(n_basis, 1.5, torch.Generator().manual_seed(1))
-    cfg = OptConfig(n_particles=0, horizon=horizon, compile=False)
+    cfg = base_opt(horizon=horizon, compile=False)
     return model, policy, cfg
 
 
@@ -218,12 +243,12 @@ def _hand_made_particles(n_near=300):
 
 
 def test_absorbing_region_is_the_deployments_switch_region():
-    from controllers.mcpilco import deploy
+    from controllers.mcpilco.deployment import deploy
     from controllers.registry import controller_config
     from controllers.switching import in_region
 
     for robot, factor in (("pendubot", 8.0), ("acrobot", 4.0)):
-        region = global_v3.AbsorbingRegion.for_robot(robot, factor)
+        region = AbsorbingRegion.for_robot(robot, factor)
         params = load_stage("v3").controller_parameters(robot)
         ctrl = deploy.build(robot, params, {**controller_config("mcpilco_global", robot), "rho_factor": factor})
         assert region.level == pytest.approx(ctrl.rho, rel=1e-12)
@@ -238,10 +263,10 @@ def test_absorbing_region_gives_the_goal_cost_from_the_first_state_inside_on():
     from controllers.switching import in_region
 
     model, policy, cfg = _region_setup()
-    region = global_v3.AbsorbingRegion.for_robot("pendubot", 8.0)
+    region = AbsorbingRegion.for_robot("pendubot", 8.0)
     x = _hand_made_particles()
-    off, states = global_v3.particle_costs(model, policy, x, cfg, torch.Generator().manual_seed(2), 0.25)
-    on, states_on = global_v3.particle_costs(model, policy, x, cfg, torch.Generator().manual_seed(2), 0.25, region)
+    off, states = particle_costs(model, policy, x, cfg, torch.Generator().manual_seed(2), 0.25)
+    on, states_on = particle_costs(model, policy, x, cfg, torch.Generator().manual_seed(2), 0.25, region)
     assert torch.equal(states, states_on)  # the cost changes, not the rollout
     off, on, states = off.detach(), on.detach(), states.detach()
     # inside flags of every state by the deployment's own condition, made absorbing
@@ -262,7 +287,7 @@ def test_absorbing_region_gives_the_goal_cost_from_the_first_state_inside_on():
     k = int(np.flatnonzero(leave)[0])
     assert float(on[:, k].abs().max()) == 0.0 and float(off[-1, k]) > 0.0
     # the mean cost: the per-particle costs summed over time, averaged over the particles
-    J = global_v3.rollout_cost_global(model, policy, x, cfg, torch.Generator().manual_seed(2), 0.25, region)
+    J, _ = rollout_cost(model, policy, GivenStates(x), cfg, torch.Generator().manual_seed(2), 0.25, region=region)
     J, on, off = float(J.detach()), float(on.detach().sum(0).mean()), float(off.detach().sum(0).mean())
     assert J == pytest.approx(on, rel=1e-12) and J < off
 
@@ -272,10 +297,10 @@ def test_absorbing_region_gradients_hard_and_soft():
     x = _hand_made_particles(100)
     grads = {}
     for soft in (0.0, 0.2):
-        region = global_v3.AbsorbingRegion.for_robot("pendubot", 8.0, softness=soft)
+        region = AbsorbingRegion.for_robot("pendubot", 8.0, softness=soft)
         for q in policy.parameters():
             q.grad = None
-        J = global_v3.rollout_cost_global(model, policy, x, cfg, torch.Generator().manual_seed(3), 0.0, region)
+        J, _ = rollout_cost(model, policy, GivenStates(x), cfg, torch.Generator().manual_seed(3), 0.0, region=region)
         J.backward()
         grads[soft] = torch.cat([q.grad.flatten() for q in policy.parameters()])
         assert torch.isfinite(grads[soft]).all() and float(grads[soft].abs().max()) > 0.0
@@ -283,19 +308,18 @@ def test_absorbing_region_gradients_hard_and_soft():
         assert float(w.min()) >= 0.0 and float(w.max()) <= 1.0
     # the soft mask adds the gradient of entering the region (its weights depend on the states)
     assert not torch.allclose(grads[0.0], grads[0.2])
-    with pytest.raises(ValueError, match="region_rho_factor"):
-        global_v3.settings("pendubot", {"region_rho_factor": -1.0})
+    with pytest.raises(SettingsError, match="region_rho_factor"):
+        recipe("global", "pendubot", {"region_rho_factor": -1.0})
 
 
 def test_region_off_by_default_and_the_rollout_unchanged():
-    """Default (global_v3.yml region_rho_factor null): no region, the record has no region keys, and the rollout is
-    the one before the option (written out here as it was), bit for bit, value and gradients."""
-    from controllers.mcpilco.particles import _model_noise_and_masks, make_step, saturated_cost
+    """Default (recipes.yml region_rho_factor null): no region, and the rollout is the one before the option
+    (written out here as it was), bit for bit, value and gradients."""
+    from controllers.mcpilco.learning.costs import saturated_cost
 
     for robot in ("pendubot", "acrobot"):
-        g = global_v3.settings(robot)
-        assert g.region_rho_factor is None and "region_rho_factor" not in g.to_dict()
-    on = global_v3.settings("pendubot", {"region_rho_factor": 8.0})
+        assert recipe("global", robot).region_rho_factor is None
+    on = recipe("global", "pendubot", {"region_rho_factor": 8.0})
     assert on.to_dict()["region_rho_factor"] == 8.0 and on.to_dict()["region_softness"] == 0.0
     model, policy, cfg = _region_setup(horizon=20)
     x = _hand_made_particles(50)
@@ -313,7 +337,7 @@ def test_region_off_by_default_and_the_rollout_unchanged():
 
     out = []
     for fn in (lambda: before(x, torch.Generator().manual_seed(4), 0.25),
-               lambda: global_v3.rollout_cost_global(model, policy, x, cfg, torch.Generator().manual_seed(4), 0.25)):
+               lambda: rollout_cost(model, policy, GivenStates(x), cfg, torch.Generator().manual_seed(4), 0.25)[0]):
         for q in policy.parameters():
             q.grad = None
         J = fn()

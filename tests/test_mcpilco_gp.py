@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from controllers.mcpilco import gp
-from controllers.mcpilco.loop import _Sequence, run_trial
-from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel, gp_input
+from controllers.mcpilco.learning.data import Sequence, SimulatorTrials
+from controllers.mcpilco.learning.settings import base_model
+from controllers.mcpilco.model import gp
+from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel, gp_input
 from simulator.stage import load_stage
 
 torch.set_default_dtype(torch.float64)
@@ -89,13 +90,15 @@ def test_sor_approaches_exact_gp_with_more_inducing_points():
 def test_gp_plus_prior_beats_prior_alone_on_held_out_transitions():
     params = load_stage("v2").robot_parameters("pendubot")
     rng = np.random.default_rng(1)
-    train = run_trial(_Sequence(rng.uniform(-1.5, 1.5, 150)), params, 3.0)
-    test = run_trial(_Sequence(rng.uniform(-1.5, 1.5, 100)), params, 2.0)
-    model = SpeedIntegrationModel(params, ModelConfig(n_inducing=60, hyper_steps=100))
-    model.fit(train["X"][:-1], train["U"], train["X"][1:], rng)
-    x = torch.as_tensor(test["X"][:-1])
-    u = torch.as_tensor(test["U"])
-    true = torch.as_tensor(test["X"][1:, 2:] - test["X"][:-1, 2:]).T
+    plant = SimulatorTrials("v2", "pendubot")
+    train = plant.run(Sequence(rng.uniform(-1.5, 1.5, 150)), 3.0)
+    test = plant.run(Sequence(rng.uniform(-1.5, 1.5, 100)), 2.0)
+    model = SpeedIntegrationModel(params, base_model(n_inducing=60, hyper_steps=100))
+    model.fit(*train.transitions(), rng)
+    X, U, Xn = test.transitions()
+    x = torch.as_tensor(X)
+    u = torch.as_tensor(U)
+    true = torch.as_tensor(Xn[:, 2:] - X[:, 2:]).T
     with torch.no_grad():
         prior = model.prior_mean(x, u)
         mean, _ = model.delta(x, u)

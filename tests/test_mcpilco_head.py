@@ -1,10 +1,8 @@
-"""The MC-PILCO policy's optional balance head (controllers/mcpilco/policy.py): the same function in numpy and torch,
+"""The MC-PILCO policy's optional balance head (controllers/mcpilco/policy/sum_of_gaussians.py): the same function in numpy and torch,
 its file keys, what the optimiser moves with ``freeze_rbf``, that the form can hold the top where the plain sum of
 Gaussians could not, and the training command's --balance-head option."""
 
 from __future__ import annotations
-
-import json
 
 import numpy as np
 import pytest
@@ -12,14 +10,16 @@ import torch
 
 from controllers.lqr import LQRController
 from controllers.mcpilco import train
-from controllers.mcpilco.deploy import PolicyController
-from controllers.mcpilco.io import PolicyFileError, load_policy, save_policy
-from controllers.mcpilco.particles import OptConfig, optimise_policy
-from controllers.mcpilco.policy import GAIN_SCALE, NumpyPolicy, TorchPolicy, head_error_numpy
+from controllers.mcpilco.deployment.hold import PolicyController
+from controllers.mcpilco.learning.head import DEFAULT_HEAD, load_head_config, model_lqr_gain
+from controllers.mcpilco.learning.settings import base_model, base_opt, recipe
+from controllers.mcpilco.policy.files import PolicyFileError, load_policy, save_policy
+from controllers.mcpilco.policy.sum_of_gaussians import GAIN_SCALE, NumpyPolicy, TorchPolicy, head_error_numpy
 from controllers.registry import controller_config
 from simulator import plant
 from simulator.simulate import SimConfig, simulate
 from simulator.stage import load_stage
+from tests.mcpilco_helpers import optimise, particles_file
 from tests.test_mcpilco_selfbalance import _config_of, _Stop
 
 SIGMA = np.array([0.5, 0.5, 3.0, 3.0])
@@ -98,23 +98,23 @@ def test_bad_head_arrays_give_one_line_errors(tmp_path, change, msg):
 
 def test_freeze_rbf_moves_only_the_head():
     """One optimisation on a prior-mean model: the sum of Gaussians stays bit for bit, the head's gain moves."""
-    from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
+    from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 
     params = load_stage("v2").robot_parameters("pendubot")
-    model = SpeedIntegrationModel(params, ModelConfig())
+    model = SpeedIntegrationModel(params, base_model())
     arrays = _arrays(gain=(0.0, 0.0, 0.0, 0.0))
     pol = TorchPolicy.from_arrays(arrays, 1.5, freeze_rbf=True)
     assert [p.requires_grad for p in pol.parameters()] == [False, False, False, True, True]
     x0 = np.array([np.pi - 0.05, 0.02, 0.0, 0.0])  # near the top: the head's gradient is not zero
-    cfg = OptConfig(n_particles=8, horizon=10, max_steps=3, min_step=3)
-    optimise_policy(model, pol, x0, cfg, torch.Generator().manual_seed(0))
+    cfg = base_opt(n_particles=8, horizon=10, max_steps=3, min_step=3, compile=False)
+    optimise(model, pol, cfg, torch.Generator().manual_seed(0), x0=x0)
     out = pol.arrays()
     for k in ("log_lengthscales", "centers", "linear_weights"):
         assert np.array_equal(out[k], arrays[k])
     assert np.abs(out["balance_gain"]).max() > 0.1  # ~ 3 Adam steps x lr x GAIN_SCALE
     pol = TorchPolicy.from_arrays(arrays, 1.5, freeze_rbf=True, freeze_widths=True)
     assert pol.trainable() == [pol.head[0]]
-    optimise_policy(model, pol, x0, cfg, torch.Generator().manual_seed(0))
+    optimise(model, pol, cfg, torch.Generator().manual_seed(0), x0=x0)
     assert np.array_equal(pol.arrays()["balance_log_width"], arrays["balance_log_width"])
     assert np.abs(pol.arrays()["balance_gain"]).max() > 0.1
     with pytest.raises(ValueError, match="freeze_rbf needs a balance head"):
@@ -125,17 +125,17 @@ def test_freeze_rbf_moves_only_the_head():
 def test_freeze_gain_keeps_the_head_while_the_swing_up_part_moves():
     """freeze_gain with freeze_widths (a head on the main policy, trained with it): the sum of Gaussians moves, the
     head's gain and widths stay bit for bit; all three frozen is refused."""
-    from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
+    from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 
     params = load_stage("v2").robot_parameters("pendubot")
-    model = SpeedIntegrationModel(params, ModelConfig())
+    model = SpeedIntegrationModel(params, base_model())
     arrays = _arrays()
     pol = TorchPolicy.from_arrays(arrays, 1.5, freeze_widths=True, freeze_gain=True)
     assert [p.requires_grad for p in pol.parameters()] == [True, True, True, False, False]
     assert pol.trainable() == [pol.log_lengthscales, pol.centers, pol.linear_weights]
     x0 = np.array([np.pi - 0.05, 0.02, 0.0, 0.0])
-    cfg = OptConfig(n_particles=8, horizon=10, max_steps=3, min_step=3)
-    optimise_policy(model, pol, x0, cfg, torch.Generator().manual_seed(0))
+    cfg = base_opt(n_particles=8, horizon=10, max_steps=3, min_step=3, compile=False)
+    optimise(model, pol, cfg, torch.Generator().manual_seed(0), x0=x0)
     out = pol.arrays()
     assert not np.array_equal(out["linear_weights"], arrays["linear_weights"])
     for k in ("balance_gain", "balance_log_width"):
@@ -168,7 +168,7 @@ def test_head_can_hold_the_top_where_the_plain_policy_falls():
 
 def test_balance_head_option_configures_the_run(monkeypatch, tmp_path, torch_globals):
     cfg = _config_of(["--robot", "pendubot", "--balance-head"], monkeypatch, tmp_path)
-    head = train.load_head_config(train.HEAD_FILE)
+    head = load_head_config(DEFAULT_HEAD)
     assert cfg.balance_head == head and cfg.to_dict()["balance_head"]["sigma"] == head["sigma"]
     assert cfg.n_trials == head["n_trials"] and cfg.steps == (head["steps"],)
 
@@ -211,10 +211,9 @@ def test_v3_training_refuses_a_head_policy(tmp_path, capsys):
 def test_model_lqr_gain_stabilises_the_models_linearisation(robot):
     """The head's initial gain (init_lqr) is the discrete LQR of the model's 20 ms step at the top: the closed
     loop of that linearisation is stable, and the gain is the LQR's (a smaller R gives a larger gain)."""
-    from controllers.mcpilco.loop import model_lqr_gain
-    from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
+    from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 
-    model = SpeedIntegrationModel(load_stage("v2").robot_parameters(robot), ModelConfig())
+    model = SpeedIntegrationModel(load_stage("v2").robot_parameters(robot), base_model())
     Q = [0.97, 0.93, 0.39, 0.26]
     k = model_lqr_gain(model, Q, 1.1)
     xs = torch.tensor([np.pi, 0.0, 0.0, 0.0], dtype=torch.float64)
@@ -228,10 +227,10 @@ def test_model_lqr_gain_stabilises_the_models_linearisation(robot):
 def test_init_lqr_in_the_head_file_is_validated(tmp_path, capsys):
     ok = tmp_path / "ok.yml"
     ok.write_text("sigma: [1, 1, 1, 1]\ninit_lqr: {Q: [1, 1, 0.5, 0], R: 2}\n")
-    assert train.load_head_config(ok)["init_lqr"] == {"Q": [1.0, 1.0, 0.5, 0.0], "R": 2.0}
-    assert "freeze_gain" not in train.load_head_config(ok)  # absent when false: earlier runs' configs unchanged
+    assert load_head_config(ok)["init_lqr"] == {"Q": [1.0, 1.0, 0.5, 0.0], "R": 2.0}
+    assert "freeze_gain" not in load_head_config(ok)  # absent when false: earlier runs' configs unchanged
     ok.write_text("sigma: [1, 1, 1, 1]\nfreeze_gain: true\ninit_lqr: {Q: [1, 1, 0.5, 0], R: 2, model: prior}\n")
-    head = train.load_head_config(ok)
+    head = load_head_config(ok)
     assert head["init_lqr"]["model"] == "prior" and head["freeze_gain"] is True
     for bad in ("init_lqr: {Q: [1, 1, 1], R: 1}", "init_lqr: {Q: [1, 1, 1, 1], R: 0}", "init_lqr: 3",
                 "init_lqr: {Q: [1, 1, 1, 1], R: 1, S: 2}", "init_lqr: {Q: [1, 1, 1, 1], R: 1, model: gp}"):
@@ -245,29 +244,30 @@ def test_init_lqr_in_the_head_file_is_validated(tmp_path, capsys):
 
 
 def _first_optimisation(monkeypatch, robot: str, balance_head: dict) -> dict:
-    """What a tiny loop.learn run hands its first policy optimisation (stopped there): the policy's head gain, the
-    learnt model's LQR gain (lqr.yml's Q, R 3.0) and which parameters train."""
-    import dataclasses
-
-    from controllers.mcpilco import loop
-    from controllers.mcpilco.model import ModelConfig
+    """What a tiny learning run hands its first policy optimisation (stopped there): the policy's head gain, the
+    model whose LQR gain the loop computed and that gain, and which parameters train."""
+    from controllers.mcpilco.learning import loop
 
     seen = {}
 
-    def fake_optimise(model, policy, x0, cfg, gen, progress=None, rand=None, along=None):
+    def fake_optimise(policy, rollout, cfg, gen, progress=None):
         seen["gain"] = policy.arrays()["balance_gain"]
-        seen["k"] = loop.model_lqr_gain(model, [0.97, 0.93, 0.39, 0.26], 3.0)
         seen["frozen"] = [p.requires_grad for p in policy.parameters()]
         raise _Stop
 
+    def recorded_gain(model, Q, R):
+        seen["model"], seen["k"] = model, model_lqr_gain(model, Q, R)
+        return seen["k"]
+
     monkeypatch.setattr(loop, "optimise_policy", fake_optimise)
+    monkeypatch.setattr(loop, "model_lqr_gain", recorded_gain)
     dtype = torch.get_default_dtype()
     torch.set_default_dtype(torch.float64)
     try:
-        cfg = loop.LoopConfig(robot=robot, n_basis=8, explore_seconds=0.4, trial_seconds=0.4, n_trials=1,
-                              model=ModelConfig(n_inducing=10, hyper_max_points=20, hyper_steps=2),
-                              balance_head=balance_head)
-        cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, n_particles=4, horizon=5))
+        cfg = recipe("report", robot, {"n_basis": 8, "explore_seconds": 0.4, "trial_seconds": 0.4, "n_trials": 1,
+                                       "n_starts": 1, "balance_head": balance_head,
+                                       "model": {"n_inducing": 10, "hyper_max_points": 20, "hyper_steps": 2},
+                                       "opt": {"n_particles": 4, "horizon": 5, "compile": False}})
         with pytest.raises(_Stop):
             loop.learn(cfg, 0, log=lambda s: None)
     finally:
@@ -276,51 +276,49 @@ def _first_optimisation(monkeypatch, robot: str, balance_head: dict) -> dict:
 
 
 def test_learn_starts_the_head_from_the_learnt_models_lqr(monkeypatch):
-    """With init_lqr the first optimisation starts from the gain of the model fitted to the first data (the RBF
-    part frozen), not from 0."""
+    """With init_lqr the first optimisation starts from the LQR gain (lqr.yml's Q, R 3.0) of the model fitted to
+    the first data (the RBF part frozen), not from 0."""
     seen = _first_optimisation(monkeypatch, "pendubot", {"sigma": [0.5, 0.5, 3.0, 3.0], "freeze_rbf": True,
                                                          "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 3.0}})
     np.testing.assert_allclose(seen["gain"], seen["k"], rtol=1e-12)
+    assert seen["model"].gp is not None  # learnt from the first data
     assert np.abs(seen["gain"]).max() > 1.0 and seen["frozen"] == [False, False, False, True, True]
 
 
 def test_learn_starts_the_head_from_the_prior_mean_models_lqr(monkeypatch):
     """init_lqr model: prior: the first optimisation starts from the gain of the prior-mean model (no GP), the same
     whatever the data, with the RBF part trained and the head frozen (freeze_gain, freeze_widths)."""
-    from controllers.mcpilco import loop
-    from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
+    from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 
     seen = _first_optimisation(monkeypatch, "acrobot", {
         "sigma": [0.3, 0.3, 2.0, 2.0], "freeze_widths": True, "freeze_gain": True,
         "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 1.1, "model": "prior"}})
-    prior = loop.model_lqr_gain(SpeedIntegrationModel(load_stage("v2").robot_parameters("acrobot"), ModelConfig()),
-                                [0.97, 0.93, 0.39, 0.26], 1.1)
+    prior = model_lqr_gain(SpeedIntegrationModel(load_stage("v2").robot_parameters("acrobot"), base_model()),
+                           [0.97, 0.93, 0.39, 0.26], 1.1)
     np.testing.assert_allclose(seen["gain"], prior, rtol=1e-12)
-    assert seen["frozen"] == [True, True, True, False, False]
+    assert seen["model"].gp is None and seen["frozen"] == [True, True, True, False, False]
 
 
 def test_the_heads_initial_policy_is_a_candidate_of_the_in_model_check(tmp_path):
     """A whole (tiny) run with init_lqr: the in-model check rolls out trial 0 (the head's initial policy, LQR
     gain of the learnt model) beside the trials, and the history records it; the chosen arrays are one of them."""
-    import dataclasses
-
-    from controllers.mcpilco import loop
-    from controllers.mcpilco.model import ModelConfig
-    from controllers.mcpilco.randomise import all_off, default_config
+    from controllers.mcpilco.learning import loop
+    from controllers.mcpilco.learning.randomise import all_off, default_config
 
     dtype = torch.get_default_dtype()
     torch.set_default_dtype(torch.float64)
     try:
         save_policy(tmp_path / "init.npz", {k: v for k, v in _arrays(nb=8).items() if not k.startswith("balance")},
                     {"u_max": 1.5})
-        cfg = loop.LoopConfig(robot="pendubot", n_basis=8, explore_seconds=0.4, trial_seconds=0.4, n_trials=1,
-                              steps=(2,), check_particles=4, init_policy=str(tmp_path / "init.npz"),
-                              randomise=all_off(default_config()), model=ModelConfig(n_inducing=10, hyper_max_points=20, hyper_steps=2),
-                              balance_head={"sigma": [0.5, 0.5, 3.0, 3.0], "freeze_rbf": True, "freeze_widths": True,
-                                            "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 3.0}})
-        cfg = dataclasses.replace(cfg, opt=dataclasses.replace(cfg.opt, n_particles=4, horizon=5))
+        cfg = recipe("robust", "pendubot", {
+            "n_basis": 8, "explore_seconds": 0.4, "init_seconds": 0.4, "trial_seconds": 0.4, "n_trials": 1,
+            "steps": [2], "check_particles": 4, "randomise": particles_file(tmp_path, all_off(default_config())),
+            "model": {"n_inducing": 10, "hyper_max_points": 20, "hyper_steps": 2},
+            "opt": {"n_particles": 4, "horizon": 5, "compile": False},
+            "balance_head": {"sigma": [0.5, 0.5, 3.0, 3.0], "freeze_rbf": True, "freeze_widths": True,
+                             "init_lqr": {"Q": [0.97, 0.93, 0.39, 0.26], "R": 3.0}}})
         logs = []
-        out = loop.learn(cfg, 0, log=logs.append)
+        out = loop.learn(cfg, 0, loop.load_init(tmp_path / "init.npz"), log=logs.append)
     finally:
         torch.set_default_dtype(dtype)
     first = out["history"][0]
@@ -328,81 +326,3 @@ def test_the_heads_initial_policy_is_a_candidate_of_the_in_model_check(tmp_path)
     assert any(line.startswith("in-model check, trial 0:") for line in logs)
     assert out["chosen_trial"] in (0, 1)
     assert not np.array_equal(out["initial_arrays"]["balance_gain"], out["trial_arrays"][0]["balance_gain"])
-    assert out["arrays"]["balance_gain"].shape == (4,)
-
-
-def test_gated_head_has_the_precision_gate_in_both_numpy_paths():
-    """NumpyPolicy.with_gated_head: the gate exp(-1/2 e^T W e) with a full precision matrix, the compiled path equal
-    to the array form bit for bit and row-independent; with W = diag(sigma^-2) it is the widths' head; it replaces
-    the policy's own head and leaves the policy it came from unchanged; bad matrices are refused."""
-    arrays = _arrays()
-    X = _states()
-    pol = NumpyPolicy.from_arrays(arrays, 1.5)
-    before = pol(X)
-    diag = pol.with_gated_head(arrays["balance_gain"], np.diag(SIGMA ** -2.0))
-    np.testing.assert_allclose(diag(X), before, rtol=0, atol=1e-12)
-    rng = np.random.default_rng(3)
-    M = rng.normal(0, 1, (4, 4))
-    W = M @ M.T + 0.5 * np.eye(4)
-    gated = pol.with_gated_head([50.0, 20.0, 10.0, 4.0], W)
-    u = gated(X)
-    assert u.tobytes() == gated.call_numpy(X).tobytes() and gated(X[:7]).tobytes() == u[:7].tobytes()
-    e = head_error_numpy(X)
-    g = np.exp(-0.5 * np.einsum("ni,ij,nj->n", e, W, e))
-    np.testing.assert_allclose(gated.head_gate(X), g, rtol=1e-13, atol=0)
-    plain = NumpyPolicy.from_arrays({k: arrays[k] for k in ("log_lengthscales", "centers", "linear_weights")}, 1.5)
-    a_plain = 1.5 * np.arctanh(np.clip(plain(X) / 1.5, -1 + 1e-16, 1 - 1e-16))
-    want = 1.5 * np.tanh(((1 - g) * a_plain + g * (e @ [50.0, 20.0, 10.0, 4.0])) / 1.5)
-    np.testing.assert_allclose(u, want, rtol=0, atol=1e-9)
-    assert pol(X).tobytes() == before.tobytes() and pol.precision is None  # the source policy is unchanged
-    headless = plain.with_gated_head([50.0, 20.0, 10.0, 4.0], W)  # a plain policy gets the head too
-    assert headless(X).tobytes() == u.tobytes()
-    for k, bad in (([1.0, 2.0, 3.0], W), ([1.0] * 4, -W), ([1.0] * 4, M), ([1.0] * 4, W * np.nan)):
-        with pytest.raises(ValueError):
-            pol.with_gated_head(k, bad)
-
-
-def test_balance_head_level_puts_the_stabilisers_design_on_both_policies():
-    """deploy.yml balance_head_level: both policies of the acrobot deployment get the head k = -K (the actuated
-    joint's row of the deployment's stabiliser, lqr_R included) with the gate exp(-1/2) on the boundary of level x
-    its computed region; the LQR's own switch is unchanged; a bad level is a HarnessError."""
-    from controllers.mcpilco import deploy
-    from controllers.roa import region_of_attraction
-    from simulator.errors import HarnessError
-
-    params = load_stage("v2").robot_parameters("acrobot")
-    cfg = {**controller_config("mcpilco", "acrobot"), "balance_head_level": 8.0}
-    parts = deploy._parts("acrobot", params, cfg)
-    R = cfg["lqr_R"]
-    lqr = LQRController(params, Q=controller_config("lqr", "acrobot")["Q"], R=R)
-    rho = region_of_attraction("acrobot", params=params, Q=controller_config("lqr", "acrobot")["Q"], R=R)
-    first = parts["first"]
-    for pol in (first.fn, first.later.policy):  # the recovery policy behind its energy brake
-        assert np.array_equal(pol.head[0], -lqr.K[1])
-        np.testing.assert_allclose(pol.precision, lqr.S / (8.0 * rho), rtol=1e-14)
-        e = np.array([0.01, -0.02, 0.3, -0.1])
-        x = np.array([[np.pi, 0.0, 0.0, 0.0]]) + e
-        on = x.copy()
-        on[0] = np.array([np.pi, 0, 0, 0]) + e * np.sqrt(8.0 * rho / (e @ lqr.S @ e))  # on the level-8 boundary
-        assert abs(pol.head_gate(on)[0] - np.exp(-0.5)) < 1e-12
-    assert parts["rho"] == deploy._parts("acrobot", params, {**cfg, "balance_head_level": None})["rho"]
-    for bad in (0, -1.0, "x", True, float("inf")):
-        with pytest.raises(HarnessError, match="balance_head_level"):
-            deploy._parts("acrobot", params, {**cfg, "balance_head_level": bad})
-
-
-def test_validate_grids_the_balance_head_level(tmp_path, capsys):
-    """python -m controllers.mcpilco.validate --balance-head-levels: one row per level (with --no-lqr-too, the
-    policy-only rows too), 'none' the policies' own heads; a level <= 0 is a one-line error, exit 2."""
-    from controllers.mcpilco import validate
-
-    out = tmp_path / "v.json"
-    assert validate.main(["--robot", "acrobot", "--n", "1", "--n-perf", "2", "--rho-factors", "8", "--holds", "10",
-                          "--balance-head-levels", "none,4",
-                          "--no-lqr-too", "--out", str(out)]) == 0
-    table = json.loads(out.read_text())["table"]
-    assert [(r["use_lqr"], r["balance_head_level"]) for r in table] == [(True, None), (True, 4.0), (False, None),
-                                                                         (False, 4.0)]
-    assert validate.main(["--robot", "acrobot", "--balance-head-levels", "-1"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["error: --balance-head-levels must be positive (or 'none')"]

@@ -1,4 +1,4 @@
-"""The LQR's lead (controllers/mcpilco/lead.py, deploy.yml ``lqr_lead``): the prediction's arithmetic on hand-made
+"""The LQR's lead (controllers/mcpilco/deployment/lead.py, deploy.yml ``lqr_lead``): the prediction's arithmetic on hand-made
 motions, its row memory, that it compensates a measurement delay on a smooth motion, the deployment with and
 without it, and its input checks. The fused deployment against the composed one with the lead:
 tests/test_mcpilco_fused.py."""
@@ -11,8 +11,8 @@ import sys
 import numpy as np
 import pytest
 
-from controllers.mcpilco import deploy
-from controllers.mcpilco.lead import LeadLQR, LeadState, lead_states
+from controllers.mcpilco.deployment import deploy
+from controllers.mcpilco.deployment.lead import LeadLQR, LeadState, lead_states
 from controllers.registry import controller_config
 from simulator.common import HarnessError
 from simulator.stage import load_stage
@@ -108,6 +108,6 @@ def test_cli_bad_lead_exits_2(tmp_path):
                         "--set", "lqr_lead=-1", "--criteria", "performance", "--no-plots", "--out", str(tmp_path)],
                        check=False, capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "lqr_lead" in r.stderr and "Traceback" not in r.stderr
-    from controllers.mcpilco import validate
+    from controllers.mcpilco.learning import validate
 
     assert validate.main(["--robot", "acrobot", "--lqr-leads", "0"]) == 2

@@ -1,18 +1,51 @@
-"""The MC-PILCO learning loop reproduces the pinned runs of the loops it replaced (tests/mcpilco_pins.py): every
+"""The MC-PILCO learning loop reproduces the pinned runs of the three loops it replaced (tests/mcpilco_pins.py): every
 trial's policy arrays, the chosen trial and the history's numbers, byte for byte, on the machine the pins were
 recorded on."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
-from tests.generate_mcpilco_pins import _run
-from tests.mcpilco_pins import FIXTURE, file_sha256, find_init, machine
+from controllers.mcpilco.learning.loop import InitialPolicy, learn
+from controllers.mcpilco.learning.settings import Recipe
+from controllers.mcpilco.policy.files import load_policy
+from controllers.mcpilco.typed_yaml import fill
+from tests.mcpilco_pins import FIXTURE, digest, file_sha256, find_init, history_numbers, machine
 
 PINS = json.loads(FIXTURE.read_text())
+
+
+def _recipe(case: dict, tmp_path: Path) -> Recipe:
+    """The pinned case's settings (the old loops' configuration) as a recipe of the one loop."""
+    s = case["settings"]
+    rand = None
+    if case["randomise_config"] is not None:
+        rand = tmp_path / "particles.yml"
+        rand.write_text(yaml.safe_dump(case["randomise_config"], sort_keys=False))  # the draws follow the keys
+    values = {
+        "name": "pinned", "robot": case["robot"], "stage": case["loop"], "u_max": s["u_max"], "n_basis": s["n_basis"],
+        "trial_seconds": s["trial_seconds"], "n_trials": s["n_trials"], "steps": s["steps"],
+        "n_starts": s.get("n_starts", 1), "start_steps": s.get("start_steps", 150),
+        "curriculum_trials": s.get("curriculum_trials", 0), "check_particles": s.get("check_particles", 400),
+        "randomise": None if rand is None else str(rand), "starts": s.get("starts"),
+        "region_rho_factor": s.get("region_rho_factor"), "region_softness": s.get("region_softness", 0.0),
+        "n_validation": s.get("n_validation", 1), "rho_factors": s.get("rho_factors", [1.0]),
+        "flush_subnormals": case["flush"], "balance_head": s.get("balance_head"),
+        "model": {**s["model"], "prior_substeps": s.get("prior_substeps", 0)}, "opt": s["opt"],
+    }
+    if case["loop"] == "v2":  # the v2 loop ran an initial policy for a trial's length; the choice: see there
+        values.update(explore_seconds=s["explore_seconds"], init_seconds=s["trial_seconds"] if case["init"] else 0.0,
+                      choice="real_cost" if rand is None else "model_check")
+    elif case["loop"] == "v3":
+        values.update(explore_seconds=s["explore_seconds"], init_seconds=0.0, choice="model_check")
+    else:
+        values.update(explore_seconds=0.0, init_seconds=s["init_seconds"], choice="validation")
+    return fill(Recipe, values, "pinned case")
 
 
 @pytest.mark.parametrize("name", sorted(PINS["cases"]))
@@ -20,17 +53,36 @@ def test_the_loop_reproduces_the_pinned_run(name, tmp_path):
     if machine() != PINS["machine"]:
         pytest.skip(f"the pins were recorded on {PINS['machine']}, this is {machine()}: torch's arithmetic differs "
                     "between CPUs and versions")
-    case = PINS["cases"][name]
+    case, want = PINS["cases"][name], PINS["cases"][name]["expected"]
+    init = None
     if case["init"] is not None:
-        assert file_sha256(find_init(case["init"])) == PINS["inits"][case["init"]]
+        path = find_init(case["init"])
+        assert file_sha256(path) == PINS["inits"][case["init"]]
+        init = InitialPolicy(path, *load_policy(path))
+    recipe = _recipe(case, tmp_path)
     threads, dtype = torch.get_num_threads(), torch.get_default_dtype()
     try:
         torch.set_num_threads(1)
         torch.set_default_dtype(torch.float64)
         torch.set_flush_denormal(case["flush"])
-        got = _run(case, case["randomise_config"], tmp_path)
+        got = learn(recipe, case["seed"], init, tmp_path / "out", log=lambda m: None)
     finally:
         torch.set_flush_denormal(False)
         torch.set_num_threads(threads)
         torch.set_default_dtype(dtype)
-    assert json.dumps(got, sort_keys=True) == json.dumps(case["expected"], sort_keys=True)
+    assert digest(got["arrays"]) == want["arrays"]
+    assert [digest(a) for a in got["trial_arrays"]] == want["trials"]
+    assert got["chosen_trial"] == want["chosen_trial"]
+    assert got["interaction_seconds"] == want["interaction_seconds"]
+    if "initial" in want:
+        assert digest(got["initial_arrays"]) == want["initial"]
+    history = history_numbers(got["history"])
+    assert len(history) == len(want["history"])
+    for ours, theirs in zip(history, want["history"]):  # every pinned number (the history has some more now)
+        assert json.dumps({k: ours[k] for k in theirs}, sort_keys=True) == json.dumps(theirs, sort_keys=True)
+    if case["loop"] == "hw":
+        files = [tmp_path / "out" / "trials" / f"trial_{k}.npz" for k in range(1, len(want["trials"]) + 1)]
+        assert [file_sha256(f) for f in files] == want["trial_files"]
+        assert file_sha256(tmp_path / "out" / "transitions.npz") == want["transitions"]
+        assert got["rho_factor"] == want["rho_factor"]
+        assert json.dumps(got["validation"], sort_keys=True) == json.dumps(want["validation"], sort_keys=True)

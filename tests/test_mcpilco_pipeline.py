@@ -1,4 +1,4 @@
-"""The training pipeline (controllers/mcpilco/pipeline.py): the plan's checks, the schedule (dependencies, steps at
+"""The training pipeline (controllers/mcpilco/learning/pipeline.py): the plan's checks, the schedule (dependencies, steps at
 once), reuse of finished steps, a failing step, and the choice by validation. The steps are real subprocesses of
 ``tests/fake_train.py`` (a stand-in that writes what a training run writes), so the tests take seconds; the real
 plan's files are checked to exist and load. The measured pipeline runs are in trained_policies/README.md."""
@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from controllers.mcpilco import pipeline
-from controllers.mcpilco.pipeline import PipelineError, load_plan
+from controllers.mcpilco.learning import pipeline
+from controllers.mcpilco.learning.pipeline import PipelineError, load_plan
 
 ROOT = Path(__file__).resolve().parents[1]
 ACRO = ROOT / "trained_policies" / "acrobot"
@@ -31,22 +31,24 @@ def write_plan(tmp_path: Path, steps: dict, deploy: dict | None = None, robot: s
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "controllers.mcpilco.pipeline", *args], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "controllers.mcpilco.learning.pipeline", *args], cwd=ROOT,
                           capture_output=True, text=True, timeout=300, check=False)
 
 
 @pytest.mark.parametrize("robot", ["acrobot", "pendubot"])
 def test_the_shipped_plan_loads_and_names_files_that_exist(robot):
-    from controllers.mcpilco.train import load_head_config
+    from controllers.mcpilco.learning.head import load_head_config
+    from controllers.mcpilco.learning.settings import particles_file
 
     plan = load_plan(robot)
     assert pipeline.order(plan["steps"])[0] == "report"
     for step in plan["steps"].values():
         args = step["args"]
         assert args[:2] == ["--robot", robot] and step["module"] == "controllers.mcpilco.train"
-        for flag in ("--randomise", "--balance-head"):
-            if flag in args:
-                assert (ROOT / args[args.index(flag) + 1]).is_file()
+        if "--randomise" in args:
+            assert particles_file(args[args.index("--randomise") + 1]).is_file()
+        if "--balance-head" in args:
+            assert (ROOT / args[args.index("--balance-head") + 1]).is_file()
         if "--balance-head" in args:
             head = load_head_config(ROOT / args[args.index("--balance-head") + 1])
             assert head["init_lqr"] is not None  # trial 0 is the learnt model's LQR head
@@ -184,8 +186,8 @@ def test_the_choice_by_validation_takes_the_best_trial(tmp_path, monkeypatch, ca
     assert rec["deploy"]["recovery_policy"] == str(out / "rec" / "policy.npz")
     assert all(r["avg"] == pytest.approx((r["perf"] + r["rob"]) / 2) for r in table)
     # the rows are the validation of each file under deploy.yml's deployment with the recovery policy replaced
-    from controllers.mcpilco import deploy
-    from controllers.mcpilco.validate import evaluate, validation_runs
+    from controllers.mcpilco.deployment import deploy
+    from controllers.mcpilco.learning.validate import evaluate, validation_runs
     from controllers.registry import controller_config
     from simulator.stage import load_stage
 
@@ -213,7 +215,7 @@ def test_ctrl_c_stops_the_running_steps_and_keeps_the_finished_ones(tmp_path):
 
     out = tmp_path / "o"
     plan = write_plan(tmp_path, {"a": {"args": []}, "b": {"after": ["a"], "args": ["--sleep", "60"]}})
-    proc = subprocess.Popen([sys.executable, "-m", "controllers.mcpilco.pipeline", "--robot", "acrobot", "--plan",
+    proc = subprocess.Popen([sys.executable, "-m", "controllers.mcpilco.learning.pipeline", "--robot", "acrobot", "--plan",
                              str(plan), "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.monotonic() + 60
@@ -258,7 +260,7 @@ def test_a_second_pipeline_on_the_same_out_is_refused(tmp_path):
 
     out = tmp_path / "o"
     plan = write_plan(tmp_path, {"a": {"args": ["--sleep", "60"]}})
-    first = subprocess.Popen([sys.executable, "-m", "controllers.mcpilco.pipeline", "--robot", "acrobot", "--plan",
+    first = subprocess.Popen([sys.executable, "-m", "controllers.mcpilco.learning.pipeline", "--robot", "acrobot", "--plan",
                               str(plan), "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              text=True)
     try:
@@ -267,7 +269,7 @@ def test_a_second_pipeline_on_the_same_out_is_refused(tmp_path):
             time.sleep(0.1)
         second = run_cli("--robot", "acrobot", "--plan", str(plan), "--out", str(out))
         assert second.returncode == 2 and second.stderr.count("\n") == 1, second.stderr
-        assert f"another controllers.mcpilco.pipeline (pid {first.pid}) is writing there" in second.stderr
+        assert f"another controllers.mcpilco.learning.pipeline (pid {first.pid}) is writing there" in second.stderr
         dry = run_cli("--robot", "acrobot", "--plan", str(plan), "--out", str(out), "--dry-run")
         assert dry.returncode == 0 and dry.stdout.startswith("a (after nothing)")
         assert first.poll() is None  # still running

@@ -1,4 +1,4 @@
-"""Randomised particles and the score-following cost of the robust MC-PILCO variant (controllers/mcpilco/randomise.py,
+"""Randomised particles and the score-following cost of the robust MC-PILCO variant (controllers/mcpilco/learning/randomise.py,
 particles.py): randomised rollouts vary, all families off reproduce the report's rollout bit for bit, each 2 ms
 disturbance's 20 ms form against the 500 Hz simulator, the cost terms' values and gradients, and policy
 optimisation never runs the benchmark simulator."""
@@ -13,14 +13,17 @@ import numpy as np
 import pytest
 import torch
 
-from controllers.mcpilco import randomise
-from controllers.mcpilco.deploy import PolicyController
-from controllers.mcpilco.model import SpeedIntegrationModel
-from controllers.mcpilco.particles import OptConfig, optimise_policy, rollout_cost, score_cost, torque_channel
-from controllers.mcpilco.policy import TorchPolicy
+from controllers.mcpilco.deployment.hold import PolicyController
+from controllers.mcpilco.learning import randomise
+from controllers.mcpilco.learning.costs import score_cost
+from controllers.mcpilco.learning.rollout import torque_channel
+from controllers.mcpilco.learning.settings import base_model, base_opt
+from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
+from controllers.mcpilco.policy.sum_of_gaussians import TorchPolicy
 from simulator.disturbances import Delay, Disturbances, Responsiveness, TorqueNoise, TorquePulses
 from simulator.simulate import SimConfig, simulate_batch
 from simulator.stage import load_stage
+from tests.mcpilco_helpers import optimise, rollout, run_trial
 
 PARAMS = load_stage("v2").robot_parameters("pendubot")
 
@@ -34,9 +37,9 @@ def _f64():
 
 
 def _setup(n=40, H=40, x0_var=1e-4):
-    model = SpeedIntegrationModel(PARAMS)
+    model = SpeedIntegrationModel(PARAMS, base_model())
     pol = TorchPolicy.random(50, 3.0, torch.Generator().manual_seed(3))
-    return model, pol, OptConfig(n_particles=n, horizon=H, x0_var=x0_var)
+    return model, pol, base_opt(n_particles=n, horizon=H, x0_var=x0_var, compile=False)
 
 
 def _only(family: str) -> dict:
@@ -48,15 +51,14 @@ def _only(family: str) -> dict:
 def test_all_families_off_equals_report_rollout_bit_for_bit():
     model, pol, cfg = _setup()
     off = randomise.all_off(randomise.default_config())
-    x0 = torch.zeros(4)
-    J0, S0 = rollout_cost(model, pol, x0, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True)
+    J0, S0 = rollout(model, pol, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True)
     g0 = torch.autograd.grad(J0, pol.parameters())
-    J1, S1 = rollout_cost(model, pol, x0, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True, rand=off)
+    J1, S1 = rollout(model, pol, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True, rand=off)
     g1 = torch.autograd.grad(J1, pol.parameters())
     assert torch.equal(S0, S1) and torch.equal(J0, J1)
     assert all(torch.equal(a, b) for a, b in zip(g0, g1))
     # the default configuration does change it
-    _, S2 = rollout_cost(model, pol, x0, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True,
+    _, S2 = rollout(model, pol, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True,
                           rand=randomise.default_config(), along=torch.zeros(5, 4))
     assert not torch.equal(S0, S2)
 
@@ -65,10 +67,9 @@ def test_all_families_off_equals_report_rollout_bit_for_bit():
 def test_each_family_makes_particles_diverge(family):
     # x0_var = 0 and no GP: nominal particles are identical; with the family on, their own draws separate them
     model, pol, cfg = _setup(x0_var=0.0)
-    x0 = torch.zeros(4)
-    _, S0 = rollout_cost(model, pol, x0, cfg, torch.Generator().manual_seed(1), 0.0, return_states=True)
+    _, S0 = rollout(model, pol, cfg, torch.Generator().manual_seed(1), 0.0, return_states=True)
     assert float(S0[-1].detach().std(0).max()) == 0.0
-    _, S1 = rollout_cost(model, pol, x0, cfg, torch.Generator().manual_seed(1), 0.0, return_states=True,
+    _, S1 = rollout(model, pol, cfg, torch.Generator().manual_seed(1), 0.0, return_states=True,
                          rand=_only(family))
     assert float(S1[-1].detach().std(0).max()) > 1e-5  # nominal: exactly 0
 
@@ -164,7 +165,7 @@ def test_top_velocity_term_value_and_gradient():
     distance; value and gradient against the closed form on a hand-made state near the top."""
     import math
 
-    from controllers.mcpilco.particles import saturated_cost
+    from controllers.mcpilco.learning.costs import saturated_cost
 
     k, lc, Ts = 0.02, 3.0, 0.02
     x = torch.zeros(1, 4, dtype=torch.float64)
@@ -192,15 +193,13 @@ def test_policy_optimisation_never_runs_the_simulator(monkeypatch):
         raise AssertionError("simulate_batch called during policy optimisation")
 
     monkeypatch.setattr(sim, "simulate_batch", boom)
-    from controllers.mcpilco.loop import run_trial
-
     with pytest.raises(AssertionError, match="simulate_batch called"):  # the patch is effective
-        run_trial(lambda X: np.zeros(len(X)), PARAMS, 0.1)
+        run_trial(lambda X: np.zeros(len(X)), "pendubot", 0.1)
     model, pol, cfg = _setup(n=20, H=20)
     cfg = dataclasses.replace(cfg, max_steps=2)
     before = copy.deepcopy(pol.state())
-    trace = optimise_policy(model, pol, np.zeros(4), cfg, torch.Generator().manual_seed(0),
-                            rand=randomise.default_config(), along=np.zeros((3, 4)))
+    trace = optimise(model, pol, cfg, torch.Generator().manual_seed(0), rand=randomise.default_config(),
+                     along=np.zeros((3, 4)))
     assert len(trace["J"]) == 2
     assert not all(torch.equal(a, b) for a, b in zip(before, pol.state()))
 
@@ -221,13 +220,15 @@ def test_bad_config_is_one_line_error():
 
 @pytest.mark.parametrize("term", ["velocity", "torque", "torque_change", "energy"])
 def test_each_cost_term_ablation_differs_from_cost_only_in_that_weight_alone(term):
-    """controllers/mcpilco/ablation/cost_only_no_<term>.yml: the cost-only row with exactly one weight set to 0."""
+    """docs/notebook/mcpilco/records/configs/cost_only_no_<term>.yml (the ablation rows' particle distributions):
+    the cost-only row (controllers/mcpilco/learning/particles/cost_only.yml) with exactly one weight set to 0."""
     import yaml
 
-    from controllers.mcpilco.randomise import validate_config
+    from controllers.mcpilco.learning.randomise import validate_config
 
-    folder = Path(__file__).resolve().parents[1] / "controllers" / "mcpilco" / "ablation"
-    base = validate_config(yaml.safe_load((folder / "cost_only.yml").read_text()))
+    root = Path(__file__).resolve().parents[1]
+    folder = root / "docs" / "notebook" / "mcpilco" / "records" / "configs"
+    base = validate_config(yaml.safe_load((root / "controllers/mcpilco/learning/particles/cost_only.yml").read_text()))
     cfg = validate_config(yaml.safe_load((folder / f"cost_only_no_{term}.yml").read_text()))
     assert cfg["cost"][term] == 0.0 and base["cost"][term] > 0.0
     assert {k: v for k, v in cfg.items() if k != "cost"} == {k: v for k, v in base.items() if k != "cost"}
@@ -239,7 +240,7 @@ def test_ramp_torque_channel_equals_simulator_applied_torques(disturbed):
     """First-order hold: commands ramped from the previous one over the 10 sub-steps (deploy hold_mode ramp); the
     particles' channel (u_from = previous command) gives the simulator's applied torques, with and without
     responsiveness, torque noise and a pulse, and the run_trial sample is their 20 ms mean."""
-    from controllers.mcpilco.loop import _Sequence, run_trial
+    from controllers.mcpilco.learning.data import Sequence
 
     steps = 200
     cmds = np.random.default_rng(1).uniform(-1.5, 1.5, steps // 10)
@@ -274,9 +275,9 @@ def test_ramp_torque_channel_equals_simulator_applied_torques(disturbed):
             assert float(mean[0]) == pytest.approx(0.45 * float(prev[0]) + 0.55 * cmds[kk], abs=1e-12)
         prev = cmd
     # the real trial's 50 Hz torque sample: the 20 ms mean of the ramp (zoh: the held command)
-    tr = run_trial(_Sequence(cmds), PARAMS, 0.4, "ramp")
-    np.testing.assert_allclose(tr["U"], 0.45 * np.concatenate([[0.0], cmds[:-1]]) + 0.55 * cmds, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(run_trial(_Sequence(cmds), PARAMS, 0.4)["U"], cmds, rtol=0, atol=1e-12)
+    tr = run_trial(Sequence(cmds), "pendubot", 0.4, "ramp")
+    np.testing.assert_allclose(tr.U, 0.45 * np.concatenate([[0.0], cmds[:-1]]) + 0.55 * cmds, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run_trial(Sequence(cmds), "pendubot", 0.4).U, cmds, rtol=0, atol=1e-12)
 
 
 def test_ramp_rollout_carries_the_previous_command_and_zoh_is_today():
@@ -284,21 +285,21 @@ def test_ramp_rollout_carries_the_previous_command_and_zoh_is_today():
     config gives the same rollout as before (hold_mode not given)."""
     model, pol, cfg = _setup()
     off = randomise.all_off(randomise.default_config())
-    x0 = torch.zeros(4)
-    J0, S0 = rollout_cost(model, pol, x0, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True, rand=off)
-    Jz, Sz = rollout_cost(model, pol, x0, dataclasses.replace(cfg, hold_mode="zoh"), torch.Generator().manual_seed(7),
+    x0 = torch.zeros(4, dtype=torch.float64)
+    J0, S0 = rollout(model, pol, cfg, torch.Generator().manual_seed(7), 0.25, return_states=True, rand=off)
+    Jz, Sz = rollout(model, pol, dataclasses.replace(cfg, hold_mode="zoh"), torch.Generator().manual_seed(7),
                           0.25, return_states=True, rand=off)
     assert torch.equal(S0, Sz) and torch.equal(J0, Jz)
     rcfg = dataclasses.replace(cfg, hold_mode="ramp")
-    J1, S1 = rollout_cost(model, pol, x0, rcfg, torch.Generator().manual_seed(7), 0.25, return_states=True, rand=off)
+    J1, S1 = rollout(model, pol, rcfg, torch.Generator().manual_seed(7), 0.25, return_states=True, rand=off)
     assert not torch.equal(S0, S1)
     grads = torch.autograd.grad(J1, pol.parameters())  # the gradient flows through the ramp
     assert all(bool(torch.isfinite(g).all()) for g in grads) and any(float(g.abs().max()) > 0 for g in grads)
     # rebuild the ramp rollout by hand with the model step and the same random numbers (dropout 0)
-    _, S2 = rollout_cost(model, pol, x0, rcfg, torch.Generator().manual_seed(8), 0.0, return_states=True, rand=off)
+    _, S2 = rollout(model, pol, rcfg, torch.Generator().manual_seed(8), 0.0, return_states=True, rand=off)
     gen = torch.Generator().manual_seed(8)
     x = randomise.start_states(off, x0, cfg.x0_var, cfg.n_particles, gen, None)
-    from controllers.mcpilco.particles import _model_noise_and_masks
+    from controllers.mcpilco.learning.rollout import _model_noise_and_masks
 
     eps, _ = _model_noise_and_masks(cfg.n_particles, cfg.horizon, pol.linear_weights.shape[0], 0.0, gen, x.dtype)
     prev = torch.zeros(cfg.n_particles)
@@ -309,4 +310,4 @@ def test_ramp_rollout_carries_the_previous_command_and_zoh_is_today():
             prev = u
             torch.testing.assert_close(x, S2[t + 1].detach(), rtol=0, atol=1e-10)
     with pytest.raises(ValueError, match="ramp"):
-        rollout_cost(model, pol, x0, rcfg, torch.Generator().manual_seed(7), 0.25)
+        rollout(model, pol, rcfg, torch.Generator().manual_seed(7), 0.25)

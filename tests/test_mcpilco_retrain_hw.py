@@ -1,4 +1,4 @@
-"""MC-PILCO retraining on the hardware-like plant (controllers/mcpilco/retrain_hw.py, ``train --stage hw``)."""
+"""MC-PILCO retraining on the hardware-like plant (the hw recipe, ``train --stage hw``)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.mcpilco import retrain_hw, train
-from controllers.mcpilco.io import load_policy
+from controllers.mcpilco import train
+from controllers.mcpilco.learning import records, selection
+from controllers.mcpilco.learning.data import TRAIN_ENTROPY, HardwareTrials, sensing
+from controllers.mcpilco.policy.files import load_policy
 from controllers.registry import controller_config
 from scoring.hw import experiment_disturbances
 from simulator.simulate import SimConfig, simulate_batch
@@ -30,7 +32,7 @@ def tiny_settings(tmp_path: Path) -> Path:
   trial_seconds: 0.5
   n_trials: 1
   steps: [3]
-  randomise: {ROOT / 'controllers' / 'mcpilco' / 'robust.yml'}
+  randomise: {ROOT / 'controllers' / 'mcpilco' / 'learning' / 'particles' / 'robust.yml'}
   n_validation: 2
   rho_factors: [0, 4]
   model: {{n_inducing: 10, hyper_max_points: 50, hyper_steps: 5}}
@@ -52,7 +54,7 @@ def test_stage_hw_from_the_robot_folder_trains_and_records(tmp_path):
     assert all(np.array_equal(arrays[k], trial[k]) for k in arrays)
     init = deployed("pendubot")  # the registry's mcpilco policy of the robot (deploy.yml)
     assert meta["init_policy"]["path"] == str(init.relative_to(ROOT))
-    assert meta["init_policy"]["sha256"] == retrain_hw._sha256(init)
+    assert meta["init_policy"]["sha256"] == records.sha256(init)
     run_folder = init.parent.parent if init.parent.name == "trials" else init.parent  # a trial file or a policy.npz
     robust = json.loads((run_folder / "policy.json").read_text())
     assert meta["init_policy"]["commit"] == robust["commit"]  # the trial file's own training run
@@ -147,11 +149,11 @@ def test_bad_input_through_the_command_line(tmp_path, capsys, monkeypatch):
 
 
 def test_init_forms_resolve_to_the_expected_policy():
-    assert retrain_hw.resolve_init("pendubot", "trained_policies/pendubot").path == deployed("pendubot")
-    assert retrain_hw.resolve_init("acrobot", str(ROOT / "trained_policies" / "acrobot")).path == deployed("acrobot")
-    report = retrain_hw.resolve_init("pendubot", "trained_policies/pendubot/report")
+    assert records.resolve_init("pendubot", "trained_policies/pendubot").path == deployed("pendubot")
+    assert records.resolve_init("acrobot", str(ROOT / "trained_policies" / "acrobot")).path == deployed("acrobot")
+    report = records.resolve_init("pendubot", "trained_policies/pendubot/report")
     assert report.path == ROOT / "trained_policies" / "pendubot" / "report" / "policy.npz"
-    npz = retrain_hw.resolve_init("pendubot", "trained_policies/pendubot/robust/trials/trial_2.npz")
+    npz = records.resolve_init("pendubot", "trained_policies/pendubot/robust/trials/trial_2.npz")
     assert npz.path.name == "trial_2.npz" and npz.meta["variant"] == "robust" and npz.transitions is None
 
 
@@ -161,21 +163,21 @@ def test_the_training_trial_runs_on_the_hw_robot_with_its_sensing():
     def fn(X):
         return np.full(len(X), 0.8)
 
-    data = retrain_hw.run_hw_trial(fn, HW, "pendubot", 1.0, np.random.default_rng(5))
+    data = HardwareTrials(HW, "pendubot", 5).run(fn, 1.0)  # the run's first trial: its noise stream (5, 0)
     robot = HW.robot_parameters("pendubot")
     assert (robot.cf1, robot.cf2, robot.Ir) == (0.16, 0.12, 6.287203962819607e-05)
-    from controllers.mcpilco.deploy import PolicyController
+    from controllers.mcpilco.deployment.hold import PolicyController
 
     def by_hand(params):
-        res = simulate_batch(PolicyController(fn, 0, 10), params, [retrain_hw.sensing(HW)],
-                             [np.random.default_rng(5)], config=SimConfig(t_final=1.0))
+        rng = np.random.default_rng(np.random.SeedSequence([TRAIN_ENTROPY, 5], spawn_key=(0,)))
+        res = simulate_batch(PolicyController(fn, 0, 10), params, [sensing(HW)], [rng], config=SimConfig(t_final=1.0))
         return res
 
     res = by_hand(robot)
-    assert np.array_equal(data["X"], res.X_meas[0][::10])  # measured (noisy, delayed) states at 50 Hz
-    assert not np.array_equal(data["X"], res.X[0][:-1:10])
-    assert np.array_equal(data["U"], res.U[0][::10, 0]) and np.all(data["U"] == 0.8)
-    assert data["X"].shape == (50, 4)
+    assert np.array_equal(data.X, res.X_meas[0][::10])  # measured (noisy, delayed) states at 50 Hz
+    assert not np.array_equal(data.X, res.X[0][:-1:10])
+    assert np.array_equal(data.U, res.U[0][::10, 0]) and np.all(data.U == 0.8)
+    assert data.X.shape == (50, 4)
     v2 = by_hand(load_stage("v2").robot_parameters("pendubot"))
     assert np.abs(v2.X[0][-1] - res.X[0][-1]).max() > 0.1  # the v2 plant moves differently under the same torque
     design = by_hand(HW.controller_parameters("pendubot"))
@@ -185,7 +187,7 @@ def test_the_training_trial_runs_on_the_hw_robot_with_its_sensing():
 
 
 def test_validation_runs_are_not_the_stages_experiments():
-    dv, _ = retrain_hw.validation_disturbances(HW, 0, 3)
+    dv, _ = selection.validation_disturbances(HW, 0, 3)
     ds, _ = experiment_disturbances(HW, 0, 3)
     for a in dv:
         assert a.measurement_noise == ds[0].measurement_noise and a.delay == ds[0].delay
@@ -221,26 +223,20 @@ def test_retraining_raises_the_hw_score_over_the_v2_policy(robot):
     assert hw["mean"] > v2["mean"], (hw["mean"], v2["mean"])
 
 
-def test_mcpilco_hw_deploys_the_validated_choice(tmp_path):
-    """deploy_hw: a null rho_factor / use_lqr take the policy json's validated level; level 0 = the policy alone."""
-    from controllers.mcpilco.fused import FusedDeployment
-    from controllers.mcpilco.io import save_policy
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_mcpilco_hw_deploys_the_validated_choice(robot):
+    """mcpilco_hw.yml says what the retraining chose on its hw validation runs (the policy json's record): the LQR
+    off where it chose level 0 (the policy alone), else on at that switch level."""
+    from controllers.mcpilco.deployment.fused import FusedDeployment
     from controllers.registry import make_controller
 
-    arrays, _ = load_policy(deployed("pendubot"))
-    for level, use_lqr in ((0.0, False), (2.0, True)):
-        path = tmp_path / f"p{level:g}.npz"
-        save_policy(path, arrays, {"u_max": 3.0, "rho_factor": level, "use_lqr": use_lqr})
-        ctrl = make_controller("mcpilco_hw", "pendubot", params=HW.controller_parameters("pendubot"),
-                               overrides={"policy": str(path)})
-        if use_lqr:
-            base = make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0, "lqr_R": None})
-            assert ctrl.rho == pytest.approx(2.0 * base.rho)
-        else:
-            assert isinstance(ctrl, FusedDeployment) and ctrl.second is None  # the policy alone
-        assert make_controller("mcpilco_hw", "pendubot", overrides={"policy": str(path), "use_lqr": True,
-                                                                    "rho_factor": 1.0}).rho == pytest.approx(
-            make_controller("mcpilco", "pendubot", overrides={"rho_factor": 1.0, "lqr_R": None}).rho)
+    cfg = controller_config("mcpilco_hw", robot)
+    _, meta = load_policy(ROOT / cfg["policy"])
+    assert cfg.get("use_lqr", True) == meta["use_lqr"] == (meta["rho_factor"] > 0)
+    ctrl = make_controller("mcpilco_hw", robot, params=HW.controller_parameters(robot))
+    assert isinstance(ctrl, FusedDeployment) and (ctrl.second is None) == (not meta["use_lqr"])
+    if meta["use_lqr"]:
+        assert cfg["rho_factor"] == meta["rho_factor"]
 
 
 @pytest.mark.parametrize("robot, design_min", [("pendubot", 9), ("acrobot", 7)])  # measured 10/10, 8/10
@@ -257,7 +253,7 @@ def test_the_design_lqr_does_not_hold_the_hw_robot_up(robot, design_min):
     def upright(params) -> int:
         ok = 0
         for x0 in starts:
-            res = simulate_batch(ctrl, params, [retrain_hw.sensing(HW)], [np.random.default_rng(1)],
+            res = simulate_batch(ctrl, params, [sensing(HW)], [np.random.default_rng(1)],
                                  config=SimConfig(t_final=3.0, x0=tuple(x0)))
             xf = res.X[0][-1]
             ok += abs(np.mod(xf[0], 2 * np.pi) - np.pi) < 0.1 and abs(xf[1]) < 0.1 and abs(xf[2]) < 1.0

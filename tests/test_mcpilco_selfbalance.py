@@ -1,12 +1,12 @@
-"""Tooling for a self-balancing MC-PILCO policy (trained_policies/README.md, "Self-balancing policy"): the training
-command's --horizon option. (No self-balancing policy is shipped yet; the policy-only goal stays the strict xfail in
-tests/test_mcpilco_trained.py.)"""
+"""The training command's --horizon and --u-max options (the self-balancing runs' particle horizon,
+docs/notebook/mcpilco/training.md): each replaces its recipe key alone, and bad values exit 2."""
 
 from __future__ import annotations
 
 import pytest
 
 from controllers.mcpilco import train
+from controllers.mcpilco.learning.settings import recipe
 
 
 class _Stop(Exception):
@@ -14,10 +14,10 @@ class _Stop(Exception):
 
 
 def _config_of(argv, monkeypatch, tmp_path):
-    """The LoopConfig ``train.main(argv)`` would train with (``learn`` replaced by a recorder that stops the run)."""
+    """The recipe ``train.main(argv)`` would train with (``learn`` replaced by a recorder that stops the run)."""
     seen = {}
 
-    def fake_learn(cfg, seed, log=print, progress=None):
+    def fake_learn(cfg, seed, *args, **kwargs):
         seen["cfg"] = cfg
         raise _Stop
 
@@ -30,7 +30,7 @@ def _config_of(argv, monkeypatch, tmp_path):
 def test_horizon_option_sets_only_the_particle_horizon(monkeypatch, tmp_path, torch_globals):
     base = _config_of(["--robot", "pendubot"], monkeypatch, tmp_path)
     cfg = _config_of(["--robot", "pendubot", "--horizon", "150"], monkeypatch, tmp_path)
-    assert base.opt.horizon == train.settings("robust", "pendubot").opt.horizon == 100
+    assert base.opt.horizon == recipe("robust", "pendubot").opt.horizon == 100
     assert cfg.opt.horizon == 150 and cfg.to_dict()["opt"]["horizon"] == 150  # to_dict is what the json records
     a, b = base.to_dict(), cfg.to_dict()
     a["opt"].pop("horizon"), b["opt"].pop("horizon")

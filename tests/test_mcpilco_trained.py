@@ -11,10 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controllers.mcpilco import deploy
-from controllers.mcpilco.deploy import POLICY_DIR, PolicyController
-from controllers.mcpilco.io import load_policy
-from controllers.mcpilco.policy import NumpyPolicy
+from controllers.mcpilco.deployment import deploy
+from controllers.mcpilco.deployment.deploy import POLICY_DIR
+from controllers.mcpilco.deployment.hold import PolicyController
+from controllers.mcpilco.policy.files import load_policy
+from controllers.mcpilco.policy.sum_of_gaussians import NumpyPolicy
 from controllers.registry import controller_config, make_controller
 from scoring.robustness import final_state_success
 from simulator import plant
@@ -93,8 +94,8 @@ def _record(path: Path):
 
 
 def _validate(robot: str, cfg: dict, n: int, n_perf: int, seed: int) -> dict:
-    """controllers.mcpilco.validate's row of the deployment ``cfg`` (performance runs within +-1 %)."""
-    from controllers.mcpilco.validate import evaluate, validation_runs
+    """controllers.mcpilco.learning.validate's row of the deployment ``cfg`` (performance runs within +-1 %)."""
+    from controllers.mcpilco.learning.validate import evaluate, validation_runs
 
     stage = load_stage("v2")
     params = stage.robot_parameters(robot)
@@ -311,7 +312,7 @@ def test_acrobot_options_rounds_record(round_, test_seed, n_candidates):
     assert len(by) == n_candidates and all(len(v) == 2 for v in by.values())
     pick = json.loads(max((v[True]["avg"], k) for k, v in by.items() if v[False]["perf_success"] >= 0.5)[1])
     cfg = controller_config("mcpilco", "acrobot")
-    deployed = {k: cfg[k] for k in pick}
+    deployed = {k: cfg.get(k) for k in pick}  # an option the file does not give: its default, null
     if "hold_mode" in deployed and deployed["hold_mode"] is None:  # null: the policy json's, zoh here
         _, meta = load_policy(POLICY_DIR.parent / cfg["policy"])
         deployed["hold_mode"] = meta.get("hold_mode") or "zoh"

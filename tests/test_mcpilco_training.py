@@ -2,23 +2,20 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from controllers.mcpilco.loop import LoopConfig, learn
-from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
-from controllers.mcpilco.particles import (
-    OptConfig,
-    PlateauMonitor,
-    optimise_policy,
-    rollout_cost,
-    saturated_cost,
-)
-from controllers.mcpilco.policy import TorchPolicy
+from controllers.mcpilco.learning.costs import saturated_cost
+from controllers.mcpilco.learning.loop import learn
+from controllers.mcpilco.learning.optimise import PlateauMonitor, optimise_policy
+from controllers.mcpilco.learning.rollout import rollout_cost
+from controllers.mcpilco.learning.settings import base_model, base_opt, recipe
+from controllers.mcpilco.learning.starts import GaussianStarts
+from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
+from controllers.mcpilco.policy.sum_of_gaussians import TorchPolicy
 from simulator.stage import load_stage
 
 torch.set_default_dtype(torch.float64)
@@ -48,36 +45,30 @@ def test_plateau_monitor_is_small_on_flat_noisy_costs_and_large_on_trends():
 
 def test_policy_optimisation_lowers_the_particle_cost():
     params = load_stage("v2").robot_parameters("pendubot")
-    model = SpeedIntegrationModel(params, ModelConfig())
+    model = SpeedIntegrationModel(params, base_model())
     gen = torch.Generator().manual_seed(0)
     policy = TorchPolicy.random(30, 1.5, gen)
-    cfg = OptConfig(n_particles=16, horizon=40, lr=0.05, max_steps=25, p_drop=0.0, min_step=1000)
+    cfg = base_opt(n_particles=16, horizon=40, lr=0.05, max_steps=25, p_drop=0.0, min_step=1000, compile=False)
+    starts = GaussianStarts(cfg.x0_var)
 
     def cost() -> float:
         with torch.no_grad():
-            J, _ = rollout_cost(model, policy, torch.zeros(4), cfg, torch.Generator().manual_seed(7), 0.0)
+            J, _ = rollout_cost(model, policy, starts, cfg, torch.Generator().manual_seed(7), 0.0)
         return float(J)
 
     before = cost()
-    trace = optimise_policy(model, policy, np.zeros(4), cfg, gen)
+    trace = optimise_policy(policy, lambda pol, g, p: rollout_cost(model, pol, starts, cfg, g, p)[0], cfg, gen)
     assert len(trace["J"]) == 25 and all(np.isfinite(trace["J"]))
     assert cost() < before - 0.5
 
 
 def test_smoke_learning_loop_is_deterministic_and_improves():
-    cfg = LoopConfig(
-        robot="acrobot",
-        explore_seconds=1.0,
-        trial_seconds=0.6,
-        n_trials=2,
-        steps=(12,),
-        n_starts=2,
-        start_steps=4,
-        model=ModelConfig(n_inducing=20, hyper_steps=30),
-        opt=OptConfig(n_particles=12, horizon=30, lr=0.05, min_step=1000),
-    )
+    cfg = recipe("report", "acrobot", {
+        "explore_seconds": 1.0, "trial_seconds": 0.6, "n_trials": 2, "steps": [12], "n_starts": 2, "start_steps": 4,
+        "model": {"n_inducing": 20, "hyper_steps": 30},
+        "opt": {"n_particles": 12, "horizon": 30, "lr": 0.05, "min_step": 1000, "compile": False}})
     a = learn(cfg, seed=4, log=lambda m: None)
-    b = learn(dataclasses.replace(cfg), seed=4, log=lambda m: None)
+    b = learn(cfg, seed=4, log=lambda m: None)
     for k in a["arrays"]:
         np.testing.assert_array_equal(a["arrays"][k], b["arrays"][k])
     assert a["interaction_seconds"] == 1.0 + 2 * 0.6
@@ -86,22 +77,31 @@ def test_smoke_learning_loop_is_deterministic_and_improves():
     assert all(h["J_last_mean10"] < h["J_first"] for h in hist)
 
 
-@pytest.mark.parametrize("variant", ["report", "robust"])
-@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
-def test_train_yml_gives_the_configuration_the_shipped_policies_were_trained_with(variant, robot):
-    """The settings live in controllers/mcpilco/train.yml; each shipped policy's json records the configuration it
-    was trained with (before the move to the YAML), which the YAML must reproduce."""
+#: the shipped runs whose recorded configuration the recipes must give (robot, recipe, a run's policy json)
+RECORDED_RUNS = [("pendubot", "report", "pendubot/report/policy.json"), ("acrobot", "report", "acrobot/report/policy.json"),
+                 ("pendubot", "robust", "pendubot/pipeline_seed0_starts12/main/policy.json"),
+                 ("acrobot", "robust", "acrobot/pipeline_seed3/robust/policy.json"),
+                 ("pendubot", "global", "pendubot/global/policy.json"), ("acrobot", "global", "acrobot/global/policy.json"),
+                 ("pendubot", "hw", "pendubot/hw/policy.json"), ("acrobot", "hw", "acrobot/hw/policy.json")]
+
+
+@pytest.mark.parametrize(("robot", "name", "record"), RECORDED_RUNS)
+def test_the_recipes_give_the_configuration_the_shipped_policies_were_trained_with(robot, name, record):
+    """The settings live in controllers/mcpilco/learning/recipes.yml; each shipped run's json records the
+    configuration it was trained with (before the recipes, by the three loops' own settings files), which the
+    recipe must reproduce key for key (the particle distribution and the initial policy come from the command)."""
     import json
 
-    from controllers.mcpilco.train import ROOT_POLICIES, settings
+    from controllers.mcpilco.learning.records import PROJECT_ROOT
 
-    recorded = json.loads((ROOT_POLICIES / robot / variant / "policy.json").read_text())["config"]
-    ours = settings(variant, robot).to_dict()
-    for key in ("randomise", "init_policy"):  # given on the command line / by robust.yml, not by train.yml
+    recorded = json.loads((PROJECT_ROOT / "trained_policies" / record).read_text())["config"]
+    ours = json.loads(json.dumps(recipe(name, robot).to_dict()))
+    ours["opt"].pop("hold_mode") if "hold_mode" not in recorded["opt"] else None
+    ours["hold_mode"] = recipe(name, robot).opt.hold_mode
+    if "prior_substeps" in recorded:  # the v3 loop recorded the RK4 prior's steps beside the model
+        assert recorded.pop("prior_substeps") == ours["model"]["prior_substeps"]
+    ours["model"].pop("prior_substeps")
+    for key in ("randomise", "init_policy", "balance_head", "hold_mode"):  # given by the command
         recorded.pop(key, None)
         ours.pop(key, None)
-    ours = json.loads(json.dumps(ours))
     assert {k: ours.get(k) for k in recorded} == recorded
-    # the report policies were trained before these robust-variant fields existed; the YAML leaves them at default
-    defaults = LoopConfig().to_dict()
-    assert all(ours[k] == defaults[k] for k in set(ours) - set(recorded)), set(ours) - set(recorded)

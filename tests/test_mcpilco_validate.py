@@ -1,4 +1,4 @@
-"""The validation runs of the MC-PILCO deployment choices (controllers/mcpilco/validate.py) and the training CLI's
+"""The validation runs of the MC-PILCO deployment choices (controllers/mcpilco/learning/validate.py) and the training CLI's
 input checks."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controllers.mcpilco import validate
+from controllers.mcpilco.learning import validate
 from scoring.robustness import run_definitions
 from simulator.stage import load_stage
 
@@ -150,7 +150,7 @@ def test_no_lqr_rows_run_the_recovery_grid_with_a_recovery_policy(tmp_path):
     policy at all); without --recovery-policy they keep the deployed recovery options (keys absent)."""
     import json
 
-    from controllers.mcpilco.deploy import POLICY_DIR
+    from controllers.mcpilco.deployment.deploy import POLICY_DIR
 
     rec = POLICY_DIR / "pendubot" / "global" / "policy.npz"
     out = tmp_path / "v.json"

@@ -34,7 +34,8 @@ def test_every_option_has_a_declared_type_that_its_default_satisfies(name):
             assert key in types, f"{name}: option '{key}' ({section}) has no type under types:"
             if value is not None and types[key] != "path":
                 _coerce(value, types[key])
-    assert set(types) <= {k for s in ("common", "pendubot", "acrobot") for k in (raw.get(s) or {})}
+    if "types" in raw:  # a YAML's own types name only its options (a module's typed record declares them all)
+        assert set(types) <= {k for s in ("common", "pendubot", "acrobot") for k in (raw.get(s) or {})}
 
 
 def test_python_overrides_take_the_same_checks():

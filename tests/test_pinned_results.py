@@ -96,7 +96,7 @@ def test_deployed_mcpilco_files_match_the_readme_table():
     trained_policies/README.md's table of the deployed files (section "Balance head", since the fifth round), i.e.
     the files the validation grids chose; a file replaced under the same name (e.g. a new global policy) fails
     here."""
-    from controllers.mcpilco import deploy
+    from controllers.mcpilco.deployment import deploy
     from controllers.registry import controller_config
 
     text = (ROOT / "trained_policies" / "README.md").read_text()

@@ -75,8 +75,8 @@ def test_bad_arguments_are_refused():
 
 
 def test_the_deployment_without_a_limit_is_the_plain_switching_controller():
-    from controllers.mcpilco import deploy
-    from controllers.mcpilco.fused import FusedDeployment
+    from controllers.mcpilco.deployment import deploy
+    from controllers.mcpilco.deployment.fused import FusedDeployment
     from controllers.registry import controller_config
     from controllers.velocity_estimate import VelocityFromPositions
     from simulator.stage import load_stage

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from controllers.base import BatchController
-from controllers.mcpilco import deploy
-from controllers.mcpilco.delay import DelayCompensation
+from controllers.mcpilco.deployment import deploy
+from controllers.mcpilco.deployment.delay import DelayCompensation
 from controllers.registry import controller_config
 from controllers.velocity_estimate import VelocityFromPositions
 from simulator.disturbances import Disturbances, MeasurementNoise

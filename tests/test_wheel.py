@@ -32,7 +32,7 @@ def test_wheel_installed_elsewhere_scores_mcpilco(tmp_path):
     for needed in ("trained_policies/pendubot/robust/trials/trial_1.npz", "trained_policies/acrobot/report/policy.json",
                    "leaderboard/published_v2.yml", "leaderboard/published_v3.yml", "leaderboard/published_hw.yml",
                    "simulator/stages/v2.yml", "controllers/data/roa_pendubot.json",
-                   "controllers/mcpilco/deploy.yml", "controllers/ilqr/data/pendubot_trajectory.csv",
+                   "controllers/mcpilco/deployment/mcpilco.yml", "controllers/ilqr/data/pendubot_trajectory.csv",
                    "leaderboard/results/pendubot/tvlqr/scores.json"):
         assert needed in names, needed
     env_dir = tmp_path / "venv"

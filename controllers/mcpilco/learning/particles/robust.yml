@@ -1,0 +1,61 @@
+# Training distribution of the randomised particles of the robust MC-PILCO variant (controllers/mcpilco/learning/randomise.py)
+# and its score-following cost. Each family can be switched off (enabled: false); with every family off, no cost term
+# and all particles hanging, a randomised rollout equals the report variant's rollout bit for bit.
+# Probabilities: the second training run (params 0.2, other families 0.25, pulses 0.15) gave policies that reach
+# the top at 1.1 s but pass through it, with an in-model cost near the hanging one (about 97 of 100) and 2-7 %
+# validation robustness; the first (twice those) lost the swing-up. With these (about 40 % of the particles carry
+# a disturbance) the nominal swing-up keeps most of the weight.
+# Ranges cover the benchmark sweeps (../shared/spec/benchmark.md C.4, B.6). Each particle draws its own values at
+# every rollout (every optimisation step); "probability" = the chance that a particle has that family at all.
+params:                      # plant parameters in the prior mean (the GP residual stays the one learnt on real data)
+  enabled: true
+  probability: 0.05          # per parameter: varied with this probability, nominal otherwise (several at once)
+  relative:                  # factor x nominal, uniform in [lo, hi]; m1r1 via r1, m2r2 via r2 (m2 keeps r2)
+    m1r1: [0.7, 1.3]
+    I1: [0.7, 1.3]
+    m2r2: [0.7, 1.3]
+    m2: [0.7, 1.3]
+    I2: [0.7, 1.3]
+  absolute:                  # value, uniform in [lo, hi]
+    Ir: [0.0, 1.2e-4]
+    b1: [-0.12, 0.12]
+    cf1: [-0.24, 0.24]
+    b2: [-0.12, 0.12]
+    cf2: [-0.24, 0.24]
+velocity_noise:              # on the policy's input velocities, one draw per policy call (exact at 50 Hz)
+  enabled: true
+  probability: 0.08
+  sigma: [0.0, 0.55]         # rad/s, per particle uniform
+torque_noise:                # on the applied torque every 2 ms (the torque channel is sub-stepped at 2 ms)
+  enabled: true
+  probability: 0.08
+  sigma: [0.0, 1.2]          # Nm
+responsiveness:              # applied = last + k (commanded - last) every 2 ms
+  enabled: true
+  probability: 0.08
+  k: [0.1, 2.0]
+delay:                       # the policy sees the particle state this long ago (linear interpolation of 20 ms steps)
+  enabled: true
+  probability: 0.08
+  seconds: [0.0, 0.04]       # at most 2 particle steps
+pulses:                      # one gaussian torque pulse on the actuated joint (B.6 widths and amplitudes)
+  enabled: true
+  probability: 0.05
+  amplitude: [0.5, 5.0]      # Nm, random sign
+  sigma: [0.05, 0.10]        # s
+  centre: [0.3, 1.0]         # fraction of the horizon where the pulse centre is drawn (uniform)
+starts:                      # start states of the particles (fractions; the rest hang, x0 ~ N(0, x0_var I))
+  top: 0.1                  # goal + N(0, diag(top_sigma^2))
+  top_sigma: [0.15, 0.15, 0.6, 0.6]
+  along: 0.1                # states of the last real trial (50 Hz samples, uniform) + N(0, diag(along_sigma^2))
+  along_sigma: [0.05, 0.05, 0.2, 0.2]
+# Weights: the score's exchange rate against swing-up time at the report policy's criteria (dS/dc_i =
+# pi/(5 n_i) sech^2(pi c_i / n_i) divided by dS/dt_su Ts, one saturated-cost unit ~ one 20 ms below the top) is
+# about velocity 1.3, torque 47, torque change 10, energy 15. At 1/20 of it (velocity 0.03-0.07, torque 2, change
+# 0.5, energy 0.7) the first training run lost the swing-up as soon as the terms were switched on (trial 3 of
+# both robots: no swing-up in the real run, J rising). These weights are about 1/50 (velocity 1/250).
+cost:                        # per 50 Hz step, added to the saturated distance cost (see particles.score_cost)
+  velocity: 0.005            # x Ts |q'|^2        (RealAI velocity cost)
+  torque: 1.0                # x Ts u^2           (RealAI torque cost; u = mean applied torque over the step)
+  torque_change: 0.2         # x (u_k - u_{k-1})^2 (RealAI smoothness; commanded torques)
+  energy: 0.3                # x |dq_active u|    (RealAI energy)
