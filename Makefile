@@ -9,7 +9,7 @@ AOT := $(VENV)/.aot
 KERNEL_SOURCES := simulator/jit.py scoring/aot.py simulator/kernels.py controllers/lqr.py controllers/switching.py \
 	controllers/rate_limit.py controllers/mcpilco/policy/kernels.py controllers/mcpilco/deployment/kernels.py
 
-.PHONY: run test lint bench clean browser aot docs
+.PHONY: run test records lint bench clean browser aot docs
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -39,6 +39,11 @@ browser:
 TEST_WORKERS ?= 2
 test: $(AOT) browser
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup
+
+# the record checks: MC-PILCO's dated rounds replayed from their records in docs/notebook/mcpilco/records/
+# (tests_records/; minutes, not part of make test)
+records: $(AOT)
+	$(PY) -m pytest tests_records -n $(TEST_WORKERS) --dist loadgroup
 
 lint: $(AOT)
 	$(PY) -m ruff check .

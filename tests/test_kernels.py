@@ -167,7 +167,7 @@ def test_policy_kernels_equal_array_form_and_are_row_independent(robot):
     from controllers.mcpilco.policy.files import load_policy
     from controllers.mcpilco.policy.sum_of_gaussians import NumpyPolicy
 
-    arrays, _ = load_policy(POLICY_DIR / robot / "robust" / "policy.npz")
+    arrays, _ = load_policy(POLICY_DIR / robot / "mcpilco" / "policy.npz")
     pol = NumpyPolicy.from_arrays(arrays, 1.5)
     X = random_states(300, seed=2)[5:]
     full = pol(X)

@@ -172,9 +172,7 @@ def test_switch_back_rho_factor_hands_back_to_the_policy():
     from controllers.registry import controller_config
 
     params = load_stage("v3").robot_parameters("pendubot")
-    policy = POLICY_DIR / "pendubot" / "report" / "policy.npz"
-    if not policy.is_file():
-        pytest.skip(f"no policy at {policy}")
+    policy = POLICY_DIR / "pendubot" / "mcpilco_report" / "policy.npz"
     cfg = {**controller_config("mcpilco_global", "pendubot"), "policy": str(policy), "rho_factor": 1.0,
            "switch_back_rho_factor": 2.0}
     ctrl = deploy.build("pendubot", params, cfg)
@@ -192,31 +190,28 @@ def test_switch_back_rho_factor_hands_back_to_the_policy():
     assert never.active_second.tolist() == [True]
 
 
-def test_validate_v3_cli_bad_input_is_one_line():
+def test_validate_v3_cli_bad_input_is_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.learning.validate_v3", "--robot", "pendubot",
-                        "--rho-factors", "a,b"], check=False, capture_output=True, text=True, timeout=120)
+                        "--policy-dir", str(tmp_path), "--rho-factors", "a,b"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.startswith("error: --rho-factors") and "Traceback" not in r.stderr
     r = subprocess.run([sys.executable, "-m", "controllers.mcpilco.learning.validate_v3", "--robot", "pendubot",
-                        "--lqr-Rs", "none,-1"], check=False, capture_output=True, text=True, timeout=120)
+                        "--policy-dir", str(tmp_path), "--lqr-Rs", "none,-1"], check=False, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and r.stderr.startswith("error: --lqr-Rs") and "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
-def test_shipped_global_policy_record_and_v3_validation_episodes(robot):
+def test_shipped_global_policy_on_v3_validation_episodes(robot):
+    """The deployed global policy (a v3 run's trial, its record in the manifest) on two v3 validation episodes
+    (not scored ones): clearly above the v2 controllers' 0.04-0.15."""
+    import json
+
     from controllers.mcpilco.deployment.deploy import POLICY_DIR
     from controllers.mcpilco.learning.validate import VALIDATION_ENTROPY
-    from controllers.mcpilco.policy.files import load_policy
     from controllers.registry import make_controller
     from scoring.v3 import score_v3, simulate_v3
 
-    path = POLICY_DIR / robot / "global" / "policy.npz"
-    if not path.is_file():
-        pytest.skip(f"no global policy at {path} (python -m controllers.mcpilco.train --robot {robot} --stage v3)")
-    _, meta = load_policy(path)
-    assert meta["stage"] == "v3" and "--stage v3" in meta["training_command"] and meta["commit"]
-    assert meta["interaction_s"] > 0 and meta["wall_time_s"] > 0 and isinstance(meta["seed"], int)
-    assert meta["config"]["starts"]["reset"] > 0
-    # two v3 validation episodes (not scored ones): clearly above the v2 controllers' 0.04-0.15
+    entry = json.loads((POLICY_DIR / "manifest.json").read_text())["files"][f"{robot}/mcpilco_global/policy.npz"]
+    assert "--stage v3 --init" in entry["command"] and entry["chain"][-1] == entry["command"]
     s = score_v3(simulate_v3(make_controller("mcpilco_global", robot, stage="v3"), robot, "v3",
                              seeds=(VALIDATION_ENTROPY,), repetitions=2))
     assert s["n_failed"] == 0 and s["score_mean"] > 0.17

@@ -48,28 +48,32 @@ def _recipe(case: dict, tmp_path: Path) -> Recipe:
     return fill(Recipe, values, "pinned case")
 
 
+def run_case(case: dict, recipe: Recipe, out: Path) -> dict:
+    """The loop on a pinned case (its initial policy checked by its sha256), with torch's settings of the case."""
+    init = None
+    if case["init"] is not None:
+        path = find_init(case["init"])
+        assert file_sha256(path) == PINS["inits"][case["init"]]
+        init = InitialPolicy(path, *load_policy(path))
+    threads, dtype = torch.get_num_threads(), torch.get_default_dtype()
+    try:
+        torch.set_num_threads(1)
+        torch.set_default_dtype(torch.float64)
+        torch.set_flush_denormal(case["flush"])
+        return learn(recipe, case["seed"], init, out, log=lambda m: None)
+    finally:
+        torch.set_flush_denormal(False)
+        torch.set_num_threads(threads)
+        torch.set_default_dtype(dtype)
+
+
 @pytest.mark.parametrize("name", sorted(PINS["cases"]))
 def test_the_loop_reproduces_the_pinned_run(name, tmp_path):
     if machine() != PINS["machine"]:
         pytest.skip(f"the pins were recorded on {PINS['machine']}, this is {machine()}: torch's arithmetic differs "
                     "between CPUs and versions")
     case, want = PINS["cases"][name], PINS["cases"][name]["expected"]
-    init = None
-    if case["init"] is not None:
-        path = find_init(case["init"])
-        assert file_sha256(path) == PINS["inits"][case["init"]]
-        init = InitialPolicy(path, *load_policy(path))
-    recipe = _recipe(case, tmp_path)
-    threads, dtype = torch.get_num_threads(), torch.get_default_dtype()
-    try:
-        torch.set_num_threads(1)
-        torch.set_default_dtype(torch.float64)
-        torch.set_flush_denormal(case["flush"])
-        got = learn(recipe, case["seed"], init, tmp_path / "out", log=lambda m: None)
-    finally:
-        torch.set_flush_denormal(False)
-        torch.set_num_threads(threads)
-        torch.set_default_dtype(dtype)
+    got = run_case(case, _recipe(case, tmp_path), tmp_path / "out")
     assert digest(got["arrays"]) == want["arrays"]
     assert [digest(a) for a in got["trial_arrays"]] == want["trials"]
     assert got["chosen_trial"] == want["chosen_trial"]

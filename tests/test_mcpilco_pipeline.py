@@ -1,7 +1,7 @@
 """The training pipeline (controllers/mcpilco/learning/pipeline.py): the plan's checks, the schedule (dependencies, steps at
 once), reuse of finished steps, a failing step, and the choice by validation. The steps are real subprocesses of
 ``tests/fake_train.py`` (a stand-in that writes what a training run writes), so the tests take seconds; the real
-plan's files are checked to exist and load. The measured pipeline runs are in trained_policies/README.md."""
+plan's files are checked to exist and load. The measured pipeline runs: docs/notebook/mcpilco/deployments.md."""
 
 from __future__ import annotations
 
@@ -167,10 +167,10 @@ def test_a_step_that_writes_no_file_for_its_option_is_an_error(tmp_path):
 
 
 def test_the_choice_by_validation_takes_the_best_trial(tmp_path, monkeypatch, capsys):
-    """Two real acrobot policies as the trials of a step (the shipped trial 4 and trial 2), the shipped recovery
-    policy as a fixed option; a small validation (n 4, n-perf 2) so that it runs in seconds."""
-    cands = [ACRO / "robust" / "trials" / "trial_2.npz", ACRO / "robust" / "trials" / "trial_4.npz"]
-    recovery = ACRO / "balance" / "policy.npz"
+    """Two real acrobot policies as the trials of a step (the shipped report and mcpilco policies), the shipped
+    recovery policy as a fixed option; a small validation (n 4, n-perf 2) so that it runs in seconds."""
+    cands = [ACRO / "mcpilco_report" / "policy.npz", ACRO / "mcpilco" / "policy.npz"]
+    recovery = ACRO / "mcpilco" / "recovery_policy.npz"
     steps = {"main": {"args": [a for c in cands for a in ("--copy", str(c))]},
              "rec": {"args": ["--copy", str(recovery)]}}
     plan = write_plan(tmp_path, steps, {"recovery_policy": {"step": "rec", "file": "policy.npz"},

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -216,23 +215,6 @@ def test_bad_config_is_one_line_error():
     bad["cost"]["torque"] = -1
     with pytest.raises(randomise.RandomiseConfigError, match="cost.torque"):
         randomise.validate_config(bad)
-
-
-@pytest.mark.parametrize("term", ["velocity", "torque", "torque_change", "energy"])
-def test_each_cost_term_ablation_differs_from_cost_only_in_that_weight_alone(term):
-    """docs/notebook/mcpilco/records/configs/cost_only_no_<term>.yml (the ablation rows' particle distributions):
-    the cost-only row (controllers/mcpilco/learning/particles/cost_only.yml) with exactly one weight set to 0."""
-    import yaml
-
-    from controllers.mcpilco.learning.randomise import validate_config
-
-    root = Path(__file__).resolve().parents[1]
-    folder = root / "docs" / "notebook" / "mcpilco" / "records" / "configs"
-    base = validate_config(yaml.safe_load((root / "controllers/mcpilco/learning/particles/cost_only.yml").read_text()))
-    cfg = validate_config(yaml.safe_load((folder / f"cost_only_no_{term}.yml").read_text()))
-    assert cfg["cost"][term] == 0.0 and base["cost"][term] > 0.0
-    assert {k: v for k, v in cfg.items() if k != "cost"} == {k: v for k, v in base.items() if k != "cost"}
-    assert {k: v for k, v in cfg["cost"].items() if k != term} == {k: v for k, v in base["cost"].items() if k != term}
 
 
 @pytest.mark.parametrize("disturbed", [False, True])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -77,31 +78,34 @@ def test_smoke_learning_loop_is_deterministic_and_improves():
     assert all(h["J_last_mean10"] < h["J_first"] for h in hist)
 
 
-#: the shipped runs whose recorded configuration the recipes must give (robot, recipe, a run's policy json)
-RECORDED_RUNS = [("pendubot", "report", "pendubot/report/policy.json"), ("acrobot", "report", "acrobot/report/policy.json"),
-                 ("pendubot", "robust", "pendubot/pipeline_seed0_starts12/main/policy.json"),
-                 ("acrobot", "robust", "acrobot/pipeline_seed3/robust/policy.json"),
-                 ("pendubot", "global", "pendubot/global/policy.json"), ("acrobot", "global", "acrobot/global/policy.json"),
-                 ("pendubot", "hw", "pendubot/hw/policy.json"), ("acrobot", "hw", "acrobot/hw/policy.json")]
+#: the shipped runs whose recorded configuration the recipes must give (robot, recipe, a shipped file's record; the
+#: other runs' records: tests_records/test_mcpilco_recipes.py)
+RECORDED_RUNS = [("pendubot", "report", "pendubot/mcpilco_report/policy.json"),
+                 ("acrobot", "report", "acrobot/mcpilco_report/policy.json"),
+                 ("pendubot", "robust", "pendubot/mcpilco/policy.json"),
+                 ("pendubot", "hw", "pendubot/mcpilco_hw/policy.json"), ("acrobot", "hw", "acrobot/mcpilco_hw/policy.json")]
+
+
+def recipe_matches_record(robot: str, name: str, recorded: dict) -> None:
+    """The recipe reproduces the record's configuration key for key (the particle distribution, the initial policy
+    and the balance head come from the command)."""
+    ours = json.loads(json.dumps(recipe(name, robot).to_dict()))
+    if "hold_mode" not in recorded["opt"]:  # the records of the time kept it beside opt
+        ours["opt"].pop("hold_mode")
+    if "prior_substeps" in recorded:  # the v3 loop recorded the RK4 prior's steps beside the model
+        assert recorded.pop("prior_substeps") == ours["model"]["prior_substeps"]
+    ours["model"].pop("prior_substeps")
+    for key in ("randomise", "init_policy", "balance_head", "hold_mode"):
+        recorded.pop(key, None)
+        ours.pop(key, None)
+    assert {k: ours.get(k) for k in recorded} == recorded
 
 
 @pytest.mark.parametrize(("robot", "name", "record"), RECORDED_RUNS)
 def test_the_recipes_give_the_configuration_the_shipped_policies_were_trained_with(robot, name, record):
     """The settings live in controllers/mcpilco/learning/recipes.yml; each shipped run's json records the
     configuration it was trained with (before the recipes, by the three loops' own settings files), which the
-    recipe must reproduce key for key (the particle distribution and the initial policy come from the command)."""
-    import json
-
+    recipe must reproduce."""
     from controllers.mcpilco.learning.records import PROJECT_ROOT
 
-    recorded = json.loads((PROJECT_ROOT / "trained_policies" / record).read_text())["config"]
-    ours = json.loads(json.dumps(recipe(name, robot).to_dict()))
-    ours["opt"].pop("hold_mode") if "hold_mode" not in recorded["opt"] else None
-    ours["hold_mode"] = recipe(name, robot).opt.hold_mode
-    if "prior_substeps" in recorded:  # the v3 loop recorded the RK4 prior's steps beside the model
-        assert recorded.pop("prior_substeps") == ours["model"]["prior_substeps"]
-    ours["model"].pop("prior_substeps")
-    for key in ("randomise", "init_policy", "balance_head", "hold_mode"):  # given by the command
-        recorded.pop(key, None)
-        ours.pop(key, None)
-    assert {k: ours.get(k) for k in recorded} == recorded
+    recipe_matches_record(robot, name, json.loads((PROJECT_ROOT / "trained_policies" / record).read_text())["config"])

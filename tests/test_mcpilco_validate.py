@@ -152,7 +152,7 @@ def test_no_lqr_rows_run_the_recovery_grid_with_a_recovery_policy(tmp_path):
 
     from controllers.mcpilco.deployment.deploy import POLICY_DIR
 
-    rec = POLICY_DIR / "pendubot" / "global" / "policy.npz"
+    rec = POLICY_DIR / "pendubot" / "mcpilco_global" / "policy.npz"
     out = tmp_path / "v.json"
     assert validate.main(["--robot", "pendubot", "--n", "1", "--n-perf", "1", "--rho-factors", "4", "--holds", "10",
                           "--recovery-policy", str(rec), "--recovery-afters", "none,1.5", "--no-lqr-too",

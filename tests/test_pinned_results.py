@@ -1,5 +1,5 @@
 """Pinned results: what the project publishes (leaderboard/results, the README tables built from them, the sha256
-table of trained_policies/README.md) is recomputed here, so a change that moves a published number fails a test."""
+tables of the MC-PILCO policies) is recomputed here, so a change that moves a published number fails a test."""
 
 from __future__ import annotations
 
@@ -75,10 +75,19 @@ def test_full_robustness_result_of_committed_result(robot, name, tmp_path):
     assert [r["seed"] for r in stored] == [r["seed"] for r in rows]
 
 
+#: the published sha256 tables of the MC-PILCO policies (trained_policies/README.md until the history moved to the
+#: notebook, its tables unchanged) and where those files are now: the report policies ship as mcpilco_report's, the
+#: robust variant's are records of the rounds
+TABLES = ROOT / "docs" / "notebook" / "mcpilco" / "2026-12-22-trained-policies.md"
+RECORDS = ROOT / "docs" / "notebook" / "mcpilco" / "records"
+VARIANT_FILES = {"report": lambda robot: ROOT / "trained_policies" / robot / "mcpilco_report" / "policy.npz",
+                 "robust": lambda robot: RECORDS / robot / "robust" / "policy.npz"}
+
+
 def test_trained_policies_readme_sha256_table_matches_the_files():
-    """Each row of the tables in trained_policies/README.md (one per variant, under its '### ... variant' heading)
-    names the start of the sha256 of that robot's policy.npz of that variant."""
-    text = (ROOT / "trained_policies" / "README.md").read_text()
+    """Each row of the published tables (one per variant, under its '### ... variant' heading) names the start of
+    the sha256 of that robot's policy.npz of that variant."""
+    text = TABLES.read_text()
     checked = set()
     for variant in ("report", "robust"):
         section = re.search(rf"^### {variant.capitalize()} variant.*?(?=^##)", text, flags=re.MULTILINE | re.DOTALL)
@@ -86,20 +95,21 @@ def test_trained_policies_readme_sha256_table_matches_the_files():
         rows = re.findall(r"^\| (pendubot|acrobot) \| ([0-9a-f]{8,})…? \|", section.group(0), flags=re.MULTILINE)
         assert {robot for robot, _ in rows} == {"pendubot", "acrobot"}, (variant, rows)
         for robot, prefix in rows:
-            digest = hashlib.sha256((ROOT / "trained_policies" / robot / variant / "policy.npz").read_bytes()).hexdigest()
+            digest = hashlib.sha256(VARIANT_FILES[variant](robot).read_bytes()).hexdigest()
             assert digest.startswith(prefix), (variant, robot, prefix, digest)
             checked.add((variant, robot))
     assert len(checked) == 4
 
+
 def test_deployed_mcpilco_files_match_the_readme_table():
-    """The policy and recovery-policy files that deploy.yml deploys for `mcpilco` are the ones (by sha256) listed in
-    trained_policies/README.md's table of the deployed files (section "Balance head", since the fifth round), i.e.
-    the files the validation grids chose; a file replaced under the same name (e.g. a new global policy) fails
-    here."""
+    """The policy and recovery-policy files that the registered `mcpilco` deploys are the ones (by sha256) listed in
+    the published table of the deployed files (section "Balance head", since the fifth round), i.e. the files the
+    validation grids chose (the table names them where they were then, now the records of their runs); a file
+    replaced under the same name fails here."""
     from controllers.mcpilco.deployment import deploy
     from controllers.registry import controller_config
 
-    text = (ROOT / "trained_policies" / "README.md").read_text()
+    text = TABLES.read_text()
     section = re.search(r"^## Balance head.*?(?=^##)", text, flags=re.MULTILINE | re.DOTALL)
     assert section is not None
     rows = re.findall(r"^\| (pendubot|acrobot) \| `([^`]+)` \| `(policy|recovery_policy)` \| ([0-9a-f]{8,})…? \|",
@@ -108,5 +118,6 @@ def test_deployed_mcpilco_files_match_the_readme_table():
     for robot, rel, option, prefix in rows:
         cfg = controller_config("mcpilco", robot)
         path = deploy.policy_path(robot, cfg) if option == "policy" else deploy.recovery_path(cfg)
-        assert path == (ROOT / "trained_policies" / rel).resolve(), (robot, option, path)
-        assert hashlib.sha256(path.read_bytes()).hexdigest().startswith(prefix), (robot, option)
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        assert digest == hashlib.sha256((RECORDS / rel).read_bytes()).hexdigest(), (robot, option, path)
+        assert digest.startswith(prefix), (robot, option)

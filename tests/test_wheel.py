@@ -5,6 +5,7 @@ with --no-deps and nothing of the checkout is on the path)."""
 
 from __future__ import annotations
 
+import json
 import os
 import site
 import subprocess
@@ -29,7 +30,11 @@ def test_wheel_installed_elsewhere_scores_mcpilco(tmp_path):
          str(ROOT)], cwd=tmp_path)
     (wheel,) = dist.glob("dpbench-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    for needed in ("trained_policies/pendubot/robust/trials/trial_1.npz", "trained_policies/acrobot/report/policy.json",
+    shipped = [f"trained_policies/{rel}" for rel in json.loads((ROOT / "trained_policies" / "manifest.json").read_text())
+               ["files"]]
+    assert sorted(n for n in names if n.startswith("trained_policies/") and n.endswith(".npz")) == sorted(shipped)
+    assert wheel.stat().st_size <= 3 * 2**20  # the wheel ships only what is deployed
+    for needed in (*shipped, "trained_policies/manifest.json", "trained_policies/acrobot/mcpilco_report/policy.json",
                    "leaderboard/published_v2.yml", "leaderboard/published_v3.yml", "leaderboard/published_hw.yml",
                    "simulator/stages/v2.yml", "controllers/data/roa_pendubot.json",
                    "controllers/mcpilco/deployment/mcpilco.yml", "controllers/ilqr/data/pendubot_trajectory.csv",

@@ -18,7 +18,7 @@ noise, responsiveness, pulses and a changed plant make it an estimate. A row pau
 a gap in the calls (more than 1.5 x the step before) restarts its torque history: no prediction until it holds k
 new torques. Both steps are one compiled call each (:func:`controllers.mcpilco.deployment.fused.delay_rows`,
 :func:`~controllers.mcpilco.deployment.fused.delay_record`), into buffers of the wrapper reused every step. Chosen on
-validation runs, never on scoring results (trained_policies/README.md, "Eighth round").
+validation runs, never on scoring results (docs/notebook/mcpilco/2026-12-22-trained-policies.md, "Eighth round").
 """
 
 from __future__ import annotations

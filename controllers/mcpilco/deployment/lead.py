@@ -9,7 +9,7 @@ two calls, h apart. A row's first call on the LQR (after the switch, after a swi
 rows were paused) has no previous velocity and uses a = 0. The policy and the switch tests see the state as
 measured; only the LQR's torque is computed from the predicted one. Chosen on validation runs: it compensates part
 of the benchmark's measurement delay (the delay sweep goes up to 40 ms) and the velocity lead L a damps the catch
-(trained_policies/README.md, "Seventh round").
+(docs/notebook/mcpilco/2026-12-22-trained-policies.md, "Seventh round").
 
 :func:`lead_states` is the one implementation, called by :class:`LeadLQR` (the composed deployment, around the
 LQR inside :class:`controllers.switching.SwitchingController`) and by

@@ -2,8 +2,8 @@
 # controllers/mcpilco/deployment/options.py). How each value was chosen, on validation runs of their own seed family,
 # never on scoring results: docs/notebook/mcpilco/deployments.md#mcpilco (records in docs/notebook/mcpilco/records/).
 pendubot:
-  policy: trained_policies/pendubot/pipeline_seed0_starts12/main/policy.npz
-  recovery_policy: trained_policies/pendubot/pipeline_seed0_starts12/head/trials/trial_0.npz
+  policy: trained_policies/pendubot/mcpilco/policy.npz
+  recovery_policy: trained_policies/pendubot/mcpilco/recovery_policy.npz
   recovery_after: 0.5
   recovery_brake_energy: 0.1
   brake_head_gate: 0.8
@@ -16,8 +16,8 @@ pendubot:
   rate_limit_lqr_steps: 25
   velocity_from_positions: 0.0
 acrobot:
-  policy: trained_policies/acrobot/pipeline_seed3/robust/trials/trial_4.npz
-  recovery_policy: trained_policies/acrobot/pipeline_seed3/head/trials/trial_0.npz
+  policy: trained_policies/acrobot/mcpilco/policy.npz
+  recovery_policy: trained_policies/acrobot/mcpilco/recovery_policy.npz
   recovery_after: 2.0
   recovery_brake_energy: 0.5
   balance_head_level: 4.0

@@ -6,10 +6,10 @@ common:
   brake_energy: 0.5
   brake_torque: 6.0
 pendubot:
-  policy: trained_policies/pendubot/global_chain/u6w/trials/trial_1.npz
+  policy: trained_policies/pendubot/mcpilco_global/policy.npz
   rho_factor: 8.0
   switch_back_rho_factor: 3.0
 acrobot:
-  policy: trained_policies/acrobot/global_chain/u6f/trials/trial_1.npz
+  policy: trained_policies/acrobot/mcpilco_global/policy.npz
   rho_factor: 12.0
   switch_back_rho_factor: 2.0

@@ -36,14 +36,16 @@ from typing import Any
 
 import yaml
 
+from simulator.errors import HarnessError
+
 ROOT = Path(__file__).resolve().parents[3]
 PLAN_FILE = Path(__file__).with_name("pipeline.yml")
 TRAIN_MODULE = "controllers.mcpilco.train"
-#: the validation of ``choose: validation`` (the settings of the deployment rounds, trained_policies/README.md)
+#: the validation of ``choose: validation`` (the settings of the deployment rounds, docs/notebook/mcpilco/deployments.md)
 CHOICE_VALIDATION = {"seed": 0, "n": 100, "n_perf": 100, "perf_spread": 0.01}
 
 
-class PipelineError(ValueError):
+class PipelineError(HarnessError, ValueError):
     """A plan or option the pipeline cannot use; the message is one line."""
 
 
@@ -239,7 +241,7 @@ def _loop(steps, info, pending, running, failed, out, jobs, elapsed, log, status
                 log(f"[{end:6.0f} s] {name}: finished in {end - start:.0f} s")
 
 
-class StepFailed(RuntimeError):
+class StepFailed(HarnessError, RuntimeError):
     """A step of the pipeline exited with an error (``failed``: [(step, exit status)])."""
 
     def __init__(self, failed: list[tuple[str, int]], out: Path, message: str | None = None):
@@ -333,7 +335,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise PipelineError(f"--out {out} is a file, not a folder")
         if not args.dry_run:
             from scoring.api import open_out
-            from simulator.errors import HarnessError
 
             try:  # created and locked for the whole run: a second pipeline on the same folder is refused
                 lock = open_out(out, "controllers.mcpilco.learning.pipeline")  # noqa: F841 - held until the process ends

@@ -18,8 +18,9 @@ Runs (all 10 s, stage v2, batched):
 Every run draws from ``SeedSequence([VALIDATION_ENTROPY, seed], spawn_key=(family, i))``; the benchmark's streams are
 ``SeedSequence(seed, spawn_key=(criterion, level, repetition))`` (another entropy), so no validation run is a
 benchmark run. Scores: perf = mean RealAI score; rob = mean of the six families' success fractions;
-avg = (perf + rob) / 2. The CLI evaluates a grid of deployment options and writes ``validation.json`` beside the
-policy; the chosen options go into ``deploy.yml`` / ``deploy_report.yml`` (README: trained_policies/README.md).
+avg = (perf + rob) / 2. The CLI evaluates a grid of deployment options and writes the table (``--out``, default
+under ``runs/validate/``); the chosen options go into a deployment's YAML (``controllers/mcpilco/deployment/``; the
+record of the choices: docs/notebook/mcpilco/deployments.md).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ from simulator.parameters import ModelParameters
 from simulator.simulate import SimConfig, simulate_batch
 from simulator.stage import Stage, load_stage
 
+ROOT = Path(__file__).resolve().parents[3]
 VALIDATION_ENTROPY = 90_009_009  # the validation seed family (the benchmark uses the bare seed as entropy)
 FAMILIES = ("model", "measurement_noise", "u_noise", "u_responsiveness", "delay", "perturbation")
 
@@ -225,7 +227,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "(default: the deployed value)")
     parser.add_argument("--no-lqr-too", action="store_true",
                         help="also try use_lqr: false (with --recovery-policy: over the recovery grid, too)")
-    parser.add_argument("--out", type=Path, default=None, help="json (default: validation.json beside the policy)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="json (default: runs/validate/<robot>_<variant>_seed<N>.json)")
     args = parser.parse_args(argv)
     try:
         if args.n < 1 or args.n_perf < 0:
@@ -320,7 +323,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     best = max(table, key=lambda r: r["avg"])
     print("best on validation:", json.dumps({k: best[k] for k in (*OPTION_KEYS, "avg") if k in best}))
-    out = args.out or policy.with_name("validation.json")
+    out = args.out or ROOT / "runs" / "validate" / f"{args.robot}_{args.variant}_seed{args.seed}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
     record = {"robot": args.robot, "variant": args.variant, "policy": str(policy), "seed": args.seed, "n": args.n,
               "n_perf": args.n_perf, "perf_spread": args.perf_spread, "entropy": VALIDATION_ENTROPY, "command": "python -m controllers.mcpilco.learning.validate "
               + " ".join(argv if argv is not None else sys.argv[1:]), "table": table, "best": best}

@@ -2,8 +2,8 @@
 does not contain: which trial's policy, the switch level (``rho_factor``), the switch back
 (``switch_back_rho_factor``) and the energy brake's margin (``brake_energy``).
 
-    python -m controllers.mcpilco.learning.validate_v3 --robot pendubot [--trials 1,2,3,4] [--rho-factors 1,2,4]
-        [--back-factors 2,4,8] [--brake-energies 0.5,1] [--repetitions 10] [--seed 0]
+    python -m controllers.mcpilco.learning.validate_v3 --robot pendubot --policy-dir RUN [--trials 1,2,3,4]
+        [--rho-factors 1,2,4] [--back-factors 2,4,8] [--brake-energies 0.5,1] [--repetitions 10] [--seed 0]
 
 Every option is run on the same ``repetitions`` 60 s v3 episodes (the stage file ``v3``, its passive-joint limit)
 of the root seed ``VALIDATION_ENTROPY + seed`` (:func:`scoring.v3_resets.v3_rng`: ``SeedSequence(root,
@@ -51,8 +51,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="the stabiliser's R (one value for both joints; 'none': lqr.yml's), comma-separated")
     parser.add_argument("--repetitions", type=int, default=10, help="60 s episodes per option (default 10)")
     parser.add_argument("--seed", type=int, default=0, help="validation seed (root VALIDATION_ENTROPY + seed)")
-    parser.add_argument("--policy-dir", type=Path, default=None,
-                        help="training output folder with trials/ (default trained_policies/<robot>/global)")
+    parser.add_argument("--policy-dir", type=Path, required=True,
+                        help="a training run's output folder (with trials/), e.g. of train --stage v3")
     parser.add_argument("--out", type=Path, default=None, help="json (default: validation_v3.json beside the policy)")
     args = parser.parse_args(argv)
     try:
@@ -63,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         brakes = _floats(args.brake_energies, "--brake-energies")
         lqr_rs = [None if v.strip().lower() in ("none", "null") else _floats(v, "--lqr-Rs")[0]
                   for v in args.lqr_Rs.split(",")]  # _floats: one positive number, else a one-line error
-        folder = args.policy_dir or deploy.POLICY_DIR / args.robot / "global"
+        folder = args.policy_dir
         if args.trials.strip():
             try:
                 trials = [int(v) for v in args.trials.split(",") if v.strip()]

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import io as _io
 import json
-import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -30,21 +29,6 @@ POLICY_FORM_HEAD = POLICY_FORM + "+balance_head"
 
 class PolicyFileError(HarnessError, ValueError):
     """A policy file that is missing or has the wrong keys, shapes or values."""
-
-
-def git_commit(repo: Path | None = None) -> str:
-    """``git rev-parse HEAD`` of the repository, with ``+dirty`` when the code that trains (simulator/,
-    controllers/) has uncommitted changes; ``"unknown"`` if git is unavailable."""
-    repo = repo or Path(__file__).resolve().parents[3]
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, timeout=10, check=False)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "simulator", "controllers"], cwd=repo,
-                               capture_output=True, text=True, timeout=10, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    if out.returncode != 0:
-        return "unknown"
-    return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
 
 
 def validate_arrays(arrays: dict[str, np.ndarray], source: str = "policy") -> dict[str, np.ndarray]:

@@ -14,7 +14,7 @@ a gated linear feedback about the upright that takes over from the sum of Gaussi
     a = (1 - g) a_rbf + g k.e,   u = u_M tanh(a / u_M)
 
 (wrap to (-pi, pi] by atan2). A sum of broad Gaussians cannot make the ~30 Nm/rad slope that balancing at the top
-needs (trained_policies/README.md, "Self-balancing policy"); the head can, and it is trained like every other policy
+needs (docs/notebook/mcpilco/2026-12-22-trained-policies.md, "Self-balancing policy"); the head can, and it is trained like every other policy
 parameter by the particle rollouts. Policies without the head keys are the plain form, bit for bit. In training the
 gain is held as k / GAIN_SCALE, so that Adam's step of about lr per step moves k by GAIN_SCALE x lr.
 

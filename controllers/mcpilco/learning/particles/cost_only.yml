@@ -1,5 +1,5 @@
-# Ablation row '+ score-aware cost': robust.yml with every randomisation family off and all particles hanging;
-# the cost terms as in robust.yml. Used with python -m controllers.mcpilco.train --variant robust --randomise <this>.
+# robust.yml with every disturbance family off and all particles hanging, the score-following cost terms kept (the
+# pendubot's main policy of mcpilco). Why: docs/notebook/mcpilco/training.md.
 params:
   enabled: false
   probability: 0.05

@@ -1,9 +1,5 @@
-# Randomised particles of the hw retraining (controllers/mcpilco/learning/retrain_hw.yml): robust.yml's families, ranges and
-# start states, without the score-following cost terms. Those weights were set for u_M = 1.5 Nm; at the hw
-# retraining's u_M = 3 Nm the torque term alone is about 18 of the in-model cost of the initial policy's swing-up
-# (pendubot: J 100.5 with them, 80.5 without, 81.6 for the plain particles, in the model learnt from the initial
-# policy's 2.5 s hw run), and the first trial's optimisation (robust.yml as is) stayed at J ~104, i.e. it kept the
-# policy hanging in the model (runs stopped after 150 steps).
+# The hw recipe's particle distribution: robust.yml's families, ranges and start states without the score-following
+# cost terms. Why: docs/notebook/mcpilco/training.md.
 params:                      # plant parameters in the prior mean (the GP residual stays the one learnt on real data)
   enabled: true
   probability: 0.05          # per parameter: varied with this probability, nominal otherwise (several at once)

@@ -1,12 +1,7 @@
-# Training distribution of the randomised particles of the robust MC-PILCO variant (controllers/mcpilco/learning/randomise.py)
-# and its score-following cost. Each family can be switched off (enabled: false); with every family off, no cost term
-# and all particles hanging, a randomised rollout equals the report variant's rollout bit for bit.
-# Probabilities: the second training run (params 0.2, other families 0.25, pulses 0.15) gave policies that reach
-# the top at 1.1 s but pass through it, with an in-model cost near the hanging one (about 97 of 100) and 2-7 %
-# validation robustness; the first (twice those) lost the swing-up. With these (about 40 % of the particles carry
-# a disturbance) the nominal swing-up keeps most of the weight.
-# Ranges cover the benchmark sweeps (../shared/spec/benchmark.md C.4, B.6). Each particle draws its own values at
-# every rollout (every optimisation step); "probability" = the chance that a particle has that family at all.
+# The robust recipe's particle distribution (controllers/mcpilco/learning/randomise.py): per-particle disturbances
+# drawn at every rollout over the benchmark's ranges, the particles' start states and the score-following cost terms.
+# "probability": the chance that a particle has that family at all; each family can be switched off (enabled: false).
+# The draws follow the order of the keys. Why these values: docs/notebook/mcpilco/training.md.
 params:                      # plant parameters in the prior mean (the GP residual stays the one learnt on real data)
   enabled: true
   probability: 0.05          # per parameter: varied with this probability, nominal otherwise (several at once)

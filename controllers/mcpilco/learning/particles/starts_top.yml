@@ -1,7 +1,6 @@
-# Self-balancing policy, second mixture (after starts.yml's run passed through the top, trained_policies/README.md):
-# half of the particles at the top in a narrower spread (goal + N(0, diag(0.08, 0.08, 0.3, 0.3)^2)), 20 % along the
-# last real trial, 30 % hanging. Used with python -m controllers.mcpilco.train --variant robust --randomise <this>
-# --horizon 150.
+# No disturbances; half of the particles near the top, 20 % along the last real trial, 30 % hanging; the
+# score-following cost terms (the balance-head runs of the pipeline, with a 3 s horizon). Why:
+# docs/notebook/mcpilco/training.md.
 params:
   enabled: false
   probability: 0.05
