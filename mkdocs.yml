@@ -4,6 +4,9 @@ site_name: dpbench
 site_description: A fast, exact harness for the double-pendulum swing-up (RealAIGym / AI Olympics), with MC-PILCO
 docs_dir: docs
 site_dir: build/site
+# MC-PILCO's records (training runs, grids: data, not pages) stay out of the site
+exclude_docs: |
+  notebook/mcpilco/records/
 theme:
   name: readthedocs
   navigation_depth: 3
@@ -30,6 +33,9 @@ nav:
       - notebook/2026-12-22-stage-scores.md
       - notebook/2026-12-21-test-suite-times.md
       - notebook/2026-12-22-mcpilco-rounds.md
+      - notebook/mcpilco/2026-12-22-trained-policies.md
+      - notebook/mcpilco/deployments.md
+      - notebook/mcpilco/training.md
 
 markdown_extensions:
   - admonition
