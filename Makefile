@@ -7,9 +7,9 @@ STAMP := $(VENV)/.installed
 # compiler, say) every kernel compiles with numba's JIT, with the same results and about 1 s more start-up
 AOT := $(VENV)/.aot
 KERNEL_SOURCES := simulator/jit.py scoring/aot.py simulator/kernels.py controllers/lqr.py controllers/switching.py \
-	controllers/rate_limit.py controllers/mcpilco/kernels.py controllers/mcpilco/fused.py
+	controllers/rate_limit.py controllers/mcpilco/policy/kernels.py controllers/mcpilco/deployment/kernels.py
 
-.PHONY: run test test-generic lint bench clean browser aot docs
+.PHONY: run test test-generic records lint bench clean browser aot docs
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -51,6 +51,11 @@ PINNING_TESTS := tests/test_pinned_results.py tests/test_mcpilco_trained.py test
 	tests/test_stage_cli.py tests/test_v3.py tests/test_hw.py --deselect tests/test_mcpilco_trained.py::test_issue_9_score_bars
 test-generic: $(AOT)
 	$(GENERIC_ENV) $(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup $(PINNING_TESTS)
+
+# the record checks: MC-PILCO's dated rounds replayed from their records in docs/notebook/mcpilco/records/
+# (tests_records/; minutes, not part of make test)
+records: $(AOT)
+	$(PY) -m pytest tests_records -n $(TEST_WORKERS) --dist loadgroup
 
 lint: $(AOT)
 	$(PY) -m ruff check .

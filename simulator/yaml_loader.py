@@ -28,18 +28,11 @@ from yaml.nodes import MappingNode
 
 from simulator.errors import YAMLInputError, one_line, shown
 
-#: Temporary: shipped files that still repeat keys, read with the last one winning until the rewrite of MC-PILCO's
-#: deployment files (branch h30mc) lands, when this is emptied. ``tests/test_yaml_loader.py`` checks that each
-#: still repeats a key (and every other shipped file none), so the list cannot outlive its reason.
-REPEATED_KEYS_ALLOWED: frozenset[str] = frozenset({"controllers/mcpilco/deploy.yml"})
-
 _BASE: Any = getattr(yaml, "CSafeLoader", None) or yaml.SafeLoader
 
 
 class _StrictLoader(_BASE):
     """``safe_load``'s loader (libyaml's parser where available) that refuses repeated keys and aliases."""
-
-    repeated_keys = False
 
     def construct_object(self, node: Any, deep: bool = False) -> Any:
         # the composer hands an alias over as the anchored node itself: a node met a second time is an alias
@@ -58,16 +51,10 @@ class _StrictLoader(_BASE):
             if not isinstance(key, Hashable):
                 raise ConstructorError("while constructing a mapping", node.start_mark, "found an unhashable key",
                                        key_node.start_mark)
-            if key in mapping and not self.repeated_keys:
+            if key in mapping:
                 raise ConstructorError(None, None, f"repeated key {shown(key, 40)}", key_node.start_mark)
             mapping[key] = self.construct_object(value_node, deep=deep)
         return mapping
-
-
-class _LenientLoader(_StrictLoader):
-    """:class:`_StrictLoader` with the last of a repeated key winning (only for :data:`REPEATED_KEYS_ALLOWED`)."""
-
-    repeated_keys = True
 
 
 def _message(err: yaml.YAMLError) -> str:
@@ -84,10 +71,9 @@ def _message(err: yaml.YAMLError) -> str:
 
 def load_yaml(text: str | bytes, packaged: str | None = None) -> Any:
     """The objects of the YAML document ``text`` (module docstring): as ``yaml.safe_load`` reads them, with
-    repeated keys and aliases refused. ``packaged``: for a file shipped with the project, its path relative to
-    the project root (only the files of :data:`REPEATED_KEYS_ALLOWED` may repeat a key). Raises
-    :class:`~simulator.errors.YAMLInputError` (one line)."""
-    loader = _LenientLoader if packaged in REPEATED_KEYS_ALLOWED else _StrictLoader
+    repeated keys and aliases refused, shipped files (``packaged``: the path, for the callers' messages) included.
+    Raises :class:`~simulator.errors.YAMLInputError` (one line)."""
+    loader = _StrictLoader
     try:
         return yaml.load(text, Loader=loader)  # a safe loader: SafeConstructor's constructors only
     except yaml.YAMLError as err:

@@ -32,19 +32,6 @@ LAYERS: dict[str, int] = {
 }
 LAYER_NAMES = {1: "simulator", 2: "controllers", 3: "scoring", 4: "learning", 5: "leaderboard and CLIs"}
 
-#: TEMPORARY, emptied when the MC-PILCO restructuring (branch h30mc) is merged: MC-PILCO's training and selection
-#: modules that import scoring from the controllers layer (they move into controllers.mcpilco.learning), and the
-#: circle between the fused deployment step and the LQR lead. Nothing else may be listed.
-MCPILCO_PENDING: frozenset[tuple[str, str]] = frozenset({
-    ("controllers.mcpilco.global_v3", "scoring.v3_resets"),
-    ("controllers.mcpilco.pipeline", "scoring.api"),
-    ("controllers.mcpilco.retrain_hw", "scoring.hw"),
-    ("controllers.mcpilco.validate", "scoring.performance"),
-    ("controllers.mcpilco.validate", "scoring.robustness"),
-    ("controllers.mcpilco.validate_v3", "scoring.v3"),
-    ("controllers.mcpilco.fused", "controllers.mcpilco.lead"),
-    ("controllers.mcpilco.lead", "controllers.mcpilco.fused"),
-})
 
 #: calls whose literal string arguments name modules they import
 IMPORTING_CALLS = ("import_module", "__import__", "files", "set_forkserver_preload")
@@ -174,19 +161,13 @@ def test_the_graph_is_the_whole_product():
 
 def test_every_import_edge_runs_down_the_declared_layers():
     upward = sorted(f"{a} ({LAYER_NAMES[layer(a)]}) imports {b} ({LAYER_NAMES[layer(b)]}) at {', '.join(where)}"
-                    for (a, b), where in EDGES.items() if layer(b) > layer(a) and (a, b) not in MCPILCO_PENDING)
+                    for (a, b), where in EDGES.items() if layer(b) > layer(a))
     assert upward == []
 
 
 def test_there_is_no_import_circle():
-    found = circles(edge for edge in EDGES if edge not in MCPILCO_PENDING)
+    found = circles(EDGES)
     assert found == [], "\n".join(" <-> ".join(c) for c in found)
-
-
-def test_the_temporary_list_holds_only_mcpilco_edges_that_still_exist():
-    """An edge that is gone leaves the list (and the list empties as h30mc's branch lands)."""
-    assert all(a.startswith("controllers.mcpilco.") for a, _ in MCPILCO_PENDING)
-    assert sorted(edge for edge in MCPILCO_PENDING if edge not in EDGES) == []
 
 
 def test_the_checker_sees_every_kind_of_import(tmp_path):

@@ -2,23 +2,21 @@
 
 from __future__ import annotations
 
-import dataclasses
+import json
 import math
 
 import numpy as np
 import pytest
 import torch
 
-from controllers.mcpilco.loop import LoopConfig, learn
-from controllers.mcpilco.model import ModelConfig, SpeedIntegrationModel
-from controllers.mcpilco.particles import (
-    OptConfig,
-    PlateauMonitor,
-    optimise_policy,
-    rollout_cost,
-    saturated_cost,
-)
-from controllers.mcpilco.policy import TorchPolicy
+from controllers.mcpilco.learning.costs import saturated_cost
+from controllers.mcpilco.learning.loop import learn
+from controllers.mcpilco.learning.optimise import PlateauMonitor, optimise_policy
+from controllers.mcpilco.learning.rollout import rollout_cost
+from controllers.mcpilco.learning.settings import base_model, base_opt, recipe
+from controllers.mcpilco.learning.starts import GaussianStarts
+from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
+from controllers.mcpilco.policy.sum_of_gaussians import TorchPolicy
 from simulator.stage import load_stage
 
 torch.set_default_dtype(torch.float64)
@@ -48,36 +46,30 @@ def test_plateau_monitor_is_small_on_flat_noisy_costs_and_large_on_trends():
 
 def test_policy_optimisation_lowers_the_particle_cost():
     params = load_stage("v2").robot_parameters("pendubot")
-    model = SpeedIntegrationModel(params, ModelConfig())
+    model = SpeedIntegrationModel(params, base_model())
     gen = torch.Generator().manual_seed(0)
     policy = TorchPolicy.random(30, 1.5, gen)
-    cfg = OptConfig(n_particles=16, horizon=40, lr=0.05, max_steps=25, p_drop=0.0, min_step=1000)
+    cfg = base_opt(n_particles=16, horizon=40, lr=0.05, max_steps=25, p_drop=0.0, min_step=1000, compile=False)
+    starts = GaussianStarts(cfg.x0_var)
 
     def cost() -> float:
         with torch.no_grad():
-            J, _ = rollout_cost(model, policy, torch.zeros(4), cfg, torch.Generator().manual_seed(7), 0.0)
+            J, _ = rollout_cost(model, policy, starts, cfg, torch.Generator().manual_seed(7), 0.0)
         return float(J)
 
     before = cost()
-    trace = optimise_policy(model, policy, np.zeros(4), cfg, gen)
+    trace = optimise_policy(policy, lambda pol, g, p: rollout_cost(model, pol, starts, cfg, g, p)[0], cfg, gen)
     assert len(trace["J"]) == 25 and all(np.isfinite(trace["J"]))
     assert cost() < before - 0.5
 
 
 def test_smoke_learning_loop_is_deterministic_and_improves():
-    cfg = LoopConfig(
-        robot="acrobot",
-        explore_seconds=1.0,
-        trial_seconds=0.6,
-        n_trials=2,
-        steps=(12,),
-        n_starts=2,
-        start_steps=4,
-        model=ModelConfig(n_inducing=20, hyper_steps=30),
-        opt=OptConfig(n_particles=12, horizon=30, lr=0.05, min_step=1000),
-    )
+    cfg = recipe("report", "acrobot", {
+        "explore_seconds": 1.0, "trial_seconds": 0.6, "n_trials": 2, "steps": [12], "n_starts": 2, "start_steps": 4,
+        "model": {"n_inducing": 20, "hyper_steps": 30},
+        "opt": {"n_particles": 12, "horizon": 30, "lr": 0.05, "min_step": 1000, "compile": False}})
     a = learn(cfg, seed=4, log=lambda m: None)
-    b = learn(dataclasses.replace(cfg), seed=4, log=lambda m: None)
+    b = learn(cfg, seed=4, log=lambda m: None)
     for k in a["arrays"]:
         np.testing.assert_array_equal(a["arrays"][k], b["arrays"][k])
     assert a["interaction_seconds"] == 1.0 + 2 * 0.6
@@ -86,22 +78,34 @@ def test_smoke_learning_loop_is_deterministic_and_improves():
     assert all(h["J_last_mean10"] < h["J_first"] for h in hist)
 
 
-@pytest.mark.parametrize("variant", ["report", "robust"])
-@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
-def test_train_yml_gives_the_configuration_the_shipped_policies_were_trained_with(variant, robot):
-    """The settings live in controllers/mcpilco/train.yml; each shipped policy's json records the configuration it
-    was trained with (before the move to the YAML), which the YAML must reproduce."""
-    import json
+#: the shipped runs whose recorded configuration the recipes must give (robot, recipe, a shipped file's record; the
+#: other runs' records: tests_records/test_mcpilco_recipes.py)
+RECORDED_RUNS = [("pendubot", "report", "pendubot/mcpilco_report/policy.json"),
+                 ("acrobot", "report", "acrobot/mcpilco_report/policy.json"),
+                 ("pendubot", "robust", "pendubot/mcpilco/policy.json"),
+                 ("pendubot", "hw", "pendubot/mcpilco_hw/policy.json"), ("acrobot", "hw", "acrobot/mcpilco_hw/policy.json")]
 
-    from controllers.mcpilco.train import ROOT_POLICIES, settings
 
-    recorded = json.loads((ROOT_POLICIES / robot / variant / "policy.json").read_text())["config"]
-    ours = settings(variant, robot).to_dict()
-    for key in ("randomise", "init_policy"):  # given on the command line / by robust.yml, not by train.yml
+def recipe_matches_record(robot: str, name: str, recorded: dict) -> None:
+    """The recipe reproduces the record's configuration key for key (the particle distribution, the initial policy
+    and the balance head come from the command)."""
+    ours = json.loads(json.dumps(recipe(name, robot).to_dict()))
+    if "hold_mode" not in recorded["opt"]:  # the records of the time kept it beside opt
+        ours["opt"].pop("hold_mode")
+    if "prior_substeps" in recorded:  # the v3 loop recorded the RK4 prior's steps beside the model
+        assert recorded.pop("prior_substeps") == ours["model"]["prior_substeps"]
+    ours["model"].pop("prior_substeps")
+    for key in ("randomise", "init_policy", "balance_head", "hold_mode"):
         recorded.pop(key, None)
         ours.pop(key, None)
-    ours = json.loads(json.dumps(ours))
     assert {k: ours.get(k) for k in recorded} == recorded
-    # the report policies were trained before these robust-variant fields existed; the YAML leaves them at default
-    defaults = LoopConfig().to_dict()
-    assert all(ours[k] == defaults[k] for k in set(ours) - set(recorded)), set(ours) - set(recorded)
+
+
+@pytest.mark.parametrize(("robot", "name", "record"), RECORDED_RUNS)
+def test_the_recipes_give_the_configuration_the_shipped_policies_were_trained_with(robot, name, record):
+    """The settings live in controllers/mcpilco/learning/recipes.yml; each shipped run's json records the
+    configuration it was trained with (before the recipes, by the three loops' own settings files), which the
+    recipe must reproduce."""
+    from controllers.mcpilco.learning.records import PROJECT_ROOT
+
+    recipe_matches_record(robot, name, json.loads((PROJECT_ROOT / "trained_policies" / record).read_text())["config"])

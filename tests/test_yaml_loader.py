@@ -12,11 +12,12 @@ import pytest
 import yaml
 
 from simulator.errors import YAMLInputError, shown
-from simulator.yaml_loader import REPEATED_KEYS_ALLOWED, _StrictLoader, load_yaml
+from simulator.yaml_loader import _StrictLoader, load_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-SHIPPED = sorted(subprocess.run(["git", "ls-files", "*.yml", "*.yaml"], cwd=ROOT, capture_output=True, text=True,
-                                check=True).stdout.split())
+#: every YAML file the project reads (mkdocs.yml is MkDocs' own, with its tags)
+SHIPPED = sorted(p for p in subprocess.run(["git", "ls-files", "*.yml", "*.yaml"], cwd=ROOT, capture_output=True,
+                                           text=True, check=True).stdout.split() if p != "mkdocs.yml")
 
 
 def typed(value: Any) -> Any:
@@ -37,7 +38,7 @@ def laughs(levels: int = 9, width: int = 9) -> str:
 
 def test_the_shipped_files_are_many():
     names = {Path(p).name for p in SHIPPED}
-    assert {"v2.yml", "v3.yml", "hw.yml", "deploy.yml", "published_v2.yml", "lqr.yml", "trajopt.yml"} <= names
+    assert {"v2.yml", "v3.yml", "hw.yml", "mcpilco.yml", "published_v2.yml", "lqr.yml", "trajopt.yml"} <= names
     assert len(SHIPPED) >= 30
 
 
@@ -48,19 +49,8 @@ def test_every_shipped_file_reads_as_safe_load_reads_it(path):
 
 
 @pytest.mark.parametrize("path", SHIPPED)
-def test_no_shipped_file_repeats_a_key_but_the_temporary_list(path):
-    """A file of REPEATED_KEYS_ALLOWED must still repeat a key (the list empties as the files are rewritten);
-    every other shipped file reads under the strict rules."""
-    text = (ROOT / path).read_text(encoding="utf-8")
-    if path in REPEATED_KEYS_ALLOWED:
-        with pytest.raises(YAMLInputError, match="repeated key"):
-            load_yaml(text)
-    else:
-        load_yaml(text)
-
-
-def test_the_temporary_list_names_shipped_files_only():
-    assert set(REPEATED_KEYS_ALLOWED) <= set(SHIPPED)
+def test_no_shipped_file_repeats_a_key(path):
+    load_yaml((ROOT / path).read_text(encoding="utf-8"))
 
 
 @pytest.mark.parametrize("text", ["a: 1\nb: [2, 3.0, yes, null, '4', 1e-3, 0x10, .inf, 2026-12-16]\n",
@@ -103,16 +93,6 @@ def test_a_billion_laughs_is_refused_before_any_value_is_expanded():
     with pytest.raises(YAMLInputError, match="aliases are not allowed") as err:
         load_yaml(text)
     assert len(str(err.value)) < 200
-
-
-def test_the_lenient_read_is_only_for_the_listed_files():
-    text = "a: 1\na: 2\n"
-    for path in REPEATED_KEYS_ALLOWED:
-        assert load_yaml(text, path) == {"a": 2}
-        with pytest.raises(YAMLInputError, match="aliases"):
-            load_yaml("a: &x 1\nb: *x\n", path)  # aliases stay refused there
-    with pytest.raises(YAMLInputError, match="repeated key"):
-        load_yaml(text, "simulator/stages/v2.yml")
 
 
 def test_the_c_parser_is_used_where_pyyaml_has_it():
