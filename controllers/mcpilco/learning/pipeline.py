@@ -374,7 +374,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             options[opt] = _rel(best)
             choice = {"option": opt, "rule": "highest validation avg", **CHOICE_VALIDATION, "table": table,
                       "chosen": _rel(best), "seconds": round(time.perf_counter() - t_choice, 1)}
-    from controllers.mcpilco.policy.files import git_commit
+    from controllers.mcpilco.learning.records import git_commit
 
     wall = time.perf_counter() - t0
     interaction = sum(s["interaction_s"] or 0.0 for s in steps.values())
