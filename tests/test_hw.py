@@ -51,7 +51,7 @@ def test_experiments_have_four_pulses_two_per_joint_seeded():
         assert d.delay.steps(STAGE.dt) == 2 and d.responsiveness.k == 1.0
 
 
-def test_pulses_act_on_the_passive_joint_and_the_controller_torque_there_is_zero(tmp_path):
+def test_pulses_act_on_the_passive_joint_and_the_controller_torque_there_is_clipped(tmp_path):
     class Both(ZeroController):  # asks for torque on both joints
         def get_control_batch(self, t, x):
             return np.full((len(x), 2), 0.7)
@@ -60,8 +60,8 @@ def test_pulses_act_on_the_passive_joint_and_the_controller_torque_there_is_zero
     U, prof = run.result.U, experiment_disturbances(STAGE, 0, 2)[0]
     idx = (run.result.T[:-1] / STAGE.dt).astype(int)  # the pulse index int(t / dt) of B.2
     for e in range(2):
-        # applied passive torque = the pulse alone (the controller's 0.7 Nm there is clipped to 0)
-        np.testing.assert_allclose(U[e, :, 1], prof[e].pulses.profile[1, idx], atol=1e-15)
+        # applied passive torque = the pulse + the controller's 0.7 Nm clipped to the passive motor's 0.5 Nm
+        np.testing.assert_allclose(U[e, :, 1], 0.5 + prof[e].pulses.profile[1, idx], atol=1e-15)
     # without the passive-joint pulses the motion differs: they act physically
     raw = copy.deepcopy(STAGE.raw)
     raw["hw"]["pulses"]["on_both_joints"] = False

@@ -27,7 +27,9 @@ performance:                         # [fact] real-hardware v2 formula: pi insid
 
 hw:
   n_experiments: 10                  # [fact] 10 experiments per controller
-  controller_passive_limit: 0.0      # the controller's passive-joint torque (the motor exists but is not used)
+  # [fact] the controller may drive the passive joint's motor up to 0.5 Nm, as on the robot (benchmark.md E.6: "the
+  # passive-joint motor may use 0.5 Nm"; the IROS-2024 MC-PILCO policies command it up to 0.50 Nm, mcpilco.md 3)
+  controller_passive_limit: 0.5
   pulses:                            # [fact] the hardware perturbation settings: 4 pulses, 2 per joint
     n_per_joint: 2
     min_t_dist: 1.0
