@@ -19,6 +19,7 @@ nav:
   - Stages: stages.md
   - Leaderboard: leaderboard.md
   - MC-PILCO: mcpilco.md
+  - Learning a robot: learning.md
   - Exactness: exactness.md
   - Speed: speed.md
   - Reproducibility: reproducibility.md
@@ -36,6 +37,7 @@ nav:
       - notebook/mcpilco/2026-12-22-trained-policies.md
       - notebook/mcpilco/deployments.md
       - notebook/mcpilco/training.md
+      - notebook/2026-12-24-hw-passive-motor.md
 
 markdown_extensions:
   - admonition

@@ -52,10 +52,10 @@ def test_a_trial_has_the_control_instants_and_the_clipped_held_commands():
     trials = robot.run(chirp, 1.0, n=2)
     assert trials.t.shape == (51,) and trials.t[-1] == pytest.approx(1.0) and trials.seconds == pytest.approx(1.0)
     assert trials.x.shape == (2, 51, 4) and trials.u.shape == (2, 50, 2)
-    assert robot.torque_limit == (6.0, 0.0)  # the passive joint's command is the stage's controller_passive_limit
+    assert robot.torque_limit == (6.0, 0.5)  # the passive joint's command is the stage's controller_passive_limit
     expected = chirp(0.0, np.zeros((2, 4)))
-    assert np.array_equal(trials.u[:, 0], np.clip(expected, -6.0, [6.0, 0.0]))
-    assert np.all(trials.u[:, :, 1] == 0.0)
+    assert np.array_equal(trials.u[:, 0], np.clip(expected, [-6.0, -0.5], [6.0, 0.5]))
+    assert np.abs(trials.u[:, :, 1]).max() == 0.5  # the passive motor's 2 Nm commands are clipped to 0.5 Nm
     X, U, Xn = trials.transitions()
     assert X.shape == (100, 4) and U.shape == (100, 2) and np.array_equal(Xn[:50], trials.x[0, 1:])
     assert np.array_equal(trials.x[:, 0, :2], np.zeros((2, 2)))  # a trial starts at rest (positions not noisy)
@@ -141,7 +141,7 @@ def test_the_robot_exposes_only_what_a_user_knows():
     assert robot.design == HW.controller_parameters("acrobot")
     assert (robot.design.Ir, robot.design.cf1, robot.design.cf2, robot.design.b1) == (0.0, 0.0, 0.0, 0.0)
     assert robot.design != HW.robot_parameters("acrobot")
-    assert robot.torque_limit == (0.0, 6.0) and robot.control_dt == pytest.approx(0.02)
+    assert robot.torque_limit == (0.5, 6.0) and robot.control_dt == pytest.approx(0.02)
     assert robot.x0 == (0.0, 0.0, 0.0, 0.0) and robot.task_seconds == 10.0
     public = {k for k in vars(robot) if not k.startswith("_")}
     assert public == {"robot", "stage_name", "stage_sha256", "design", "control_dt", "x0", "goal", "task_seconds",
