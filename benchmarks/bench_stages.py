@@ -27,12 +27,13 @@ from controllers.registry import CONTROLLERS, make_controller
 from scoring.hw import evaluate_hw
 from scoring.v3 import evaluate_v3
 from simulator.stage import load_stage
+from simulator.yaml_loader import load_yaml
 
 ROBOTS = ("pendubot", "acrobot")
 
 
 def passive6_stage(folder: Path) -> str:
-    raw = yaml.safe_load((ROOT / "simulator" / "stages" / "v3.yml").read_text())
+    raw = load_yaml((ROOT / "simulator" / "stages" / "v3.yml").read_text())
     raw["name"] = "v3_passive6"
     raw["v3"]["controller_passive_limit"] = 6.0
     path = folder / "v3_passive6.yml"

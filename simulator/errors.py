@@ -15,6 +15,7 @@ Every layer imports this module (it imports nothing of the project); the old imp
 from __future__ import annotations
 
 import reprlib
+from pathlib import Path
 
 
 class HarnessError(Exception):
@@ -83,3 +84,56 @@ def shown(value: object, limit: int = 60) -> str:
     else:
         text = one_line(_SHORT.repr(value))
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class RobotError(HarnessError, ValueError):
+    """A robot that cannot be built (stage, robot, budget, control period) or a trial that cannot run or failed."""
+
+
+class RobotBudgetError(RobotError):
+    """A run that does not fit in the robot time left."""
+
+
+class TruePlantAccess(HarnessError, RuntimeError):
+    """The true plant of a stage was built outside a :class:`Robot` while :func:`sealed_plant` was active."""
+
+
+class PolicyFileError(HarnessError, ValueError):
+    """A policy file that is missing or has the wrong keys, shapes or values."""
+
+
+class DeploymentOptionsError(HarnessError, ValueError):
+    """An option of an MC-PILCO deployment that is unknown or has the wrong type or range (one line)."""
+
+
+class InitPolicyError(HarnessError, ValueError):
+    """An initial policy (``--init``) that cannot be used; the message is one line."""
+
+
+class SettingsError(HarnessError, ValueError):
+    """A recipe's settings that do not fit their declared types or ranges (one line)."""
+
+
+class HeadConfigError(HarnessError, ValueError):
+    """A balance-head file (``--balance-head``) that cannot be used; the message is one line."""
+
+
+class RandomiseConfigError(HarnessError, ValueError):
+    """A bad ``robust.yml`` (unknown key, wrong range)."""
+
+
+class PipelineError(HarnessError, ValueError):
+    """A plan or option the pipeline cannot use; the message is one line."""
+
+
+class StepFailed(HarnessError, RuntimeError):
+    """A step of the pipeline exited with an error (``failed``: [(step, exit status)])."""
+
+    def __init__(self, failed: list[tuple[str, int]], out: Path, message: str | None = None):
+        self.failed = failed
+        name, rc = failed[0]
+        super().__init__(message or f"step {name!r} failed (exit {rc}); its log: {out / name / 'console.log'}")
+
+
+class RecordError(HarnessError, ValueError):
+    """A mapping that does not fit its record's declared types (one line)."""

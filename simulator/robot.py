@@ -54,9 +54,10 @@ from typing import Any
 
 import numpy as np
 
-from simulator.common import HarnessError, one_line
+from simulator.common import one_line
 from simulator.controller import BatchController
 from simulator.disturbances import Delay, Disturbances, MeasurementNoise, Responsiveness, gaussian_pulses
+from simulator.errors import RobotBudgetError, RobotError, TruePlantAccess
 from simulator.parameters import ModelParameters
 from simulator.simulate import SimConfig, simulate_batch
 from simulator.stage import Stage, load_stage
@@ -67,18 +68,6 @@ KINDS = ("v2", "hw")
 Policy = Callable[[float, np.ndarray], np.ndarray]
 
 _INSIDE: contextvars.ContextVar[bool] = contextvars.ContextVar("inside_robot", default=False)
-
-
-class RobotError(HarnessError, ValueError):
-    """A robot that cannot be built (stage, robot, budget, control period) or a trial that cannot run or failed."""
-
-
-class RobotBudgetError(RobotError):
-    """A run that does not fit in the robot time left."""
-
-
-class TruePlantAccess(HarnessError, RuntimeError):
-    """The true plant of a stage was built outside a :class:`Robot` while :func:`sealed_plant` was active."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -233,7 +233,7 @@ def test_every_exception_is_a_harness_error_of_one_module():
 
     classes = [c for _, c in inspect.getmembers(errors, inspect.isclass) if issubclass(c, BaseException)]
     assert len(classes) >= 10 and all(issubclass(c, errors.HarnessError) for c in classes)
-    defined = {f"{m}.{node.name}" for m, path in MODULES.items() if not m.startswith("controllers.mcpilco")
+    defined = {f"{m}.{node.name}" for m, path in MODULES.items()
                for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
                if isinstance(node, ast.ClassDef) and any(getattr(b, "id", "").endswith(("Error", "Exception"))
                                                          for b in node.bases)}

@@ -16,8 +16,8 @@ from controllers.mcpilco.deployment.deploy import POLICY_DIR
 from controllers.mcpilco.learning.randomise import validate_config
 from controllers.mcpilco.policy.files import load_policy
 from controllers.registry import controller_config
-from tests.tolerance import assert_within, fraction_tolerance
 from tests.test_mcpilco_trained import balances_alone
+from tests.tolerance import assert_within, fraction_tolerance
 from tests_records.records import (
     RECORDS,
     ROOT,

@@ -16,11 +16,9 @@ import typing
 from collections.abc import Mapping
 from typing import Any
 
-from simulator.errors import HarnessError
-
-
-class RecordError(HarnessError, ValueError):
-    """A mapping that does not fit its record's declared types (one line)."""
+from simulator.errors import (
+    RecordError,
+)
 
 
 def fill(cls: type, values: Mapping[str, Any], source: str, error: type[Exception] = RecordError,

@@ -18,14 +18,12 @@ from collections.abc import Mapping
 from typing import Any, Literal
 
 from controllers.mcpilco.typed_yaml import fill
-from simulator.errors import HarnessError
+from simulator.errors import (
+    DeploymentOptionsError,
+    )
 
 #: the policy's hold between its 50 Hz commands: zero-order, or first-order (a ramp from the previous command)
 HOLD_MODES = ("zoh", "ramp")
-
-
-class DeploymentOptionsError(HarnessError, ValueError):
-    """An option of an MC-PILCO deployment that is unknown or has the wrong type or range (one line)."""
 
 
 def _option(default: Any, doc: str, path: bool = False) -> Any:

@@ -17,18 +17,17 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 import torch
-import yaml
 
 from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 from controllers.mcpilco.policy.files import HEAD_KEYS
-from simulator.errors import HarnessError
+from simulator.errors import (
+    HeadConfigError,
+    YAMLInputError,
+)
+from simulator.yaml_loader import load_yaml
 
 HEADS = Path(__file__).with_name("heads")
 DEFAULT_HEAD = HEADS / "default.yml"
-
-
-class HeadConfigError(HarnessError, ValueError):
-    """A balance-head file (``--balance-head``) that cannot be used; the message is one line."""
 
 
 def _positive(v, zero_ok: bool = False) -> bool:
@@ -39,8 +38,8 @@ def _positive(v, zero_ok: bool = False) -> bool:
 def load_head_config(path: Path) -> dict:
     """The balance head's settings (module docstring) as a dict; raises :class:`HeadConfigError` (one line)."""
     try:
-        raw = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as err:
+        raw = load_yaml(Path(path).read_text())
+    except (OSError, YAMLInputError) as err:
         raise HeadConfigError(f"{path}: {str(err).splitlines()[0]}") from None
     if not isinstance(raw, dict):
         raise HeadConfigError(f"{path}: expected a mapping with sigma and freeze_rbf")

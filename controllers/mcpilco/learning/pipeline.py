@@ -34,9 +34,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from simulator.errors import HarnessError
+from simulator.errors import HarnessError, PipelineError, StepFailed, YAMLInputError
+from simulator.yaml_loader import load_yaml
 
 ROOT = Path(__file__).resolve().parents[3]
 PLAN_FILE = Path(__file__).with_name("pipeline.yml")
@@ -45,18 +44,14 @@ TRAIN_MODULE = "controllers.mcpilco.train"
 CHOICE_VALIDATION = {"seed": 0, "n": 100, "n_perf": 100, "perf_spread": 0.01}
 
 
-class PipelineError(HarnessError, ValueError):
-    """A plan or option the pipeline cannot use; the message is one line."""
-
-
 # ------------------------------------------------------------------------------------------------------- the plan
 def load_plan(robot: str, path: Path = PLAN_FILE) -> dict[str, Any]:
     """The plan of ``robot`` from ``path``: ``{"steps": {name: {"args": [...], "after": [...], "module": str}},
     "deploy": {option: {"step": name, "file": str} | {"step": name, "choose": "validation"}}}``, checked (unknown
     keys, unknown or cyclic ``after``, options that are not policy files of ``deploy.yml``)."""
     try:
-        raw = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as err:
+        raw = load_yaml(Path(path).read_text())
+    except (OSError, YAMLInputError) as err:
         raise PipelineError(f"plan {path}: {str(err).splitlines()[0]}") from None
     if not isinstance(raw, dict) or robot not in raw:
         raise PipelineError(f"plan {path}: no entry for robot {robot!r}")
@@ -239,15 +234,6 @@ def _loop(steps, info, pending, running, failed, out, jobs, elapsed, log, status
                 log(f"[{end:6.0f} s] {name}: FAILED (exit {rc}); see {out / name / 'console.log'}")
             else:
                 log(f"[{end:6.0f} s] {name}: finished in {end - start:.0f} s")
-
-
-class StepFailed(HarnessError, RuntimeError):
-    """A step of the pipeline exited with an error (``failed``: [(step, exit status)])."""
-
-    def __init__(self, failed: list[tuple[str, int]], out: Path, message: str | None = None):
-        self.failed = failed
-        name, rc = failed[0]
-        super().__init__(message or f"step {name!r} failed (exit {rc}); its log: {out / name / 'console.log'}")
 
 
 def _say(line: str) -> None:

@@ -27,11 +27,13 @@ from importlib import resources
 from typing import Any
 
 import torch
-import yaml
 
 from simulator import plant
-from simulator.errors import HarnessError
+from simulator.errors import (
+    RandomiseConfigError,
+)
 from simulator.parameters import ModelParameters
+from simulator.yaml_loader import load_yaml
 
 FAMILIES = ("params", "velocity_noise", "torque_noise", "responsiveness", "delay", "pulses")
 REL_KEYS = ("m1r1", "I1", "m2r2", "m2", "I2")
@@ -40,14 +42,10 @@ COST_TERMS = ("velocity", "torque", "torque_change", "energy", "top_velocity")
 SUBSTEPS = 10  # simulator steps of 2 ms per particle step of 20 ms
 
 
-class RandomiseConfigError(HarnessError, ValueError):
-    """A bad ``robust.yml`` (unknown key, wrong range)."""
-
-
 def default_config() -> dict[str, Any]:
     """``robust.yml`` as a dict (validated)."""
     text = resources.files("controllers.mcpilco.learning").joinpath("particles", "robust.yml").read_text()
-    return validate_config(yaml.safe_load(text) or {}, "robust.yml")
+    return validate_config(load_yaml(text) or {}, "robust.yml")
 
 
 def all_off(config: dict[str, Any]) -> dict[str, Any]:

@@ -17,14 +17,12 @@ from controllers.mcpilco.learning.loop import InitialPolicy
 from controllers.mcpilco.learning.settings import Recipe
 from controllers.mcpilco.policy.files import HEAD_KEYS, PolicyFileError, load_policy, save_policy
 from controllers.registry import controller_config
-from simulator.errors import HarnessError
+from simulator.errors import (
+    InitPolicyError,
+)
 
 PROJECT_ROOT = Path(__file__).resolve().parents[3]
 ROBOTS = ("acrobot", "pendubot")
-
-
-class InitPolicyError(HarnessError, ValueError):
-    """An initial policy (``--init``) that cannot be used; the message is one line."""
 
 
 def git_commit(repo: Path | None = None) -> str:

@@ -16,23 +16,21 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
-
 from controllers.mcpilco.learning import randomise
 from controllers.mcpilco.learning.optimise import OptConfig
 from controllers.mcpilco.learning.starts import StartMixture
 from controllers.mcpilco.model.speed_integration import ModelConfig
 from controllers.mcpilco.typed_yaml import RecordError, fill, to_plain
-from simulator.errors import HarnessError
+from simulator.errors import (
+    SettingsError,
+    YAMLInputError,
+)
+from simulator.yaml_loader import load_yaml
 
 RECIPES_FILE = Path(__file__).with_name("recipes.yml")
 PARTICLES = Path(__file__).with_name("particles")
 RECIPES = ("report", "robust", "global", "hw")
 ROBOTS = ("pendubot", "acrobot")
-
-
-class SettingsError(HarnessError, ValueError):
-    """A recipe's settings that do not fit their declared types or ranges (one line)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,8 +75,8 @@ class Recipe:
             return None
         path = particles_file(self.randomise)
         try:
-            return randomise.validate_config(yaml.safe_load(path.read_text(encoding="utf-8")) or {}, str(path))
-        except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+            return randomise.validate_config(load_yaml(path.read_text(encoding="utf-8")) or {}, str(path))
+        except (OSError, UnicodeDecodeError, YAMLInputError) as err:
             raise SettingsError(f"{path}: {str(err).splitlines()[0]}") from None
 
 
@@ -101,7 +99,7 @@ def merge(*parts: Mapping[str, Any] | None) -> dict[str, Any]:
 
 
 def _raw(path: Path = RECIPES_FILE) -> dict[str, Any]:
-    return yaml.safe_load(path.read_text(encoding="utf-8"))
+    return load_yaml(path.read_text(encoding="utf-8"))
 
 
 def recipe_values(name: str, robot: str, *overrides: Mapping[str, Any] | None, path: Path = RECIPES_FILE) -> dict:
@@ -128,8 +126,8 @@ def overrides_file(path: Path, robot: str) -> dict[str, Any]:
     """A ``--settings`` file: a mapping with ``common`` and / or a robot's entry (the layout of a recipe in
     ``recipes.yml``), merged for ``robot``; raises :class:`SettingsError` (one line)."""
     try:
-        raw = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raw = load_yaml(Path(path).read_text(encoding="utf-8")) or {}
+    except (OSError, UnicodeDecodeError, YAMLInputError) as err:
         raise SettingsError(f"settings '{path}': {str(err).splitlines()[0]}") from None
     if not isinstance(raw, dict) or not set(raw) <= {"common", *ROBOTS}:
         raise SettingsError(f"settings '{path}': expected a mapping with 'common' and / or the robots' entries")

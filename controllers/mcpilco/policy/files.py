@@ -15,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from simulator.errors import HarnessError
+from simulator.errors import (
+    PolicyFileError,
+)
 from simulator.trajectory import write_atomic
 
 POLICY_FORM = "sum_of_gaussians_with_angles"
@@ -25,10 +27,6 @@ KEYS = ("log_lengthscales", "centers", "linear_weights")
 #: policy.py, so that reading a policy file does not import the compiled kernels (numba)
 HEAD_KEYS = ("balance_gain", "balance_log_width")
 POLICY_FORM_HEAD = POLICY_FORM + "+balance_head"
-
-
-class PolicyFileError(HarnessError, ValueError):
-    """A policy file that is missing or has the wrong keys, shapes or values."""
 
 
 def validate_arrays(arrays: dict[str, np.ndarray], source: str = "policy") -> dict[str, np.ndarray]:
