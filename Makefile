@@ -47,7 +47,7 @@ test: $(AOT) browser
 # (docs/reproducibility.md). .ci/run runs it after `make test`
 GENERIC_ENV := DPBENCH_JIT=1 NUMBA_CPU_NAME=generic NPY_DISABLE_CPU_FEATURES="X86_V3 X86_V4" OPENBLAS_CORETYPE=Prescott
 # (issue 9's score bars, 8664 runs, are bars and not pins: not repeated)
-PINNING_TESTS := tests/test_pinned_results.py tests/test_mcpilco_trained.py tests/test_seeds.py tests/test_stages.py \
+PINNING_TESTS := tests/test_pinned_results.py tests/test_mcpilco_trained.py tests_records tests/test_seeds.py tests/test_stages.py \
 	tests/test_stage_cli.py tests/test_v3.py tests/test_hw.py --deselect tests/test_mcpilco_trained.py::test_issue_9_score_bars
 test-generic: $(AOT)
 	$(GENERIC_ENV) $(PY) -m pytest -n $(TEST_WORKERS) --dist loadgroup $(PINNING_TESTS)

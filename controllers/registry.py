@@ -44,7 +44,7 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "mcpilco_global": ("controllers.mcpilco.deployment.deploy", "MC-PILCO global policy (stage v3: swing-up from anywhere) + LQR"),
 }
 #: what an MC-PILCO deployment runs: the deployment and policy code, the wrappers it uses and the shipped policies
-_MCPILCO_INPUTS = ("controllers/mcpilco/__init__.py", "controllers/mcpilco/typed_yaml.py", "controllers/mcpilco/deployment",
+_MCPILCO_INPUTS = ("controllers/mcpilco/__init__.py", "controllers/mcpilco/deployment",
                    "controllers/mcpilco/policy", "controllers/rate_limit.py", "controllers/velocity_estimate.py",
                    "trained_policies")
 #: name -> the files and folders (relative to the project root) a registered controller's results depend on

@@ -32,6 +32,22 @@ def cpu_model() -> str:
     return platform.processor() or UNKNOWN
 
 
+def vector_unit() -> str:
+    """The widest x86 vector extension the CPU has (``AVX512``, ``AVX2``, ``AVX``, ``SSE``; Linux: the flags of
+    /proc/cpuinfo; ``unknown`` elsewhere): the same CPU model name may come with different ones (virtual machines),
+    and numpy's, OpenBLAS's and torch's kernels follow it."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text(errors="replace").splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "flags":
+                flags = set(value.split())
+                return next((name for flag, name in (("avx512f", "AVX512"), ("avx2", "AVX2"), ("avx", "AVX"),
+                                                     ("sse2", "SSE")) if flag in flags), UNKNOWN)
+    except OSError:
+        pass
+    return UNKNOWN
+
+
 def _version(package: str) -> str:
     try:
         return metadata.version(package)
@@ -40,9 +56,9 @@ def _version(package: str) -> str:
 
 
 def machine() -> dict[str, str]:
-    """The ``machine`` field of ``scores.json``: cpu, arch, numba_cpu (``NUMBA_CPU_NAME``, ``host`` when unset),
-    python and the versions of :data:`LIBRARIES`."""
-    record = {"cpu": cpu_model(), "arch": platform.machine() or UNKNOWN,
+    """The ``machine`` field of ``scores.json``: cpu, vector_unit (:func:`vector_unit`), arch, numba_cpu
+    (``NUMBA_CPU_NAME``, ``host`` when unset), python and the versions of :data:`LIBRARIES`."""
+    record = {"cpu": cpu_model(), "vector_unit": vector_unit(), "arch": platform.machine() or UNKNOWN,
               "numba_cpu": os.environ.get("NUMBA_CPU_NAME") or "host", "python": platform.python_version()}
     return record | {name: _version(name) for name in LIBRARIES}
 

@@ -14,7 +14,7 @@ import yaml
 from controllers.mcpilco.learning.loop import InitialPolicy, learn
 from controllers.mcpilco.learning.settings import Recipe
 from controllers.mcpilco.policy.files import load_policy
-from controllers.mcpilco.typed_yaml import fill
+from simulator.validate import fill
 from tests.mcpilco_pins import FIXTURE, digest, file_sha256, find_init, history_numbers, machine
 
 PINS = json.loads(FIXTURE.read_text())

@@ -205,7 +205,7 @@ def test_policy_optimisation_never_runs_the_simulator(monkeypatch):
 
 def test_bad_config_is_one_line_error():
     cfg = copy.deepcopy(randomise.default_config())
-    with pytest.raises(randomise.RandomiseConfigError, match="unknown key"):
+    with pytest.raises(randomise.RandomiseConfigError, match="'bogus' is not a key"):
         randomise.validate_config({**cfg, "bogus": 1})
     bad = copy.deepcopy(cfg)
     bad["delay"]["seconds"] = [0.0, 0.5]

@@ -92,3 +92,16 @@ def test_readme_is_short_starts_with_its_title_and_points_inside_the_repository(
 def test_docs_name_no_file_outside_the_repository():
     for page in sorted((ROOT / "docs").rglob("*.md")):
         assert "../shared" not in page.read_text(), page
+
+
+def test_every_module_the_docs_run_exists():
+    """Each ``python -m MODULE`` of the README and the reference pages names a module of this checkout (a moved
+    module's old name in a command would fail for the user)."""
+    import importlib.util
+    import re
+
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    named = {m for page in pages for m in re.findall(r"python -m ([A-Za-z_][\w.]*[\w])", page.read_text())}
+    assert "scoring.run" in named and "controllers.mcpilco.train" in named
+    missing = sorted(m for m in named if m != "pytest" and importlib.util.find_spec(m) is None)
+    assert missing == []

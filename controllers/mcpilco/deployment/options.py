@@ -17,10 +17,10 @@ import typing
 from collections.abc import Mapping
 from typing import Any, Literal
 
-from controllers.mcpilco.typed_yaml import fill
 from simulator.errors import (
     DeploymentOptionsError,
-    )
+)
+from simulator.validate import fill
 
 #: the policy's hold between its 50 Hz commands: zero-order, or first-order (a ramp from the previous command)
 HOLD_MODES = ("zoh", "ramp")

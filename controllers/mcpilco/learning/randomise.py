@@ -33,6 +33,7 @@ from simulator.errors import (
     RandomiseConfigError,
 )
 from simulator.parameters import ModelParameters
+from simulator.validate import Checker
 from simulator.yaml_loader import load_yaml
 
 FAMILIES = ("params", "velocity_noise", "torque_noise", "responsiveness", "delay", "pulses")
@@ -58,98 +59,45 @@ def all_off(config: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
-def _range(value: Any, where: str, lo_min: float | None = None) -> tuple[float, float]:
-    if not (isinstance(value, (list, tuple)) and len(value) == 2 and all(isinstance(v, (int, float)) for v in value)):
-        raise RandomiseConfigError(f"{where}: expected a range [lo, hi], got {value!r}")
-    lo, hi = float(value[0]), float(value[1])
-    if not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo or (lo_min is not None and lo < lo_min):
-        raise RandomiseConfigError(f"{where}: bad range [{lo}, {hi}]")
-    return lo, hi
-
-
-def _prob(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= float(value) <= 1.0:
-        raise RandomiseConfigError(f"{where}: expected a probability in [0, 1], got {value!r}")
-    return float(value)
+#: each family's keys beside ``enabled`` and ``probability``
+FAMILY_KEYS = {"params": ("relative", "absolute"), "velocity_noise": ("sigma",), "torque_noise": ("sigma",),
+               "responsiveness": ("k",), "delay": ("seconds",), "pulses": ("amplitude", "sigma", "centre")}
+#: (key, default, lowest bound) of the families' ranges
+RANGES = {"velocity_noise": (("sigma", [0.0, 0.0], 0.0),), "torque_noise": (("sigma", [0.0, 0.0], 0.0),),
+          "responsiveness": (("k", [1.0, 1.0], 0.0),), "delay": (("seconds", [0.0, 0.0], 0.0),),
+          "pulses": (("amplitude", [0.5, 5.0], 0.0), ("sigma", [0.05, 0.1], 1e-6), ("centre", [0.0, 1.0], 0.0))}
 
 
 def validate_config(raw: Any, source: str = "robust.yml") -> dict[str, Any]:
-    """Check every key and range; returns a normalised dict. Raises :class:`RandomiseConfigError` (one line)."""
-    if not isinstance(raw, dict):
-        raise RandomiseConfigError(f"{source}: expected a mapping at the top level")
-    known = set(FAMILIES) | {"starts", "cost"}
-    unknown = sorted(set(raw) - known)
-    if unknown:
-        raise RandomiseConfigError(f"{source}: unknown key(s) {', '.join(unknown)} (valid: {', '.join(sorted(known))})")
+    """Check every key and range (with :class:`simulator.validate.Checker`); returns a normalised dict. Raises
+    :class:`RandomiseConfigError` (one line)."""
+    check = Checker(source, RandomiseConfigError)
+    check.mapping(raw, "", (), (*FAMILIES, "starts", "cost"))
     out: dict[str, Any] = {}
-    fam_keys = {
-        "params": {"enabled", "probability", "relative", "absolute"},
-        "velocity_noise": {"enabled", "probability", "sigma"},
-        "torque_noise": {"enabled", "probability", "sigma"},
-        "responsiveness": {"enabled", "probability", "k"},
-        "delay": {"enabled", "probability", "seconds"},
-        "pulses": {"enabled", "probability", "amplitude", "sigma", "centre"},
-    }
     for fam in FAMILIES:
-        sec = raw.get(fam) or {"enabled": False}
-        if not isinstance(sec, dict):
-            raise RandomiseConfigError(f"{source}: {fam} must be a mapping")
-        bad = sorted(set(sec) - fam_keys[fam])
-        if bad:
-            raise RandomiseConfigError(f"{source}: {fam}: unknown key(s) {', '.join(bad)}")
-        enabled = sec.get("enabled", False)
-        if not isinstance(enabled, bool):
-            raise RandomiseConfigError(f"{source}: {fam}.enabled must be true or false")
-        s: dict[str, Any] = {"enabled": enabled, "probability": _prob(sec.get("probability", 1.0), f"{source}: {fam}.probability")}
+        sec = check.mapping(raw.get(fam) or {"enabled": False}, fam, (), ("enabled", "probability", *FAMILY_KEYS[fam]))
+        s: dict[str, Any] = {"enabled": check.flag(sec.get("enabled", False), f"{fam}.enabled"),
+                             "probability": check.probability(sec.get("probability", 1.0), f"{fam}.probability")}
         if fam == "params":
-            rel = sec.get("relative") or {}
-            ab = sec.get("absolute") or {}
-            for name, table, keys in (("relative", rel, REL_KEYS), ("absolute", ab, ABS_KEYS)):
-                if not isinstance(table, dict) or sorted(set(table) - set(keys)):
-                    raise RandomiseConfigError(f"{source}: params.{name} keys must be among {', '.join(keys)}")
-            s["relative"] = {k: _range(v, f"{source}: params.relative.{k}", 0.01) for k, v in rel.items()}
-            s["absolute"] = {k: _range(v, f"{source}: params.absolute.{k}") for k, v in ab.items()}
+            for name, keys, low in (("relative", REL_KEYS, 0.01), ("absolute", ABS_KEYS, None)):
+                table = check.mapping(sec.get(name) or {}, f"params.{name}", (), keys)
+                s[name] = {k: check.interval(v, f"params.{name}.{k}", low=low) for k, v in table.items()}
             if "Ir" in s["absolute"] and s["absolute"]["Ir"][0] < 0:
-                raise RandomiseConfigError(f"{source}: params.absolute.Ir must be >= 0")
-        elif fam in ("velocity_noise", "torque_noise"):
-            s["sigma"] = _range(sec.get("sigma", [0.0, 0.0]), f"{source}: {fam}.sigma", 0.0)
-        elif fam == "responsiveness":
-            s["k"] = _range(sec.get("k", [1.0, 1.0]), f"{source}: responsiveness.k", 0.0)
-        elif fam == "delay":
-            s["seconds"] = _range(sec.get("seconds", [0.0, 0.0]), f"{source}: delay.seconds", 0.0)
-            if s["seconds"][1] > 0.04 + 1e-12:
-                raise RandomiseConfigError(f"{source}: delay.seconds: at most 0.04 s (2 particle steps)")
-        else:
-            s["amplitude"] = _range(sec.get("amplitude", [0.5, 5.0]), f"{source}: pulses.amplitude", 0.0)
-            s["sigma"] = _range(sec.get("sigma", [0.05, 0.1]), f"{source}: pulses.sigma", 1e-6)
-            s["centre"] = _range(sec.get("centre", [0.0, 1.0]), f"{source}: pulses.centre", 0.0)
+                check.fail("params.absolute.Ir", "must be >= 0")
+        for key, default, low in RANGES.get(fam, ()):
+            s[key] = check.interval(sec.get(key, default), f"{fam}.{key}", low=low)
+        if fam == "delay" and s["seconds"][1] > 0.04 + 1e-12:
+            check.fail("delay.seconds", "must be at most 0.04 s (2 particle steps)")
         out[fam] = s
-    st = raw.get("starts") or {}
-    bad = sorted(set(st) - {"top", "top_sigma", "along", "along_sigma"})
-    if bad:
-        raise RandomiseConfigError(f"{source}: starts: unknown key(s) {', '.join(bad)}")
-    starts = {
-        "top": _prob(st.get("top", 0.0), f"{source}: starts.top"),
-        "along": _prob(st.get("along", 0.0), f"{source}: starts.along"),
-    }
+    st = check.mapping(raw.get("starts") or {}, "starts", (), ("top", "top_sigma", "along", "along_sigma"))
+    starts: dict[str, Any] = {k: check.probability(st.get(k, 0.0), f"starts.{k}") for k in ("top", "along")}
     for key in ("top_sigma", "along_sigma"):
-        v = st.get(key, [0.0] * 4)
-        if not (isinstance(v, (list, tuple)) and len(v) == 4 and all(isinstance(a, (int, float)) and a >= 0 for a in v)):
-            raise RandomiseConfigError(f"{source}: starts.{key} must be 4 non-negative numbers")
-        starts[key] = [float(a) for a in v]
+        starts[key] = check.numbers(st.get(key, [0.0] * 4), f"starts.{key}", 4, low=0.0)
     if starts["top"] + starts["along"] > 1.0:
-        raise RandomiseConfigError(f"{source}: starts.top + starts.along must be at most 1")
+        check.fail("starts", "top + along must be at most 1")
     out["starts"] = starts
-    cost = raw.get("cost") or {}
-    bad = sorted(set(cost) - set(COST_TERMS))
-    if bad:
-        raise RandomiseConfigError(f"{source}: cost: unknown key(s) {', '.join(bad)} (valid: {', '.join(COST_TERMS)})")
-    out["cost"] = {}
-    for k in COST_TERMS:
-        v = cost.get(k, 0.0)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise RandomiseConfigError(f"{source}: cost.{k} must be a non-negative number, got {v!r}")
-        out["cost"][k] = float(v)
+    cost = check.mapping(raw.get("cost") or {}, "cost", (), COST_TERMS)
+    out["cost"] = {k: check.number(cost.get(k, 0.0), f"cost.{k}", low=0.0) for k in COST_TERMS}
     return out
 
 

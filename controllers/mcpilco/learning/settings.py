@@ -20,11 +20,11 @@ from controllers.mcpilco.learning import randomise
 from controllers.mcpilco.learning.optimise import OptConfig
 from controllers.mcpilco.learning.starts import StartMixture
 from controllers.mcpilco.model.speed_integration import ModelConfig
-from controllers.mcpilco.typed_yaml import RecordError, fill, to_plain
 from simulator.errors import (
     SettingsError,
     YAMLInputError,
 )
+from simulator.validate import RecordError, fill, to_plain
 from simulator.yaml_loader import load_yaml
 
 RECIPES_FILE = Path(__file__).with_name("recipes.yml")
