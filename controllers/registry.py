@@ -38,7 +38,7 @@ CONTROLLERS: dict[str, tuple[str, str]] = {
     "tvlqr": ("controllers.tvlqr", "TVLQR along the project's iLQR swing-up trajectory + LQR"),
     "ilqr_riccati": ("controllers.riccati", "iLQR Riccati feedback gains along the swing-up trajectory + LQR"),
     "ilqr_mpc": ("controllers.ilqr.mpc", "iLQR MPC tracking the swing-up trajectory + LQR"),
-    "mcpilco": ("controllers.mcpilco.deployment.deploy", "MC-PILCO, robust variant (randomised particles, score cost) + LQR"),
+    "mcpilco": ("controllers.mcpilco.deployment.deploy", "MC-PILCO v2 deployment: learnt swing-up and recovery policies + LQR designed on the nominal model"),
     "mcpilco_report": ("controllers.mcpilco.deployment.deploy", "MC-PILCO as in the report (GP model-based RL) + LQR"),
     "mcpilco_hw": ("controllers.mcpilco.deployment.deploy", "MC-PILCO retrained on the hardware-like plant (stage hw) + LQR"),
     "mcpilco_global": ("controllers.mcpilco.deployment.deploy", "MC-PILCO global policy (stage v3: swing-up from anywhere) + LQR"),
