@@ -35,7 +35,7 @@ def robustness_bars(robot: str, results: dict[str, dict], path: Path) -> Path:
     ax.set_xticks(x, LABELS)
     ax.set_ylim(0, 1)
     ax.set_ylabel("Success Score")
-    seeds = {len(results[n]["seeds"]) for n in names if results[n].get("seeds")}
+    seeds = {len(results[n]["seeds"]) for n in names if len(results[n].get("seeds") or []) > 1}
     over = f", mean ± std over {'/'.join(map(str, sorted(seeds)))} seeds" if seeds else ""
     ax.set_title(f"{robot}: robustness criteria (ours{over})")
     if names:

@@ -40,10 +40,10 @@ def _avg_pm(s: dict) -> str:
 
 def seeds_note(results: dict[str, dict]) -> str:
     """One line saying over how many seeds our rows were scored (empty when every row has one seed)."""
-    counts = sorted({len(s["seeds"]) for s in results.values() if s.get("seeds")})
+    counts = sorted({len(s["seeds"]) for s in results.values() if len(s.get("seeds") or []) > 1})
     if not counts:
         return ""
-    seeds = next(s["seeds"] for s in results.values() if s.get("seeds"))
+    seeds = next(s["seeds"] for s in results.values() if len(s.get("seeds") or []) > 1)
     span = f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ",".join(map(str, seeds))
     n = " / ".join(map(str, counts))
     return (f"Our robustness and average scores are the mean ± std (sample) over {n} seeds ({span}), ranked by the "

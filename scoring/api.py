@@ -24,23 +24,22 @@ from typing import Any
 
 import numpy as np
 
+from scoring.evaluation import (
+    PERF_KEYS,
+    ROB_KEYS,
+    Evaluation,
+    controller_label,
+    plot_nominal,
+    scores_head,
+    seed_statistics,
+)
 from scoring.machine import machine
 from scoring.outputs import FINAL_OUTPUTS, RUN_MARKER, clear_stale_outputs, json_safe, open_out
 from scoring.seeds import parse_seeds, seed_list
 from simulator.common import HarnessError, ParameterError, write_atomic
 from simulator.errors import shown
 
-PERF_KEYS = ("swingup_success", "swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost",
-             "realai_score")
-ROB_KEYS = ("model", "measurement_noise", "u_noise", "u_responsiveness", "delay", "perturbation", "overall")
 CRITERIA = ("all", "performance", "robustness")
-
-
-def controller_label(spec: str) -> str:
-    if ":" in spec and spec.split(":", 1)[0].endswith(".py"):
-        path, name = spec.rsplit(":", 1)
-        return f"{Path(path).stem}.{name}"
-    return spec
 
 
 # ------------------------------------------------------------------------------------------------ inputs
@@ -92,140 +91,6 @@ def _resolve_controller(controller: Any, robot: str) -> tuple[str, Any]:
     return name, made
 
 
-# ------------------------------------------------------------------------------------------------ results
-def seed_statistics(per_seed: Mapping[int, Mapping[str, float]]) -> dict[str, dict[str, float]]:
-    """mean, std (sample, ddof=1; 0 for one seed), min and max of every sub-score over the seeds."""
-    stats: dict[str, dict[str, float]] = {"mean": {}, "std": {}, "min": {}, "max": {}}
-    for key in ROB_KEYS:
-        v = np.array([float(s[key]) for s in per_seed.values()])
-        stats["mean"][key] = float(np.mean(v))
-        stats["std"][key] = float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
-        stats["min"][key] = float(np.min(v))
-        stats["max"][key] = float(np.max(v))
-    return stats
-
-
-@dataclasses.dataclass
-class Evaluation:
-    """The result of :func:`evaluate`.
-
-    ``performance``: the criteria and RealAI score of the nominal run (None without that criterion);
-    ``robustness``: the sub-scores (one seed) or their mean over the seeds; ``per_seed``: {seed: sub-scores};
-    ``mean`` / ``std`` / ``min`` / ``max``: over the seeds (std: sample, ddof=1); ``runs``: one row per robustness
-    run (pandas DataFrame, the ``robustness_runs.csv`` columns); ``scores``: the ``scores.json`` content;
-    ``simulated``: robustness runs simulated by this call (the deterministic sweeps once for all seeds)."""
-
-    robot: str
-    controller: str
-    stage: str
-    seeds: list[int]
-    criteria: str
-    scores: dict[str, Any]
-    rows: list[dict[str, Any]] | None
-    trajectory: Any
-    params: Any
-    notes: list[str]
-    simulated: int
-    success_fraction: float = 0.5
-
-    @property
-    def performance(self) -> dict[str, Any] | None:
-        return self.scores.get("performance")
-
-    @property
-    def robustness(self) -> dict[str, float] | None:
-        return self.scores.get("robustness")
-
-    @property
-    def average(self) -> float | None:
-        return self.scores.get("average")
-
-    @property
-    def per_seed(self) -> dict[int, dict[str, float]]:
-        if self.robustness is None:
-            return {}
-        if "per_seed" in self.scores:
-            return {int(k): v for k, v in self.scores["per_seed"].items()}
-        return {self.seeds[0]: self.robustness}
-
-    def _stat(self, key: str) -> dict[str, float] | None:
-        if self.robustness is None:
-            return None
-        return self.scores.get(key) or seed_statistics(self.per_seed)[key]
-
-    @property
-    def mean(self) -> dict[str, float] | None:
-        return self._stat("mean")
-
-    @property
-    def std(self) -> dict[str, float] | None:
-        return self._stat("std")
-
-    @property
-    def min(self) -> dict[str, float] | None:
-        return self._stat("min")
-
-    @property
-    def max(self) -> dict[str, float] | None:
-        return self._stat("max")
-
-    @property
-    def runs(self) -> Any:
-        import pandas as pd
-
-        from scoring.robustness import RUN_COLUMNS
-
-        return pd.DataFrame(self.rows or [], columns=list(RUN_COLUMNS))
-
-    def to_json(self) -> str:
-        """The text of ``scores.json``."""
-        return json.dumps(json_safe(self.scores), indent=2) + "\n"
-
-    def save(self, out: str | Path, plots: bool = True, nominal_plots: bool = True, skip: Iterable[str] = ()) -> Path:
-        """Write the files ``python -m scoring.run`` writes into ``out`` (``nominal_plots=False``: all but the
-        plots of the nominal run, :meth:`plot_nominal`; ``skip``: criteria whose robustness figure is drawn)."""
-        from scoring.chunks import rows_to_csv
-
-        out = Path(out)
-        if self.trajectory is not None:
-            self.trajectory.save_csv(out / "trajectory.csv")
-        if self.rows is not None:
-            write_atomic(out / "robustness_runs.csv", rows_to_csv(self.rows))
-        write_atomic(out / "scores.json", self.to_json())
-        if plots:
-            self.plot(out, nominal_plots, skip)
-        return out
-
-    def plot(self, out: str | Path, nominal_plots: bool = True, skip: Iterable[str] = ()) -> None:
-        """The robustness plots (score_plot.png with min-max error bars over several seeds; ``skip``: criteria
-        whose figure is drawn already) and, with ``nominal_plots``, timeseries.png and swingup.gif
-        (:meth:`plot_nominal`)."""
-        from scoring.plots import plot_robustness
-
-        out = Path(out)
-        if self.rows is not None:
-            spread = None
-            if len(self.seeds) > 1:
-                spread = {k: (self.min[k], self.max[k]) for k in ROB_KEYS}
-            plot_robustness(self.rows, self.robustness, self.params, out, self.success_fraction, spread=spread,
-                            n_seeds=len(self.seeds), skip=tuple(skip))
-        if nominal_plots:
-            self.plot_nominal(out)
-
-    def plot_nominal(self, out: str | Path) -> None:
-        """timeseries.png and swingup.gif of the nominal run (nothing without it)."""
-        if self.trajectory is not None:
-            _plot_nominal(self.trajectory, self.params, Path(out))
-
-
-def _plot_nominal(traj: Any, params: Any, out: Path) -> None:
-    from scoring.animation import animate_swingup
-    from scoring.plots import plot_timeseries
-
-    plot_timeseries(traj, params, out / "timeseries.png")
-    animate_swingup(traj, params, out / "swingup.gif")
-
-
 class _EarlyFigures:
     """``on_chunk`` of :meth:`scoring.runner.Started.robustness` (one seed): draws the figure of each criterion
     (:func:`scoring.plots.plot_criterion`) as soon as its runs and the measurement-noise runs are done, while the
@@ -260,7 +125,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
              seeds: int | str | Iterable[int] = (0,), jobs: int | None = None, out: str | Path | None = None,
              params: Any = None, scheduler: Any = None, progress: bool = True,
              overrides: Mapping[str, Any] | Iterable[str] | None = None, plots: bool = True,
-             notice: Callable[[str], None] | None = None) -> Evaluation:
+             notice: Callable[[str], None] | None = None, runs: int | None = None) -> Evaluation:
     """Score ``controller`` on ``robot``: the nominal performance run and the robustness benchmark per seed.
 
     ``controller``: a registered name, ``"path/file.py:NAME"``, an object with ``get_control(t, x)`` (or the batch
@@ -270,7 +135,10 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
     (a Dask LocalCluster), a scheduler address (``"tcp://host:8786"``) or a ``distributed.Client``. ``out``: a
     folder for checkpoints (resumable) and the output files (written at the end, as by the CLI); None writes
     nothing. ``params``: a model-parameter file or :class:`~simulator.parameters.ModelParameters`.
-    ``overrides``: options of a registered controller (as ``--set``). Errors: :class:`HarnessError` (one line).
+    ``overrides``: options of a registered controller (as ``--set``). ``stage``: v2, v3, hw or a stage file of any
+    kind; v3 and hw (:mod:`scoring.stages_cli`) take ``runs`` (the repetitions per seed or the experiments;
+    default: the stage file's) and no ``criteria``, ``params`` or ``scheduler``. The same :class:`Evaluation` on
+    every stage. Errors: :class:`HarnessError` (one line).
     """
     from scoring.performance import score_trajectory as perf_of
     from scoring.robustness import sub_scores
@@ -281,6 +149,20 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
         raise HarnessError(f"criteria {shown(criteria)}: expected one of {', '.join(CRITERIA)}")
     seed_values = seed_list(seeds)
     st = load_stage(stage)
+    if st.kind != "v2":
+        from scoring.stages_cli import stage_evaluation
+
+        for flag, value, default in (("criteria", criteria, "all"), ("params", params, None),
+                                     ("scheduler", scheduler, None)):
+            if value != default:
+                raise HarnessError(f"{flag} does not apply to stage {st.name} (kind {st.kind}): "
+                                   + ("its plant is defined by the stage file; copy and edit that instead"
+                                      if flag == "params" else "it has no robustness sweeps to spread"))
+        spec, obj = _resolve_controller(controller, robot)
+        return stage_evaluation(spec, obj, robot, st, seed_values, out=out, plots=plots, progress=progress,
+                                overrides=overrides, runs=runs)
+    if runs is not None:
+        raise HarnessError(f"runs (repetitions or experiments) is for a v3 or hw stage, not {st.name} (kind v2)")
     plant = load_params(robot, params, st)
     spec, obj = _resolve_controller(controller, robot)
     label = controller_label(spec)
@@ -304,12 +186,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
             bench.wait_ready()  # a controller that cannot be loaded: one line, before any output is touched
             if out_path is not None:
                 clear_stale_outputs(out_path, fp_hash, criteria)
-            scores: dict[str, Any] = {"robot": robot, "controller": label, "stage": st.name,
-                                      "stage_sha256": st.sha256}
-            if len(seed_values) == 1:
-                scores["seed"] = seed_values[0]
-            else:
-                scores["seeds"] = seed_values
+            scores = scores_head(robot, label, st, seed_values)
             scores |= {"performance": None, "robustness": None, "average": None}
             if bench.overrides:
                 scores["set"] = bench.overrides
@@ -336,7 +213,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                         perf = perf_of(traj, plant, stage=st.source)
                 scores["performance"] = {k: perf[k] for k in PERF_KEYS}
                 if draw and traj is not None and checkpoint is not None and bench.pooled:
-                    _plot_nominal(traj, plant, out_path)
+                    plot_nominal(traj, plant, out_path)
                     nominal_plotted = True
             rows = None
             early = None
@@ -388,6 +265,20 @@ def score_trajectory(path_or_frame: Any, robot: str, *, stage: str = "v2", param
     from simulator.trajectory import CSV_COLUMNS, read_trajectory_csv
 
     st = load_stage(stage)
+    if st.kind != "v2":
+        from scoring.stages_cli import stage_evaluation
+
+        for flag, value, default in (("criteria", criteria, "all"), ("params", params, None),
+                                     ("scheduler", scheduler, None)):
+            if value != default:
+                raise HarnessError(f"{flag} does not apply to stage {st.name} (kind {st.kind}): "
+                                   + ("its plant is defined by the stage file; copy and edit that instead"
+                                      if flag == "params" else "it has no robustness sweeps to spread"))
+        spec, obj = _resolve_controller(controller, robot)
+        return stage_evaluation(spec, obj, robot, st, seed_values, out=out, plots=plots, progress=progress,
+                                overrides=overrides, runs=runs)
+    if runs is not None:
+        raise HarnessError(f"runs (repetitions or experiments) is for a v3 or hw stage, not {st.name} (kind v2)")
     plant = load_params(robot, params, st)
     if isinstance(path_or_frame, (str, os.PathLike)):
         name = str(path_or_frame)

@@ -188,7 +188,12 @@ def summarise_batch(result: BatchResult, runs: Sequence[RunDef], stage: Stage, s
 def sub_scores(rows: Sequence[dict[str, Any]], stage: Stage) -> dict[str, float]:
     """C.5: model = successes/210; noise criteria = fraction of levels whose success rate is > 0.5 (strict);
     responsiveness, delay, perturbation = success fractions; overall = mean of the six."""
-    frac = float(stage.robustness.get("noise_success_fraction", 0.5))
+    return scores_of_rows(rows, float(stage.robustness.get("noise_success_fraction", 0.5)))
+
+
+def scores_of_rows(rows: Sequence[dict[str, Any]], frac: float) -> dict[str, float]:
+    """:func:`sub_scores` with the noise criteria's level threshold ``frac`` (the stage's
+    ``noise_success_fraction``)."""
     by: dict[str, list[dict[str, Any]]] = {c: [] for c in CRITERIA}
     for row in rows:
         by[row["criterion"]].append(row)

@@ -115,8 +115,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def score_stage(args: argparse.Namespace, stage: Stage, out: Path) -> int:
     """Stages v3 and hw (no robustness sweeps): scoring/stages_cli.py."""
-    from controllers.registry import is_file_spec
-    from scoring.stages_cli import evaluate_stage
+    from leaderboard.compare import comparison_table
+    from scoring.api import evaluate
 
     if args.params:
         raise HarnessError(f"--params does not apply to stage {stage.name} (kind {stage.kind}): its plant is "
@@ -126,8 +126,10 @@ def score_stage(args: argparse.Namespace, stage: Stage, out: Path) -> int:
     if args.scheduler is not None:
         raise HarnessError(f"--scheduler does not apply to stage {stage.name} (kind {stage.kind}) yet")
     t_start = time.perf_counter()
-    scores = evaluate_stage(args.controller, args.robot, stage, args.seed_list, out, plots=not args.no_plots,
-                            quiet=args.quiet, overrides=args.overrides, file_spec=is_file_spec(args.controller))
+    ev = evaluate(args.controller, args.robot, stage=args.stage, seeds=args.seed_list, out=out,
+                  progress=not args.quiet, overrides=args.overrides, plots=not args.no_plots)
+    scores = ev.scores
+    print(comparison_table(args.robot, ev.controller, scores))
     part = scores[stage.kind]
     if stage.kind == "v3":
         print(f"stage {stage.name}: score (uptime / {stage.t_final:g} s) {part['score_mean']:.3f} ± "

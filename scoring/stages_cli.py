@@ -12,6 +12,7 @@ import multiprocessing
 from pathlib import Path
 from typing import Any
 
+from scoring.evaluation import Evaluation, controller_label, scores_head
 from scoring.machine import machine
 from simulator.common import HarnessError, write_atomic
 from simulator.stage import Stage
@@ -24,14 +25,14 @@ SUMMARY_KEYS = {
 
 
 def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: str, plots: bool, quiet: bool,
-              overrides: dict[str, Any] | None, runs: int | None = None) -> dict[str, Any]:
+              overrides: dict[str, Any] | None, runs: int | None = None, obj: Any = None) -> dict[str, Any]:
     from tqdm import tqdm
 
     from scoring.v3 import build_controller
     from simulator.stage import load_stage
 
     stage = load_stage(stage_source)
-    controller = build_controller(spec, robot, stage, overrides=overrides)
+    controller = obj if obj is not None else build_controller(spec, robot, stage, overrides=overrides)
     n_steps = len(stage.time_grid()) - 1
     bar = tqdm(total=n_steps, desc=f"{stage.kind} {robot}", unit="step", disable=quiet, dynamic_ncols=True,
                mininterval=0.5)
@@ -54,8 +55,7 @@ def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: s
                                   progress=progress)
     finally:
         bar.close()
-    scores = {"robot": robot, "controller": spec, "stage": stage.name, "stage_sha256": stage.sha256,
-              "kind": stage.kind, "seeds": seeds}
+    scores = scores_head(robot, controller_label(spec), stage, seeds)
     if overrides:
         scores["set"] = dict(sorted(overrides.items()))  # as stage v2's scores.json: the options changed
     scores[stage.kind] = {k: summary[k] for k in SUMMARY_KEYS[stage.kind] if k in summary}
@@ -81,21 +81,28 @@ def _child(*args: Any) -> None:
 
 def evaluate_stage(spec: str, robot: str, stage: Stage, seeds: list[int], out: Path, plots: bool, quiet: bool,
                    overrides: dict[str, Any] | None = None, file_spec: bool = False,
-                   runs: int | None = None) -> dict[str, Any]:
+                   runs: int | None = None, obj: Any = None) -> dict[str, Any]:
     """Evaluate a v3 or hw stage into ``out`` and return its scores.json content; ``runs``: the v3 repetitions or
-    hw experiments (default: the stage file's)."""
+    hw experiments (default: the stage file's); ``obj``: an in-memory controller (then ``spec`` is its label)."""
+    if stage.kind == "hw" and len(seeds) != 1:
+        raise HarnessError(f"stage {stage.name} takes one seed (its experiments are drawn from it), got "
+                           f"{len(seeds)}")
+    if runs is not None and runs < 1:
+        raise HarnessError(f"runs must be >= 1, got {runs}")
     out.mkdir(parents=True, exist_ok=True)
     scores_file = out / "scores.json"
     if scores_file.exists():
         scores_file.unlink()  # never leave an earlier run's scores beside new outputs
-    checked: dict[str, Any] = {}
-    if overrides:  # a mapping (Python) or --set KEY=VALUE strings (CLI): validated here, one line if bad
+    checked: dict[str, Any] = {}  # overrides: a mapping (Python) or --set KEY=VALUE strings (CLI), checked below
+    if overrides and obj is not None:
+        raise HarnessError("overrides change a registered controller's options, not an object's")
+    if overrides:
         from controllers.registry import check_overrides
 
         checked = check_overrides(spec, overrides)
     args = (spec, robot, stage.source, list(seeds), str(out), plots, quiet, checked, runs)
     if not file_spec:
-        return _evaluate(*args)
+        return _evaluate(*args, obj=obj)
     if ":" in spec:
         path, attr = spec.rsplit(":", 1)
         args = (f"{Path(path).resolve()}:{attr}",) + args[1:]
@@ -108,3 +115,48 @@ def evaluate_stage(spec: str, robot: str, stage: Stage, seeds: list[int], out: P
         raise HarnessError(f"the controller's process died (exit {proc.exitcode}) during the {stage.kind} "
                            "evaluation: no scores written")
     return json.loads(scores_file.read_text())
+
+
+def _read_runs(path: Path) -> list[dict[str, Any]]:
+    """The per-run table a v3 / hw evaluation wrote (v3_runs.csv, hw_experiments.csv), numbers as numbers."""
+    import csv
+
+    def value(v: str) -> Any:
+        for cast in (int, float):
+            try:
+                return cast(v)
+            except ValueError:
+                pass
+        return v
+
+    with path.open(newline="") as fh:
+        return [{k: (v if k == "failure" else value(v)) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def stage_evaluation(spec: str, obj: Any, robot: str, stage: Stage, seeds: list[int], out: str | Path | None = None,
+                     plots: bool = True, progress: bool = True, overrides: Any = None,
+                     runs: int | None = None) -> Evaluation:
+    """:func:`scoring.evaluate` on a v3 or hw stage: :func:`evaluate_stage` into ``out`` (None: a temporary
+    folder, nothing kept) and the :class:`~scoring.evaluation.Evaluation` of what it wrote."""
+    import shutil
+    import tempfile
+
+    from controllers.registry import is_file_spec
+    from simulator.trajectory import read_trajectory_csv
+
+    tmp = None if out is not None else tempfile.mkdtemp(prefix="dpbench-")
+    folder = Path(out) if out is not None else Path(tmp)
+    try:
+        scores = evaluate_stage(spec, robot, stage, seeds, folder, plots=plots and out is not None,
+                                quiet=not progress, overrides=overrides,
+                                file_spec=obj is None and is_file_spec(spec), runs=runs, obj=obj)
+        rows = _read_runs(folder / ("v3_runs.csv" if stage.kind == "v3" else "hw_experiments.csv"))
+        traj = read_trajectory_csv(folder / "trajectory.csv")
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    part = scores[stage.kind]
+    failed = part.get("n_failed", sum(1 for r in rows if r.get("failure")))
+    notes = [f"{failed} of {len(rows)} runs failed in the controller (scored 0)"] if failed else []
+    return Evaluation(robot, scores["controller"], stage.name, list(seeds), "all", scores, rows, traj,
+                      stage.robot_parameters(robot), notes, len(rows), kind=stage.kind)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = ROOT / "tests" / "fixtures"
-SCORE_KEYS = {"robot", "controller", "stage", "seed", "performance", "robustness", "average"}
+SCORE_KEYS = {"robot", "controller", "stage", "kind", "seeds", "performance", "robustness", "average"}
 
 
 def env() -> dict[str, str]:

@@ -138,7 +138,7 @@ def test_ctrl_c_concurrent_runs_and_tampered_checkpoints(tmp_path):
     assert other.returncode == 0, other.stderr
     assert "of an earlier run with other inputs" in other.stderr
     assert all(r["seed"].startswith("1/") for r in read_rows(out))
-    assert json.loads((out / "scores.json").read_text())["seed"] == 1
+    assert json.loads((out / "scores.json").read_text())["seeds"] == [1]
 
 
 def test_outputs_of_an_earlier_run_with_other_inputs_are_removed(tmp_path):
@@ -151,7 +151,7 @@ def test_outputs_of_an_earlier_run_with_other_inputs_are_removed(tmp_path):
     assert_complete(second, tmp_path, "performance")
     assert "outputs of an earlier run with other inputs" in second.stderr
     assert not (tmp_path / "timeseries.png").exists() and not (tmp_path / "swingup.gif").exists()
-    assert json.loads((tmp_path / "scores.json").read_text())["seed"] == 1
+    assert json.loads((tmp_path / "scores.json").read_text())["seeds"] == [1]
 
 
 def test_ctrl_c_interrupts_a_file_spec_run_in_its_workers_and_the_rerun_resumes(tmp_path):

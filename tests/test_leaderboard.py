@@ -19,7 +19,7 @@ PUBLISHED = yaml.safe_load((ROOT / "leaderboard" / "published_v2.yml").read_text
 
 def fake_scores(perf: float, rob: float) -> dict:
     return {
-        "robot": "pendubot", "controller": "x", "stage": "v2", "seed": 0,
+        "robot": "pendubot", "controller": "x", "stage": "v2", "kind": "v2", "seeds": [0],
         "performance": {"swingup_success": 1, "swingup_time": 1.234, "energy": 8.5, "torque_cost": 2.25,
                         "torque_smoothness": 0.0123, "velocity_cost": 99.5, "realai_score": perf},
         "robustness": {"model": 0.5, "measurement_noise": 0.25, "u_noise": 1.0, "u_responsiveness": 0.9,
@@ -116,7 +116,6 @@ def test_build_rejects_unknown_names(capsys):
 def seeded(perf: float, per_seed: list[float]) -> dict:
     """A several-seed scores.json: robustness is the mean, with std/min/max."""
     s = fake_scores(perf, float(np.mean(per_seed)))
-    del s["seed"]
     s["seeds"] = list(range(len(per_seed)))
     s["std"] = {k: 0.0 for k in s["robustness"]} | {"overall": float(np.std(per_seed, ddof=1))}
     return s

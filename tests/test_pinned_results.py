@@ -69,7 +69,7 @@ def test_every_robot_and_registered_controller_has_a_committed_result():
 def test_nominal_performance_of_committed_result(folder):
     robot, name = folder.parent.name, folder.name
     committed = json.loads((folder / "scores.json").read_text())
-    assert committed["seed"] == 0 and committed["stage"] == "v2"
+    assert committed["seeds"] == [0] and committed["stage"] == "v2" and committed["kind"] == "v2"
     if "set" in committed:
         pytest.fail("a committed leaderboard result must use the controller's defaults")
     params = STAGE.robot_parameters(robot)

@@ -75,7 +75,7 @@ def test_seeds_0_4_give_the_single_seed_values_byte_for_byte_and_run_the_determi
     assert on_disk["seeds"] == [0, 1, 2, 3, 4]
     for s in range(5):
         single = json.loads((tmp_path / f"single{s}" / "scores.json").read_text())
-        assert "per_seed" not in single and single["seed"] == s
+        assert "per_seed" not in single and single["seeds"] == [s]
         assert json.dumps(on_disk["per_seed"][str(s)]) == json.dumps(single["robustness"])
         assert on_disk["performance"] == single["performance"]
         # the runs themselves: the seed's rows of the several-seed file are the single run's rows
