@@ -3,6 +3,12 @@
     python -m leaderboard.build [--robots pendubot acrobot] [--controllers tvlqr mcpilco ...] [--out DIR]
                                 [--jobs N] [--seed 0 | --seeds 0-4] [--scheduler local:N|tcp://HOST:8786] [--force]
     python -m leaderboard.build --stage v3|hw [--repetitions K | --experiments N] [...]  (leaderboard/stages.py)
+    python -m leaderboard.build --controllers my_ctl.py:CONTROLLER [--label mine] --out my_board
+
+A user's controller (``path/file.py:NAME`` among ``--controllers``, named ``--label`` or ``file.NAME`` in the
+tables) is scored afresh on every build into ``<out>/results/<robot>/<label>/`` and joins the tables, charts and
+site beside the stored results of the registered controllers (read from ``<out>``, else from the repository's
+``leaderboard/results``); README.md is then left as it is.
 
 For each (robot, controller) it scores the controller (:func:`scoring.evaluate`, over ``--seeds`` when given: the
 tables then rank by the mean and show mean ± std) into ``<out>/results/<robot>/<controller>/`` unless the stored
@@ -57,6 +63,41 @@ def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, 
     return ev.scores
 
 
+def user_controllers(specs: list[str], label: str | None) -> dict[str, str]:
+    """{label: spec} of the ``path/file.py:NAME`` controllers asked for (a missing file: one-line error)."""
+    from controllers.registry import CONTROLLERS
+    from scoring.api import controller_label
+
+    if label is not None and len(specs) != 1:
+        raise HarnessError(f"--label names one path/file.py:NAME controller, and {len(specs)} were given")
+    users: dict[str, str] = {}
+    for spec in specs:
+        path = Path(spec.rsplit(":", 1)[0])
+        if not path.is_file():
+            raise HarnessError(f"{path}: no such controller file")
+        name = label if label is not None else controller_label(spec)
+        if not name or "/" in name or name.startswith(".") or name in CONTROLLERS or name in users:
+            raise HarnessError(f"label {name!r}: taken by a registered controller or another file, or not a "
+                               "plain name (give --label NAME)")
+        users[name] = spec
+    return users
+
+
+def score_user(spec: str, robot: str, folder: Path, seeds: list[int], jobs: int, stage: str,
+               scheduler: Any = None) -> dict | None:
+    """A user's controller, scored afresh (its file is not among the inputs the stored results track)."""
+    from scoring.api import evaluate
+
+    print(f"[{robot}/{folder.name}] scoring {spec} ...", flush=True)
+    try:
+        ev = evaluate(spec, robot, stage=stage, seeds=seeds, jobs=jobs, out=folder, scheduler=scheduler,
+                      progress=False)
+    except HarnessError as err:
+        print(f"[{robot}/{folder.name}] failed ({one_line(err)}); left out of the tables", file=sys.stderr)
+        return None
+    return ev.scores
+
+
 def _client(scheduler: str | None, jobs: int) -> tuple[Any, Any]:
     """One Dask client shared by every evaluation (and the LocalCluster it owns, if any)."""
     if scheduler is None:
@@ -86,7 +127,10 @@ def main(argv: list[str] | None = None) -> int:
                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--robots", nargs="+", default=["pendubot", "acrobot"])
     ap.add_argument("--controllers", nargs="+", default=None,
-                    help="(re)score only these (default: every registered controller); the tables keep the others' stored results")
+                    help="(re)score only these (default: every registered controller); the tables keep the others' "
+                         "stored results; path/file.py:NAME adds your own controller")
+    ap.add_argument("--label", default=None,
+                    help="the name of the one path/file.py:NAME controller in the tables (default: file.NAME)")
     ap.add_argument("--out", default=str(ROOT / "leaderboard"))
     ap.add_argument("--jobs", type=int, default=0)
     ap.add_argument("--seed", type=int, default=None)
@@ -115,10 +159,18 @@ def main(argv: list[str] | None = None) -> int:
         stage = load_stage(args.stage)
         for robot in args.robots:
             stage.robot_parameters(robot)
+        from controllers.registry import is_file_spec
+
         names = args.controllers or list(CONTROLLERS)
+        users = user_controllers([n for n in names if is_file_spec(n)], args.label)
+        names = [n for n in names if not is_file_spec(n)]
         unknown = [n for n in names if n not in CONTROLLERS]
         if unknown:
-            raise HarnessError(f"unknown controller '{unknown[0]}' (valid: {', '.join(CONTROLLERS)})")
+            raise HarnessError(f"unknown controller '{unknown[0]}' (valid: {', '.join(CONTROLLERS)}, or "
+                               "path/file.py:NAME for your own)")
+        if users and stage.kind != "v2":
+            raise HarnessError(f"a path/file.py:NAME controller joins the v2 leaderboard only, not stage "
+                               f"{stage.name} (kind {stage.kind}) yet")
         if args.scheduler is not None:
             from scoring.dask_backend import parse_scheduler
 
@@ -135,6 +187,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
     out = Path(args.out)
+    if users and out.resolve() == (ROOT / "leaderboard").resolve():
+        print("error: give --out DIR for a board with your own controller (the repository's leaderboard/ holds the "
+              "registered controllers' results only)", file=sys.stderr)
+        return 2
     if stage.kind != "v2":  # v3 / hw: leaderboard/stages.py
         return stages.build_stage(stage, args.robots, names, out, seeds, runs, args.force,
                                   readme=out.resolve() == (ROOT / "leaderboard").resolve())
@@ -145,13 +201,17 @@ def main(argv: list[str] | None = None) -> int:
         for name in CONTROLLERS:
             folder = out / "results" / robot / name
             if name not in names:  # not asked for: its stored result (if any) still belongs in the tables
-                if (folder / "scores.json").is_file():
-                    results[robot][name] = json.loads((folder / "scores.json").read_text())
+                stored = folder / "scores.json"
+                if not stored.is_file() and users:  # a user's board in its own folder: the repository's results
+                    stored = ROOT / "leaderboard" / "results" / robot / name / "scores.json"
+                if stored.is_file():
+                    results[robot][name] = json.loads(stored.read_text())
                 continue
             if not is_available(name):
                 print(f"[{robot}/{name}] not implemented yet, left out")
                 continue
             todo.append((robot, name, folder))
+        todo.extend((robot, label, out / "results" / robot / label) for label in users)
     jobs = args.jobs or 0
     try:
         client, backend = _client(args.scheduler, jobs or 2)
@@ -161,7 +221,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         def one(item: tuple[str, str, Path]) -> dict | None:
             robot, name, folder = item
+            if name in users:
+                return score_user(users[name], robot, folder, seeds, jobs, stage.source, client)
             return score_one(name, robot, folder, seeds, jobs, stage.source, args.force, scheduler=client)
+
 
         if client is None:
             scored = [one(item) for item in todo]
@@ -177,7 +240,10 @@ def main(argv: list[str] | None = None) -> int:
         for name in CONTROLLERS:
             if (robot, name) in order and scored[order[(robot, name)]] is not None:
                 res[name] = scored[order[(robot, name)]]
-        results[robot] = {n: res[n] for n in CONTROLLERS if n in res}
+        for label in users:
+            if scored[order[(robot, label)]] is not None:
+                res[label] = scored[order[(robot, label)]]
+        results[robot] = {n: res[n] for n in [*CONTROLLERS, *users] if n in res}
     md_parts = []
     for robot, res in results.items():
         tables = all_tables(res, published.get(robot, {}))
@@ -194,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     from leaderboard.site import refresh_other_pages
 
     pages += refresh_other_pages(out, "v2")  # the v3 / hw pages from their stored results
-    if out.resolve() == (ROOT / "leaderboard").resolve():
+    if out.resolve() == (ROOT / "leaderboard").resolve() and not users:
         update_readme("\n".join(md_parts))
     print(f"wrote {len(pages)} pages; open {out / 'site' / 'index.html'}")
     return 0

@@ -3,6 +3,7 @@
     import scoring
     ev = scoring.evaluate("mcpilco", "pendubot", seeds="0-4")
     scoring.score_trajectory("trajectory.csv", "pendubot")
+    scoring.evaluate(scoring.from_policy(policy, "pendubot"), "pendubot", stage="v3")  # an RL policy
 
 The API is imported on first use (the CLI and the worker pool's fork server start without it).
 """
@@ -11,10 +12,14 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["Evaluation", "evaluate", "score_trajectory"]
+__all__ = ["Evaluation", "evaluate", "from_policy", "score_trajectory"]
 
 
 def __getattr__(name: str) -> Any:
+    if name == "from_policy":
+        from scoring.policy import from_policy
+
+        return from_policy
     if name in __all__:
         from scoring import api
 

@@ -4,7 +4,7 @@ import pytest
 gym = pytest.importorskip("gymnasium")
 
 from controllers.base import OpenLoopController
-from simulator.gym_env import DoublePendulumEnv
+from scoring.gym_env import DoublePendulumEnv
 from simulator.simulate import simulate
 from simulator.stage import load_stage
 
@@ -19,10 +19,10 @@ def test_env_checker_passes_with_the_render_check():
 def test_registered_ids_and_rgb_array_rendering():
     from gymnasium.utils.env_checker import check_env
 
-    from simulator.gym_env import ENV_IDS
+    from scoring.gym_env import ENV_IDS
 
-    assert {"dpbench/Pendubot-v2", "dpbench/Acrobot-v2"} <= set(ENV_IDS)
-    env = gym.make("dpbench/Pendubot-v2", render_mode="rgb_array")
+    assert ENV_IDS == ["dpbench/Pendubot-v0", "dpbench/Acrobot-v0"]
+    env = gym.make("dpbench/Pendubot-v0", render_mode="rgb_array")
     check_env(env.unwrapped)
     env.reset(seed=0)
     frame = env.render()
@@ -30,7 +30,7 @@ def test_registered_ids_and_rgb_array_rendering():
     for _ in range(300):
         env.step(np.array([1.0]))
     assert not np.array_equal(env.render(), frame)  # the links moved
-    acro = gym.make("simulator.gym_env:dpbench/Acrobot-v2")
+    acro = gym.make("scoring.gym_env:dpbench/Acrobot-v0")
     assert acro.unwrapped.joint == 1 and acro.unwrapped.render() is None
     with pytest.raises(ValueError, match="render_mode"):
         DoublePendulumEnv("pendubot", render_mode="human")

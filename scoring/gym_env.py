@@ -1,26 +1,34 @@
-"""Gymnasium environment over the project's simulator (optional extra: ``pip install .[gym]``).
+"""Gymnasium environment over the project's simulator (optional extra: ``pip install .[gym]``), and
+:func:`from_policy`, which makes a trained observation -> action policy a controller the full benchmark scores.
 
-``DoublePendulumEnv(robot="pendubot")``
+``DoublePendulumEnv(robot="pendubot", stage="v2")``
 
 * Observation: the measured state [q1, q2, q1', q2'] (rad, rad/s), float64, q1 measured from hanging down, q2
-  relative to link 1; optional "vel" measurement noise (``meas_noise_sigma``) drawn from the env's seeded generator.
+  relative to link 1 (what a controller's ``get_control(t, x)`` gets); optional "vel" measurement noise
+  (``meas_noise_sigma``) drawn from the env's seeded generator.
 * Action: the torque of the actuated joint, Box(-tl, tl) in Nm, shape (1,) (joint 1 for the pendubot, joint 2 for
   the acrobot); held for one step of ``dt`` (stage v2: 2 ms, RK4).
-* Start: x0 = [0, 0, 0, 0] (hanging), or ``reset(options={"x0": ...})``.
+* Start: the stage's x0 (hanging), or ``reset(options={"x0": ...})``.
 * Reward: minus the stage's quadratic free-cost weights, -(e^T Q e + u^T R u) dt with e the state error to the
   goal (angles wrapped to the top), so the optimum is balancing upright with no torque.
-* Episode: never terminates; truncated after t_final (stage v2: 10 s = 5000 steps).
-
+* Episode: never terminates; truncated after t_final (stage v2: 10 s = 5000 steps). The final step's ``info``
+  has ``score`` (the episode's RealAI performance score, scored as the stage's nominal run is) and
+  ``performance`` (its criteria, scoring.performance.score_trajectory); every step's ``info`` has ``t``.
 * Rendering: ``render_mode="rgb_array"`` returns the two links as a (500, 500, 3) uint8 image.
 
-Registered ids (importing this module registers them): ``dpbench/Pendubot-v2`` and ``dpbench/Acrobot-v2``, one per
-robot and stage file (``simulator/stages/<stage>.yml``)::
+Ids: ``dpbench/Pendubot-v0`` and ``dpbench/Acrobot-v0`` (``-v0``: the version of this env, gymnasium's
+convention); the stage is a make argument (``stage="v2"``, the default, or a stage file of kind v2)::
 
-    import gymnasium, simulator.gym_env
-    env = gymnasium.make("dpbench/Pendubot-v2", render_mode="rgb_array")
-    # or, without the import: gymnasium.make("simulator.gym_env:dpbench/Pendubot-v2")
+    import gymnasium
+    env = gymnasium.make("scoring.gym_env:dpbench/Pendubot-v0", render_mode="rgb_array")  # imports this module
+    # or: import scoring.gym_env; gymnasium.make("dpbench/Pendubot-v0", stage="v2")
 
-Version history: v0 (this one).
+Stages v3 (resets between control segments) and hw (torque pulses, a passive motor) are not environments: a
+policy trained here is scored on them with the full benchmark, ``scoring.evaluate(from_policy(fn, robot),
+robot, stage="v3")``. (Gymnasium 1.x loads no ``gymnasium.envs`` entry points, so the module-prefixed id is what
+makes ``gymnasium.make`` work without an import.)
+
+Version history: v0 (this one; the ids were ``-v2`` before, which gymnasium read as a version).
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ from simulator.integrators import INTEGRATORS
 from simulator.plant import constants
 from simulator.simulate import rhs_rows
 from simulator.stage import load_stage, time_grid
+from simulator.trajectory import Trajectory
 
 try:
     import gymnasium as gym
@@ -50,6 +59,10 @@ class DoublePendulumEnv(gym.Env):
             raise ValueError(f"render_mode {render_mode!r}: expected one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
         self.stage = load_stage(stage)
+        if self.stage.kind != "v2":
+            raise ValueError(f"stage {self.stage.name} is of kind {self.stage.kind}: the env runs stages of kind v2; "
+                             "score a policy on it with scoring.evaluate(from_policy(fn, robot), robot, "
+                             f"stage={self.stage.name!r})")
         self.params = self.stage.robot_parameters(robot)
         self.c = constants([self.params])
         self.joint = 0 if self.params.actuation[0] else 1
@@ -65,18 +78,29 @@ class DoublePendulumEnv(gym.Env):
         self.meas_noise_sigma = float(meas_noise_sigma)
         self.x = np.zeros(4)
         self.k = 0
+        n = len(self.times)
+        self._X, self._U, self._X_meas = np.zeros((n, 4)), np.zeros((n - 1, 2)), np.zeros((n - 1, 4))
 
     def _observe(self) -> np.ndarray:
         obs = self.x.copy()
         if self.meas_noise_sigma > 0.0:
             obs[2:] += self.meas_noise_sigma * self.np_random.standard_normal(2)
+        if self.k < len(self._X_meas):
+            self._X_meas[self.k] = obs
         return obs
+
+    def episode(self) -> Trajectory:
+        """The episode so far (true states, applied torques, observations) as a trajectory."""
+        k = self.k
+        return Trajectory(T=self.times[: k + 1].copy(), X=self._X[: k + 1].copy(), U=self._U[:k].copy(),
+                          X_meas=self._X_meas[:k].copy(), U_con=self._U[:k].copy())
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         x0 = (options or {}).get("x0", self.stage.x0)
         self.x = np.asarray(x0, dtype=float).reshape(4).copy()
         self.k = 0
+        self._X[0] = self.x
         return self._observe(), {"t": float(self.times[0])}
 
     def step(self, action):
@@ -89,10 +113,19 @@ class DoublePendulumEnv(gym.Env):
         e[0] = np.mod(x[0], 2 * np.pi) - np.pi
         e[1] = np.mod(x[1] + np.pi, 2 * np.pi) - np.pi
         reward = -float((e @ (self.Q * e) + self.R * u[self.joint] ** 2) * dt)
+        self._U[self.k] = u
         self.x = x
         self.k += 1
+        self._X[self.k] = x
         truncated = self.k >= len(self.times) - 1
-        return self._observe(), reward, False, truncated, {"t": float(self.times[self.k])}
+        info: dict[str, Any] = {"t": float(self.times[self.k])}
+        if truncated:
+            from scoring.performance import score_trajectory
+
+            with np.errstate(over="ignore", invalid="ignore"):
+                perf = score_trajectory(self.episode(), self.params, stage=self.stage.source)
+            info |= {"score": perf["realai_score"], "performance": perf}
+        return self._observe(), reward, False, truncated, info
 
     def render(self) -> np.ndarray | None:
         """An RGB image (500, 500, 3) of the pendulum (``render_mode="rgb_array"``), else None."""
@@ -120,19 +153,19 @@ class DoublePendulumEnv(gym.Env):
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-def register_envs() -> list[str]:
-    """Register ``dpbench/<Robot>-<stage>`` for every robot of every stage file; returns the ids."""
-    from simulator.stage import available_stages
+ROBOTS = ("pendubot", "acrobot")
+VERSION = 0
 
+
+def register_envs() -> list[str]:
+    """Register ``dpbench/<Robot>-v0`` for each robot (the stage: a make argument); returns the ids."""
     ids = []
-    for stage in available_stages():
-        for robot in load_stage(stage).robots:
-            env_id = f"dpbench/{robot.capitalize()}-{stage}"
-            if env_id not in gym.registry:
-                gym.register(id=env_id, entry_point="simulator.gym_env:DoublePendulumEnv",
-                             kwargs={"robot": robot, "stage": stage},
-                             max_episode_steps=None, disable_env_checker=False)
-            ids.append(env_id)
+    for robot in ROBOTS:
+        env_id = f"dpbench/{robot.capitalize()}-v{VERSION}"
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="scoring.gym_env:DoublePendulumEnv", kwargs={"robot": robot},
+                         max_episode_steps=None, disable_env_checker=False)
+        ids.append(env_id)
     return ids
 
 
