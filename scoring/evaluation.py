@@ -211,7 +211,7 @@ class Evaluation:
         if self.kind == "v2":
             parts = [f"{k} {v}" for k, v in self.summary() if k in ("performance (RealAI)", "overall", "average")]
         else:
-            parts = [f"{k} {v}" for k, v in self.summary()[:2]]
+            parts = [f"{k} {v}" for k, v in self.summary()[:2 if self.kind == "v3" else 3]]
         notes = f", {len(self.notes)} notes" if self.notes else ""
         return (f"<Evaluation {self.controller} on {self.robot}, stage {self.stage} ({seeds}): "
                 f"{', '.join(parts)}{notes}>")

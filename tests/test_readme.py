@@ -92,3 +92,25 @@ def test_readme_is_short_starts_with_its_title_and_points_inside_the_repository(
 def test_docs_name_no_file_outside_the_repository():
     for page in sorted((ROOT / "docs").rglob("*.md")):
         assert "../shared" not in page.read_text(), page
+
+
+def test_readme_stages_example_prints_what_the_readme_shows(tmp_path):
+    """The one API on v2, v3 and hw: the README's lines, the chaotic numbers (robustness, average, the v3 uptime
+    scores, the hw scores) within CHAOTIC_TOL, the rest (labels, counts, the performance score) as printed."""
+    block = section("readme-stages")
+    code, shown = fenced(block, "python"), fenced(block, "text").strip().splitlines()
+    assert 'stage=stage' in code and '("v2", "v3", "hw")' in code
+    script = tmp_path / "stages.py"
+    script.write_text(code)
+    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env(), capture_output=True, text=True,
+                          timeout=900, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    printed = proc.stdout.strip().splitlines()
+    assert len(printed) == len(shown) == 3, (printed, shown)
+    for got, want in zip(printed, shown, strict=True):
+        number = r"\d+\.\d+"
+        assert re.sub(number, "#", got) == re.sub(number, "#", want), (got, want)
+        got_n, want_n = (list(map(float, re.findall(number, s))) for s in (got, want))
+        if "stage v2" in want:
+            assert got_n[0] == want_n[0], (got, want)  # the nominal run's RealAI score: not chaotic
+        assert all(abs(a - b) <= CHAOTIC_TOL for a, b in zip(got_n, want_n, strict=True)), (got, want)
