@@ -18,6 +18,7 @@ import os
 import shutil
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -89,6 +90,42 @@ def _resolve_controller(controller: Any, robot: str) -> tuple[str, Any]:
     if not _check_copyable(name, made, factory=factory is not None):
         made = FactoryPerRun(name, lambda r: as_controller(factory(r), f"controller {name}"), robot, made)
     return name, made
+
+
+#: above this estimated robustness time a plain (per-run) controller gets :func:`speed_hint`'s line
+SLOW_S = 30.0
+
+
+def _stderr(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def plain_controller(spec: str, obj: Any) -> bool:
+    """True when the controller has no batch methods: an object without them, or a user's file that defines no
+    ``get_control_batch`` (read as text, not run: its code runs only in the workers). Registered controllers: False
+    (docs/controllers.md says which are batched)."""
+    from controllers.registry import is_file_spec
+    from simulator.controller import has_batch
+
+    if obj is not None:
+        return not has_batch(obj)
+    if is_file_spec(spec):
+        try:
+            return "get_control_batch" not in Path(spec.rsplit(":", 1)[0]).read_text(errors="replace")
+        except OSError:
+            return False
+    return False
+
+
+def speed_hint(spec: str, obj: Any, nominal_s: float, n_runs: int, jobs: int) -> str | None:
+    """One line when a plain controller's robustness runs will take more than :data:`SLOW_S`: estimated from the
+    nominal run's wall time (one run) times the runs per worker; None otherwise."""
+    estimate = nominal_s * n_runs / max(1, jobs)
+    if estimate <= SLOW_S or not plain_controller(spec, obj):
+        return None
+    return (f"hint: the {n_runs} robustness runs will take about {estimate:.0f} s: the controller has no batch "
+            "method, so every run steps its own copy; get_control_batch(t, X) runs all of a chunk at once "
+            "(docs/controllers.md, 'The batch interface')")
 
 
 class _EarlyFigures:
@@ -198,10 +235,15 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                 checkpoint = (out_path if out_path is not None else Path(tmp.name)) / ".checkpoint"
             # pooled: the nominal run and the chunks go to the workers now, and the nominal run's score and plots
             # are made here while they compute the chunks
+            t_start = time.perf_counter()
             started = bench.start(checkpoint, nominal=criteria in ("all", "performance"))
             nominal_plotted = False
             if criteria in ("all", "performance"):
                 nominal, failure = started.nominal()
+                if checkpoint is not None:
+                    hint = speed_hint(spec, obj, time.perf_counter() - t_start, len(bench.runs), jobs)
+                    if hint:
+                        (notice or _stderr)(hint)
                 if nominal is not None:
                     traj = nominal.trajectory(0)
                 if failure is not None:
