@@ -11,8 +11,10 @@ The recipe: stage v2 ``--variant report`` (from a random policy, nominal particl
 v3 ``global`` (``mcpilco_global``), stage hw ``hw`` (retrains ``--init``, required, on the hardware-like robot:
 ``mcpilco_hw``). The flags replace recipe keys (``--settings``: a YAML of recipe keys, ``common`` and / or a robot's
 entry). Writes ``DIR/policy.npz`` + ``policy.json`` (the record), ``DIR/trials/`` and ``DIR/train.log`` (default DIR:
-``runs/train/<robot>_<recipe>_seed<N>``), with a progress bar. Single-threaded float64 torch: the same seed gives
-the same policy bytes on the same machine. Bad input: a one-line error, exit status 2.
+``runs/train/<robot>_<recipe>_seed<N>``; never ``trained_policies/`` unless given), with a progress bar over the
+recipe's optimisation steps (total and ETA; the first model fit and torch's compilation shown as their own step
+before it). Single-threaded float64 torch: the same seed gives the same policy bytes on the same machine. Bad input:
+a one-line error, exit status 2. Ctrl-C: one line, exit status 130; the finished trials stay in ``DIR/trials/``.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import argparse
 import os
 import shlex
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -161,6 +164,34 @@ def _init(args: argparse.Namespace, name: str) -> Any:
     return resolve_init(args.robot, spec, plain=name in ("global", "hw"))
 
 
+def total_steps(rec: Any, init: Any) -> int:
+    """The optimisation steps the recipe asks for (the bar's total; a trial that stops early leaves some out)."""
+    steps = sum(rec.steps[min(k - 1, len(rec.steps) - 1)] for k in range(1, rec.n_trials + 1))
+    if rec.n_starts > 1 and init is None:
+        steps += rec.n_starts * rec.start_steps
+    return steps
+
+
+def _counted(bar: Any, desc: str, progress: Any, total: int, compiling: bool, log: Any) -> Any:
+    """``progress`` with the bar's total, and the time before the first step (the first model fit and, with
+    ``compiling``, torch's compilation) as its own step: the bar's clock, and so its ETA, start after it."""
+    first = {"pending": True, "t0": time.perf_counter()}
+    bar.total = total
+    bar.set_description_str(f"{desc}: first model fit" + (" and torch compile (--no-compile skips it)"
+                                                            if compiling else ""))
+
+    def step(trial: int, k: int, J: float) -> None:
+        if first["pending"]:
+            first["pending"] = False
+            log(f"first step after {time.perf_counter() - first['t0']:.0f} s (model fit"
+                + (", torch compile)" if compiling else ")"))
+            bar.set_description_str(desc)
+            bar.reset(total=total)
+        progress(trial, k, J)
+
+    return step
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """The command (module docstring). Training sets torch's process-wide settings (one thread, float64, the flush of
     subnormals as the recipe says); they are restored on return, so that ``main(argv)`` called in a process (the
@@ -202,8 +233,15 @@ def main(argv: Sequence[str] | None = None) -> None:
         with log_file:
             bar, log, progress = training_log(log_file, f"{args.robot} {name}")
             log(f"command: {command}")
+            progress = _counted(bar, f"{args.robot} {name}", progress, total_steps(rec, init), rec.opt.compile, log)
             try:
                 result = learn(rec, args.seed, init, out, log, progress, stage=stage)
+            except KeyboardInterrupt:
+                bar.close()
+                log_file.write(f"{time.strftime('%H:%M:%S')} interrupted\n")
+                print(f"interrupted: the finished trials are kept in {out / 'trials'} (log {out / 'train.log'}); "
+                      "no policy.npz written", file=sys.stderr)
+                sys.exit(130)
             finally:
                 bar.close()
             meta = training_record(rec, result, command, args.seed, init)
