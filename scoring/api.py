@@ -12,8 +12,6 @@ the controller with its data files; comparing with stored or published results i
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import os
 import shutil
 import sys
@@ -27,7 +25,6 @@ import numpy as np
 
 from scoring.evaluation import (
     PERF_KEYS,
-    ROB_KEYS,
     Evaluation,
     controller_label,
     plot_nominal,
@@ -37,7 +34,7 @@ from scoring.evaluation import (
 from scoring.machine import machine
 from scoring.outputs import FINAL_OUTPUTS, RUN_MARKER, clear_stale_outputs, json_safe, open_out
 from scoring.seeds import parse_seeds, seed_list
-from simulator.common import HarnessError, ParameterError, write_atomic
+from simulator.common import HarnessError, ParameterError
 from simulator.errors import shown
 
 CRITERIA = ("all", "performance", "robustness")
@@ -307,20 +304,6 @@ def score_trajectory(path_or_frame: Any, robot: str, *, stage: str = "v2", param
     from simulator.trajectory import CSV_COLUMNS, read_trajectory_csv
 
     st = load_stage(stage)
-    if st.kind != "v2":
-        from scoring.stages_cli import stage_evaluation
-
-        for flag, value, default in (("criteria", criteria, "all"), ("params", params, None),
-                                     ("scheduler", scheduler, None)):
-            if value != default:
-                raise HarnessError(f"{flag} does not apply to stage {st.name} (kind {st.kind}): "
-                                   + ("its plant is defined by the stage file; copy and edit that instead"
-                                      if flag == "params" else "it has no robustness sweeps to spread"))
-        spec, obj = _resolve_controller(controller, robot)
-        return stage_evaluation(spec, obj, robot, st, seed_values, out=out, plots=plots, progress=progress,
-                                overrides=overrides, runs=runs)
-    if runs is not None:
-        raise HarnessError(f"runs (repetitions or experiments) is for a v3 or hw stage, not {st.name} (kind v2)")
     plant = load_params(robot, params, st)
     if isinstance(path_or_frame, (str, os.PathLike)):
         name = str(path_or_frame)

@@ -13,8 +13,8 @@ import pytest
 
 gym = pytest.importorskip("gymnasium")
 
-import scoring  # noqa: E402
-from tests.cli import ROOT, env  # noqa: E402
+import scoring
+from tests.cli import ROOT, env
 
 
 def test_make_without_import_and_no_version_warning():

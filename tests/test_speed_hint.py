@@ -5,7 +5,6 @@ with the threshold lowered to 0 s (the estimate itself is checked on its own).""
 from __future__ import annotations
 
 import numpy as np
-
 import pytest
 
 import scoring
