@@ -38,7 +38,6 @@ __all__ = ["COMMON", "README_END", "README_START", "input_fingerprint", "main", 
 def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, stage: str, force: bool,
               scheduler: Any = None) -> dict | None:
     """Stored scores when their inputs are unchanged, else a fresh evaluation. None if it failed."""
-    from scoring.api import evaluate
     from scoring.machine import reuse_note
 
     seed_key: int | list[int] = seeds[0] if len(seeds) == 1 else seeds
@@ -51,15 +50,26 @@ def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, 
         return stored
     print(f"[{robot}/{name}] scoring ...", flush=True)
     t0 = time.perf_counter()
-    try:
-        ev = evaluate(name, robot, stage=stage, seeds=seeds, jobs=jobs, out=folder, scheduler=scheduler,
-                      progress=False)
-    except HarnessError as err:
-        print(f"[{robot}/{name}] failed ({one_line(err)}); left out of the tables", file=sys.stderr)
+    scores = _scored(name, robot, folder, seeds, jobs, stage, scheduler)
+    if scores is None:
         return None
     record = {"fingerprint": fp, "stage": stage, "wall_s": round(time.perf_counter() - t0, 1)}
     record |= {"seed": seeds[0]} if len(seeds) == 1 else {"seeds": seeds}
     write_atomic(inputs, json.dumps(record, indent=1) + "\n")
+    return scores
+
+
+def _scored(spec: str, robot: str, folder: Path, seeds: list[int], jobs: int, stage: str,
+            scheduler: Any) -> dict | None:
+    """:func:`scoring.evaluate` into ``folder``: its scores, or None (one line on stderr) if it failed."""
+    from scoring.api import evaluate
+
+    try:
+        ev = evaluate(spec, robot, stage=stage, seeds=seeds, jobs=jobs, out=folder, scheduler=scheduler,
+                      progress=False)
+    except HarnessError as err:
+        print(f"[{robot}/{folder.name}] failed ({one_line(err)}); left out of the tables", file=sys.stderr)
+        return None
     return ev.scores
 
 
@@ -86,16 +96,8 @@ def user_controllers(specs: list[str], label: str | None) -> dict[str, str]:
 def score_user(spec: str, robot: str, folder: Path, seeds: list[int], jobs: int, stage: str,
                scheduler: Any = None) -> dict | None:
     """A user's controller, scored afresh (its file is not among the inputs the stored results track)."""
-    from scoring.api import evaluate
-
     print(f"[{robot}/{folder.name}] scoring {spec} ...", flush=True)
-    try:
-        ev = evaluate(spec, robot, stage=stage, seeds=seeds, jobs=jobs, out=folder, scheduler=scheduler,
-                      progress=False)
-    except HarnessError as err:
-        print(f"[{robot}/{folder.name}] failed ({one_line(err)}); left out of the tables", file=sys.stderr)
-        return None
-    return ev.scores
+    return _scored(spec, robot, folder, seeds, jobs, stage, scheduler)
 
 
 def _client(scheduler: str | None, jobs: int) -> tuple[Any, Any]:

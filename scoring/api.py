@@ -25,6 +25,7 @@ import numpy as np
 
 from scoring.evaluation import (
     PERF_KEYS,
+    ROB_KEYS,
     Evaluation,
     controller_label,
     plot_nominal,
@@ -326,5 +327,18 @@ def score_trajectory(path_or_frame: Any, robot: str, *, stage: str = "v2", param
     return json_safe({k: perf[k] for k in PERF_KEYS})
 
 
-__all__ = ["FINAL_OUTPUTS", "RUN_MARKER", "Evaluation", "clear_stale_outputs", "evaluate", "json_safe", "open_out",
-           "parse_seeds", "score_trajectory"]
+__all__ = [
+    "FINAL_OUTPUTS",
+    "PERF_KEYS",
+    "ROB_KEYS",
+    "RUN_MARKER",
+    "Evaluation",
+    "clear_stale_outputs",
+    "controller_label",
+    "evaluate",
+    "json_safe",
+    "open_out",
+    "parse_seeds",
+    "score_trajectory",
+    "seed_statistics",
+]

@@ -35,16 +35,21 @@ def numbers(line: str) -> tuple[str, dict[str, float]]:
     return label, {key: float(value) for key, value in found}
 
 
-def test_readme_example_prints_what_the_readme_shows(tmp_path):
-    block = section("readme-example")
+def run_example(tmp_path, name: str) -> tuple[str, list[str], list[str]]:
+    """(code, printed lines, the lines the README shows) of the README block ``name``, run as written."""
+    block = section(name)
     code, shown = fenced(block, "python"), fenced(block, "text").strip().splitlines()
-    assert "scoring.evaluate(" in code and "def get_control_batch" in code
-    script = tmp_path / "example.py"
+    script = tmp_path / f"{name}.py"
     script.write_text(code)
     proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env(), capture_output=True, text=True,
                           timeout=900, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    printed = proc.stdout.strip().splitlines()
+    return code, proc.stdout.strip().splitlines(), shown
+
+
+def test_readme_example_prints_what_the_readme_shows(tmp_path):
+    code, printed, shown = run_example(tmp_path, "readme-example")
+    assert "scoring.evaluate(" in code and "def get_control_batch" in code
     assert len(printed) == len(shown) == 2, (printed, shown)
     for got_line, want_line in zip(printed, shown, strict=True):
         got_label, got = numbers(got_line)
@@ -97,15 +102,8 @@ def test_docs_name_no_file_outside_the_repository():
 def test_readme_stages_example_prints_what_the_readme_shows(tmp_path):
     """The one API on v2, v3 and hw: the README's lines, the chaotic numbers (robustness, average, the v3 uptime
     scores, the hw scores) within CHAOTIC_TOL, the rest (labels, counts, the performance score) as printed."""
-    block = section("readme-stages")
-    code, shown = fenced(block, "python"), fenced(block, "text").strip().splitlines()
+    code, printed, shown = run_example(tmp_path, "readme-stages")
     assert 'stage=stage' in code and '("v2", "v3", "hw")' in code
-    script = tmp_path / "stages.py"
-    script.write_text(code)
-    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env(), capture_output=True, text=True,
-                          timeout=900, check=False)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    printed = proc.stdout.strip().splitlines()
     assert len(printed) == len(shown) == 3, (printed, shown)
     for got, want in zip(printed, shown, strict=True):
         number = r"\d+\.\d+"
