@@ -18,13 +18,14 @@ from simulator.stage import Stage
 
 ROOT = Path(__file__).resolve().parents[1]
 README_START, README_END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
-#: what every result depends on (the gymnasium env and the simulator CLI do not enter any score)
+#: what every result depends on (the gymnasium env, scoring/policy.py and the simulator CLI do not enter any score)
 COMMON = ["simulator/parameters.py", "simulator/plant.py", "simulator/integrators.py", "simulator/disturbances.py",
           "simulator/simulate.py", "simulator/kernels.py", "simulator/stage.py", "simulator/trajectory.py",
           "simulator/errors.py", "simulator/common.py", "simulator/controller.py", "simulator/jit.py",
           "simulator/yaml_loader.py", "simulator/validate.py", "simulator/data",
           "simulator/stages",
           "scoring/robustness.py", "scoring/performance.py", "scoring/runner.py", "scoring/run.py", "scoring/api.py",
+          "scoring/evaluation.py",
           "scoring/jobs.py", "scoring/seeds.py", "scoring/chunks.py", "scoring/checkpoints.py", "scoring/pool.py",
           "scoring/outputs.py",
           "controllers/base.py", "controllers/registry.py", "controllers/lqr.py", "controllers/lqr.yml",

@@ -9,8 +9,9 @@
     python -m scoring.run --list
 
 Writes into ``--out`` (default ``results/<robot>/<controller>``): ``trajectory.csv`` (reference layout),
-``scores.json``, ``robustness_runs.csv``, the robustness plots, ``timeseries.png`` and ``swingup.gif``; prints this
-controller's scores next to the stored baseline results. Bad input: one-line error, exit status 2. A thin layer
+``scores.json``, ``robustness_runs.csv``, the robustness plots, ``timeseries.png`` and ``swingup.gif`` (stages v3
+and hw: their own tables and plots); prints this controller's scores next to the stored results and the published
+rows of the same stage (``leaderboard.compare``), on every stage. Bad input: one-line error, exit status 2. A thin layer
 over :func:`scoring.evaluate` and :func:`scoring.score_trajectory`.
 """
 

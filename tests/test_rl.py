@@ -76,7 +76,18 @@ def test_from_policy_plain_function_on_every_stage():
             assert ev.performance["realai_score"] == infos[-1]["score"]
 
 
-def test_stable_baselines3_model_scored_with_the_full_benchmark():
+@pytest.fixture
+def float32_torch():
+    """stable-baselines3 builds float32 networks: torch's default dtype as a fresh process has it (other tests of
+    the same worker set float64), restored after."""
+    torch = pytest.importorskip("torch")
+    old = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float32)
+    yield
+    torch.set_default_dtype(old)
+
+
+def test_stable_baselines3_model_scored_with_the_full_benchmark(float32_torch):
     sb3 = pytest.importorskip("stable_baselines3")
     model = sb3.PPO("MlpPolicy", gym.make("scoring.gym_env:dpbench/Pendubot-v0"), seed=0, n_steps=64,
                     batch_size=64, device="cpu")

@@ -223,10 +223,13 @@ def test_a_broken_user_stage_is_a_one_line_error_with_exit_status_2(tmp_path, ch
                           message)
 
 
-def test_a_stage_of_another_kind_is_a_one_line_error_in_the_v2_api(tmp_path):
+def test_a_stage_of_another_kind_runs_through_the_same_api_and_v2_options_are_one_line_errors(tmp_path):
     import scoring
+    from simulator.common import HarnessError
 
-    with pytest.raises(StageError, match="kind v3: it has no 'robustness' section"):
-        scoring.evaluate("lqr", "pendubot", stage="v3", progress=False)
+    ev = scoring.evaluate("lqr", "pendubot", stage="v3", runs=1, progress=False)  # the one API (tests/test_one_api.py)
+    assert ev.kind == "v3" and ev.robustness is None
+    with pytest.raises(HarnessError, match="params does not apply to stage v3"):
+        scoring.evaluate("lqr", "pendubot", stage="v3", params="x.yml", progress=False)
     assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--stage", str(tmp_path / "none.yml"),
                               "--out", str(tmp_path / "o"), "--quiet"), "does not exist")
