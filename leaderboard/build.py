@@ -170,9 +170,6 @@ def main(argv: list[str] | None = None) -> int:
         if unknown:
             raise HarnessError(f"unknown controller '{unknown[0]}' (valid: {', '.join(CONTROLLERS)}, or "
                                "path/file.py:NAME for your own)")
-        if users and stage.kind != "v2":
-            raise HarnessError(f"a path/file.py:NAME controller joins the v2 leaderboard only, not stage "
-                               f"{stage.name} (kind {stage.kind}) yet")
         if args.scheduler is not None:
             from scoring.dask_backend import parse_scheduler
 
@@ -195,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if stage.kind != "v2":  # v3 / hw: leaderboard/stages.py
         return stages.build_stage(stage, args.robots, names, out, seeds, runs, args.force,
-                                  readme=out.resolve() == (ROOT / "leaderboard").resolve())
+                                  readme=out.resolve() == (ROOT / "leaderboard").resolve(), users=users)
     published = compare.published()
     results: dict[str, dict[str, dict]] = {robot: {} for robot in args.robots}
     todo: list[tuple[str, str, Path]] = []

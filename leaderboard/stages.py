@@ -54,12 +54,15 @@ def failure_scores(name: str, robot: str, stage: Stage, seeds: list[int], runs: 
 
 
 def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int], runs: int | None,
-              force: bool) -> dict:
-    """Stored scores when their inputs are unchanged, else a fresh evaluation (a failure row if it fails)."""
+              force: bool, spec: str | None = None) -> dict:
+    """Stored scores when their inputs are unchanged, else a fresh evaluation (a failure row if it fails).
+    ``spec``: a user's ``path/file.py:NAME`` shown as ``name``, scored afresh every time."""
     from scoring.machine import reuse_note
-    from scoring.stages_cli import evaluate_stage
 
     n_runs = default_runs(stage) if runs is None else runs
+    if spec is not None:
+        print(f"[{stage.name} {robot}/{name}] scoring {spec} ...", flush=True)
+        return _evaluated(spec, name, robot, folder, stage, seeds, runs, n_runs)
     key = f"{stage.kind}:{stage.name}:{stage.sha256}:runs={n_runs}"
     fp = input_fingerprint(name, robot, key, seeds[0] if len(seeds) == 1 else seeds, extra_files=STAGE_CODE)
     inputs, stored = read_json(folder / "inputs.json"), read_json(folder / "scores.json")
@@ -68,16 +71,7 @@ def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int
         return stored
     print(f"[{stage.name} {robot}/{name}] scoring ...", flush=True)
     t0 = time.perf_counter()
-    try:
-        scores = evaluate_stage(name, robot, stage, seeds, folder, plots=True, quiet=not sys.stderr.isatty(),
-                                runs=runs)
-    except HarnessError as err:  # e.g. a controller that cannot be built for this stage's plant
-        reason = one_line(err)
-        print(f"[{stage.name} {robot}/{name}] failed ({reason}); scored 0", file=sys.stderr)
-        for f in OUTPUTS:
-            (folder / f).unlink(missing_ok=True)
-        scores = failure_scores(name, robot, stage, seeds, n_runs, reason)
-        write_atomic(folder / "scores.json", json.dumps(scores, indent=1))
+    scores = _evaluated(name, name, robot, folder, stage, seeds, runs, n_runs)
     record = {"fingerprint": fp, "stage": stage.name, "stage_sha256": stage.sha256, "runs": n_runs,
               "wall_s": round(time.perf_counter() - t0, 1)}
     record |= {"seed": seeds[0]} if len(seeds) == 1 else {"seeds": seeds}
@@ -85,6 +79,25 @@ def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int
     return scores
 
 
+
+
+def _evaluated(spec: str, name: str, robot: str, folder: Path, stage: Stage, seeds: list[int], runs: int | None,
+               n_runs: int) -> dict:
+    """:func:`scoring.stages_cli.evaluate_stage` into ``folder``, or a failure row scored 0 if it fails."""
+    from controllers.registry import is_file_spec
+    from scoring.stages_cli import evaluate_stage
+
+    try:
+        return evaluate_stage(spec, robot, stage, seeds, folder, plots=True, quiet=not sys.stderr.isatty(),
+                              runs=runs, file_spec=is_file_spec(spec))
+    except HarnessError as err:  # e.g. a controller that cannot be built for this stage's plant
+        reason = one_line(err)
+        print(f"[{stage.name} {robot}/{name}] failed ({reason}); scored 0", file=sys.stderr)
+        for f in OUTPUTS:
+            (folder / f).unlink(missing_ok=True)
+        scores = failure_scores(name, robot, stage, seeds, n_runs, reason)
+        write_atomic(folder / "scores.json", json.dumps(scores, indent=1))
+        return scores
 
 
 def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path) -> Path:
@@ -121,12 +134,19 @@ def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path)
 
 # -------------------------------------------------------------------------------------------------------- build
 def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, seeds: list[int], runs: int | None,
-                force: bool, readme: bool) -> int:
-    """Score, tabulate and publish one v3 / hw stage (module docstring). Returns the exit status."""
+                force: bool, readme: bool, users: dict[str, str] | None = None) -> int:
+    """Score, tabulate and publish one v3 / hw stage (module docstring). Returns the exit status. ``users``:
+    {label: path/file.py:NAME} of a user's controllers, scored afresh beside the stored rows (those of ``out``,
+    else the repository's)."""
     from controllers.registry import CONTROLLERS, is_available
+    from leaderboard.store import ROOT
 
+    users = users or {}
     # the robots not asked for keep their stored results on the page and in the tables
     stored = stored_results(out, stage, list(dict.fromkeys([*robots, *stage.robots])))
+    if users:
+        repo = stored_results(ROOT / "leaderboard", stage, list(stored))
+        stored = {robot: res or repo[robot] for robot, res in stored.items()}
     results = {robot: res for robot, res in stored.items() if res or robot in robots}
     for robot in robots:
         for name in CONTROLLERS:
@@ -137,7 +157,10 @@ def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, se
                 continue
             folder = results_root(out, stage) / robot / name
             results[robot][name] = score_one(name, robot, folder, stage, seeds, runs, force)
-        results[robot] = {n: results[robot][n] for n in CONTROLLERS if n in results[robot]}
+        for label, spec in users.items():
+            folder = results_root(out, stage) / robot / label
+            results[robot][label] = score_one(label, robot, folder, stage, seeds, runs, force, spec=spec)
+        results[robot] = {n: results[robot][n] for n in [*CONTROLLERS, *users] if n in results[robot]}
     md_parts = []
     for robot, res in results.items():
         header, rows = stage_table(stage, res, robot)
@@ -147,7 +170,7 @@ def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, se
         scores_chart(stage, robot, res, out / "charts" / f"{stage.name}_{robot}_scores.png")
     pages = build_stage_site(out / "site", results_root(out, stage), out / "charts", stage, results)
     pages += refresh_other_pages(out, stage.name)
-    if readme:
+    if readme and not users:
         update_readme("\n".join(md_parts), markers=readme_markers(stage.name))
     print(f"wrote {len(pages)} pages; open {out / 'site' / f'{stage.name}.html'}")
     return 0

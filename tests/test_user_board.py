@@ -4,6 +4,7 @@ and the API's :func:`leaderboard.compare.compare` gives the same comparison as t
 
 from __future__ import annotations
 
+import json
 import re
 
 import pytest
@@ -29,6 +30,19 @@ def test_user_controller_in_tables_and_site(tmp_path, capsys):
     dom = run_chromium((out / "site" / "index.html").as_uri(), tmp_path, "--dump-dom").stdout
     row = re.search(r'<table id="pendubot-summary">.*?</table>', dom, re.DOTALL).group(0)
     assert 'href="pendubot/mine.html">mine</a>' in row and ">tvlqr</a>" in row
+
+
+def test_user_controller_on_the_hw_stage_page(tmp_path, capsys):
+    out = tmp_path / "board"
+    assert build.main(["--stage", "hw", "--experiments", "2", "--robots", "pendubot", "--controllers", ZERO,
+                       "--label", "mine", "--out", str(out)]) == 0, capsys.readouterr().err
+    table = (out / "tables" / "hw_pendubot.md").read_text()
+    assert re.search(r"^\| mine \| 0/2 \|", table, re.MULTILINE), table
+    assert "| mcpilco_hw |" in table and "(measured on the robot)" in table  # the stored and the robot's rows
+    stored = json.loads((out / "results" / "hw" / "pendubot" / "mine" / "scores.json").read_text())
+    assert stored["controller"] == "zero_batch.CONTROLLER"  # what was scored; "mine" is its name on the board
+    dom = run_chromium((out / "site" / "hw.html").as_uri(), tmp_path, "--dump-dom").stdout
+    assert 'href="hw/pendubot/mine.html">mine</a>' in dom, dom[:3000]
 
 
 @pytest.mark.parametrize(("args", "message"), [
