@@ -101,15 +101,23 @@ def _evaluated(spec: str, name: str, robot: str, folder: Path, stage: Stage, see
 
 
 def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path) -> Path:
-    """Bars of ours (v3: mean ± std; hw: mean score, successes at the bottom) and the published rows (hatched)."""
+    fig = scores_figure(stage, robot, results)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def scores_figure(stage: Stage, robot: str, results: dict[str, dict]) -> Any:
+    """Bars of ours (v3: mean ± std; hw: mean score, successes at the bottom) and the published rows (hatched); the
+    names upright below the bars (no two overprint), constrained layout (nothing leaves the figure)."""
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     bars = chart_bars(stage, robot, results)
-    fig = Figure(figsize=(8, 3.6))
+    fig = Figure(figsize=(8, 4.2), layout="constrained")
     FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.08, 0.3, 0.9, 0.6))
+    ax = fig.add_subplot()
     x = np.arange(len(bars))
     for is_pub, style in ((False, {"color": "#3b75af", "label": "ours"}),
                           (True, {"color": "white", "edgecolor": "grey", "hatch": "//",
@@ -121,15 +129,14 @@ def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path)
     for i, b in enumerate(bars):
         if b[3]:
             ax.annotate(b[3], (i, 0.01), ha="center", fontsize=7)
-    ax.set_xticks(x, [b[0] for b in bars], rotation=30, ha="right", fontsize=8)
+    ax.set_xticks(x, [b[0] for b in bars], rotation=90, fontsize=8)
     ax.set_ylim(0, 1)
+    ax.set_yticks(np.linspace(0, 1, 6))
     ax.set_ylabel("score (uptime / t_final)" if stage.kind == "v3" else "mean score")
     ax.set_title(f"{robot}: stage {stage.name}" + (" (mean ± std over the runs)" if stage.kind == "v3" else
                                                    " (successes at the bottom)"))
     ax.legend(fontsize=8, loc="upper right")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    return path
+    return fig
 
 
 # -------------------------------------------------------------------------------------------------------- build

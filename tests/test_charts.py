@@ -44,6 +44,18 @@ def test_stored_charts_have_no_clipped_or_overprinted_text(robot):
     check(performance_figure(robot, results, published().get(robot, {})))
 
 
+@pytest.mark.parametrize("kind", ["v3", "hw"])
+def test_stage_charts_have_no_clipped_or_overprinted_text(kind):
+    from leaderboard.stages import scores_figure
+    from leaderboard.store import stored_results
+    from simulator.stage import load_stage
+
+    stage = load_stage(kind)
+    for robot, res in stored_results(ROOT / "leaderboard", stage, ["pendubot", "acrobot"]).items():
+        assert len(res) >= 6
+        check(scores_figure(stage, robot, res))
+
+
 def test_same_point_shares_one_label_and_many_rows_fit():
     results = stored("pendubot")
     zero = next(s for s in results.values() if s["average"] == 0.0)
