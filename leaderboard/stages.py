@@ -54,12 +54,15 @@ def failure_scores(name: str, robot: str, stage: Stage, seeds: list[int], runs: 
 
 
 def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int], runs: int | None,
-              force: bool) -> dict:
-    """Stored scores when their inputs are unchanged, else a fresh evaluation (a failure row if it fails)."""
+              force: bool, spec: str | None = None) -> dict:
+    """Stored scores when their inputs are unchanged, else a fresh evaluation (a failure row if it fails).
+    ``spec``: a user's ``path/file.py:NAME`` shown as ``name``, scored afresh every time."""
     from scoring.machine import reuse_note
-    from scoring.stages_cli import evaluate_stage
 
     n_runs = default_runs(stage) if runs is None else runs
+    if spec is not None:
+        print(f"[{stage.name} {robot}/{name}] scoring {spec} ...", flush=True)
+        return _evaluated(spec, name, robot, folder, stage, seeds, runs, n_runs)
     key = f"{stage.kind}:{stage.name}:{stage.sha256}:runs={n_runs}"
     fp = input_fingerprint(name, robot, key, seeds[0] if len(seeds) == 1 else seeds, extra_files=STAGE_CODE)
     inputs, stored = read_json(folder / "inputs.json"), read_json(folder / "scores.json")
@@ -68,16 +71,7 @@ def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int
         return stored
     print(f"[{stage.name} {robot}/{name}] scoring ...", flush=True)
     t0 = time.perf_counter()
-    try:
-        scores = evaluate_stage(name, robot, stage, seeds, folder, plots=True, quiet=not sys.stderr.isatty(),
-                                runs=runs)
-    except HarnessError as err:  # e.g. a controller that cannot be built for this stage's plant
-        reason = one_line(err)
-        print(f"[{stage.name} {robot}/{name}] failed ({reason}); scored 0", file=sys.stderr)
-        for f in OUTPUTS:
-            (folder / f).unlink(missing_ok=True)
-        scores = failure_scores(name, robot, stage, seeds, n_runs, reason)
-        write_atomic(folder / "scores.json", json.dumps(scores, indent=1))
+    scores = _evaluated(name, name, robot, folder, stage, seeds, runs, n_runs)
     record = {"fingerprint": fp, "stage": stage.name, "stage_sha256": stage.sha256, "runs": n_runs,
               "wall_s": round(time.perf_counter() - t0, 1)}
     record |= {"seed": seeds[0]} if len(seeds) == 1 else {"seeds": seeds}
@@ -87,16 +81,43 @@ def score_one(name: str, robot: str, folder: Path, stage: Stage, seeds: list[int
 
 
 
+def _evaluated(spec: str, name: str, robot: str, folder: Path, stage: Stage, seeds: list[int], runs: int | None,
+               n_runs: int) -> dict:
+    """:func:`scoring.stages_cli.evaluate_stage` into ``folder``, or a failure row scored 0 if it fails."""
+    from controllers.registry import is_file_spec
+    from scoring.stages_cli import evaluate_stage
+
+    try:
+        return evaluate_stage(spec, robot, stage, seeds, folder, plots=True, quiet=not sys.stderr.isatty(),
+                              runs=runs, file_spec=is_file_spec(spec))
+    except HarnessError as err:  # e.g. a controller that cannot be built for this stage's plant
+        reason = one_line(err)
+        print(f"[{stage.name} {robot}/{name}] failed ({reason}); scored 0", file=sys.stderr)
+        for f in OUTPUTS:
+            (folder / f).unlink(missing_ok=True)
+        scores = failure_scores(name, robot, stage, seeds, n_runs, reason)
+        write_atomic(folder / "scores.json", json.dumps(scores, indent=1))
+        return scores
+
+
 def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path) -> Path:
-    """Bars of ours (v3: mean ± std; hw: mean score, successes at the bottom) and the published rows (hatched)."""
+    fig = scores_figure(stage, robot, results)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def scores_figure(stage: Stage, robot: str, results: dict[str, dict]) -> Any:
+    """Bars of ours (v3: mean ± std; hw: mean score, successes at the bottom) and the published rows (hatched); the
+    names upright below the bars (no two overprint), constrained layout (nothing leaves the figure)."""
     import numpy as np
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     bars = chart_bars(stage, robot, results)
-    fig = Figure(figsize=(8, 3.6))
+    fig = Figure(figsize=(8, 4.2), layout="constrained")
     FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.08, 0.3, 0.9, 0.6))
+    ax = fig.add_subplot()
     x = np.arange(len(bars))
     for is_pub, style in ((False, {"color": "#3b75af", "label": "ours"}),
                           (True, {"color": "white", "edgecolor": "grey", "hatch": "//",
@@ -108,25 +129,31 @@ def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path)
     for i, b in enumerate(bars):
         if b[3]:
             ax.annotate(b[3], (i, 0.01), ha="center", fontsize=7)
-    ax.set_xticks(x, [b[0] for b in bars], rotation=30, ha="right", fontsize=8)
+    ax.set_xticks(x, [b[0] for b in bars], rotation=90, fontsize=8)
     ax.set_ylim(0, 1)
+    ax.set_yticks(np.linspace(0, 1, 6))
     ax.set_ylabel("score (uptime / t_final)" if stage.kind == "v3" else "mean score")
     ax.set_title(f"{robot}: stage {stage.name}" + (" (mean ± std over the runs)" if stage.kind == "v3" else
                                                    " (successes at the bottom)"))
     ax.legend(fontsize=8, loc="upper right")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    return path
+    return fig
 
 
 # -------------------------------------------------------------------------------------------------------- build
 def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, seeds: list[int], runs: int | None,
-                force: bool, readme: bool) -> int:
-    """Score, tabulate and publish one v3 / hw stage (module docstring). Returns the exit status."""
+                force: bool, readme: bool, users: dict[str, str] | None = None) -> int:
+    """Score, tabulate and publish one v3 / hw stage (module docstring). Returns the exit status. ``users``:
+    {label: path/file.py:NAME} of a user's controllers, scored afresh beside the stored rows (those of ``out``,
+    else the repository's)."""
     from controllers.registry import CONTROLLERS, is_available
+    from leaderboard.store import ROOT
 
+    users = users or {}
     # the robots not asked for keep their stored results on the page and in the tables
     stored = stored_results(out, stage, list(dict.fromkeys([*robots, *stage.robots])))
+    if users:
+        repo = stored_results(ROOT / "leaderboard", stage, list(stored))
+        stored = {robot: res or repo[robot] for robot, res in stored.items()}
     results = {robot: res for robot, res in stored.items() if res or robot in robots}
     for robot in robots:
         for name in CONTROLLERS:
@@ -137,7 +164,10 @@ def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, se
                 continue
             folder = results_root(out, stage) / robot / name
             results[robot][name] = score_one(name, robot, folder, stage, seeds, runs, force)
-        results[robot] = {n: results[robot][n] for n in CONTROLLERS if n in results[robot]}
+        for label, spec in users.items():
+            folder = results_root(out, stage) / robot / label
+            results[robot][label] = score_one(label, robot, folder, stage, seeds, runs, force, spec=spec)
+        results[robot] = {n: results[robot][n] for n in [*CONTROLLERS, *users] if n in results[robot]}
     md_parts = []
     for robot, res in results.items():
         header, rows = stage_table(stage, res, robot)
@@ -147,7 +177,7 @@ def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, se
         scores_chart(stage, robot, res, out / "charts" / f"{stage.name}_{robot}_scores.png")
     pages = build_stage_site(out / "site", results_root(out, stage), out / "charts", stage, results)
     pages += refresh_other_pages(out, stage.name)
-    if readme:
+    if readme and not users:
         update_readme("\n".join(md_parts), markers=readme_markers(stage.name))
     print(f"wrote {len(pages)} pages; open {out / 'site' / f'{stage.name}.html'}")
     return 0

@@ -35,16 +35,21 @@ def numbers(line: str) -> tuple[str, dict[str, float]]:
     return label, {key: float(value) for key, value in found}
 
 
-def test_readme_example_prints_what_the_readme_shows(tmp_path):
-    block = section("readme-example")
+def run_example(tmp_path, name: str) -> tuple[str, list[str], list[str]]:
+    """(code, printed lines, the lines the README shows) of the README block ``name``, run as written."""
+    block = section(name)
     code, shown = fenced(block, "python"), fenced(block, "text").strip().splitlines()
-    assert "scoring.evaluate(" in code and "def get_control_batch" in code
-    script = tmp_path / "example.py"
+    script = tmp_path / f"{name}.py"
     script.write_text(code)
     proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=env(), capture_output=True, text=True,
                           timeout=900, check=False)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    printed = proc.stdout.strip().splitlines()
+    return code, proc.stdout.strip().splitlines(), shown
+
+
+def test_readme_example_prints_what_the_readme_shows(tmp_path):
+    code, printed, shown = run_example(tmp_path, "readme-example")
+    assert "scoring.evaluate(" in code and "def get_control_batch" in code
     assert len(printed) == len(shown) == 2, (printed, shown)
     for got_line, want_line in zip(printed, shown, strict=True):
         got_label, got = numbers(got_line)
@@ -105,3 +110,24 @@ def test_every_module_the_docs_run_exists():
     assert "scoring.run" in named and "controllers.mcpilco.train" in named
     missing = sorted(m for m in named if m != "pytest" and importlib.util.find_spec(m) is None)
     assert missing == []
+
+
+def test_readme_stages_example_prints_what_the_readme_shows(tmp_path):
+    """The one API on v2, v3 and hw: the README's lines, the chaotic numbers (robustness, average, the v3 uptime
+    scores, the hw scores) within CHAOTIC_TOL, the rest (labels, counts, the performance score) as printed."""
+    code, printed, shown = run_example(tmp_path, "readme-stages")
+    assert 'stage=stage' in code and '("v2", "v3", "hw")' in code
+    assert len(printed) == len(shown) == 3, (printed, shown)
+    for got, want in zip(printed, shown, strict=True):
+        number = r"\d+\.\d+|\d+(?=/10\b)"
+        assert re.sub(number, "#", got) == re.sub(number, "#", want), (got, want)
+        got_n, want_n = (list(map(float, re.findall(number, s))) for s in (got, want))
+        if "stage v2" in want:
+            assert got_n[0] == want_n[0], (got, want)  # the nominal run's RealAI score: not chaotic
+        if "stage hw" in want:
+            # 10 chaotic experiments: the success count within its binomial tolerance (tests/tolerance.py); the
+            # best and mean scores move with it (one experiment more or less), so only their format is compared
+            k_got, k_want = got_n[0], want_n[0]
+            assert abs(k_got - k_want) / 10 <= fraction_tolerance(k_want / 10, 10), (got, want)
+            continue
+        assert all(abs(a - b) <= CHAOTIC_TOL for a, b in zip(got_n, want_n, strict=True)), (got, want)
