@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 from tests.cli import ROOT, env
+from tests.tolerance import fraction_tolerance
 
 README = ROOT / "README.md"
 #: tolerance of the chaotic numbers the example prints (the robustness score and the average). On one machine they
