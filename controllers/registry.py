@@ -207,13 +207,11 @@ def make_controller(name: str, robot: str, params: ModelParameters | None = None
 def data_files(spec: str, robot: str, overrides: Mapping[str, Any] | Iterable[str] | None = None) -> list[Path]:
     """The data files a controller declares it reads (hashed into the checkpoint fingerprint): a registered
     module's ``data_files(robot, config)``, or a user file's module-level ``DATA_FILES`` (paths relative to it)."""
-    if is_file_spec(spec):
-        module = _import_user_file(Path(spec.rsplit(":", 1)[0]))
-        folder = Path(spec.rsplit(":", 1)[0]).resolve().parent
-        declared = getattr(module, "DATA_FILES", ()) or ()
-        if isinstance(declared, (str, Path)) or not all(isinstance(f, (str, Path)) for f in declared):
-            raise ControllerSpecError(f"'{spec}': DATA_FILES must be a list of file paths")
-        return [(folder / f).resolve() for f in declared]
+    if is_file_spec(spec):  # what its controller process declared (a user's file is not imported here)
+        key = f"{Path(spec.rsplit(':', 1)[0]).resolve()}:{spec.rsplit(':', 1)[1]}"
+        if key not in _SANDBOXED:
+            load_controller_spec(key, robot).close()
+        return list(_SANDBOXED[key])
     if not is_available(spec):
         return []
     module = importlib.import_module(CONTROLLERS[spec][0])
@@ -221,6 +219,17 @@ def data_files(spec: str, robot: str, overrides: Mapping[str, Any] | Iterable[st
     if fn is None:
         return []
     return [Path(f) for f in fn(robot, controller_config(spec, robot, check_overrides(spec, overrides)))]
+
+
+def user_data_files(spec: str) -> list[Path]:
+    """The data files a user's file declares (module-level ``DATA_FILES``, paths relative to it); imports it:
+    only its controller process calls this."""
+    module = _import_user_file(Path(spec.rsplit(":", 1)[0]))
+    folder = Path(spec.rsplit(":", 1)[0]).resolve().parent
+    declared = getattr(module, "DATA_FILES", ()) or ()
+    if isinstance(declared, (str, Path)) or not all(isinstance(f, (str, Path)) for f in declared):
+        raise ControllerSpecError(f"'{spec}': DATA_FILES must be a list of file paths")
+    return [(folder / f).resolve() for f in declared]
 
 
 def is_file_spec(spec: str) -> bool:
@@ -255,15 +264,40 @@ def _import_user_file(path: Path) -> Any:
     return module
 
 
-def load_controller_spec(spec: str, robot: str, params: ModelParameters | None = None, stage: str = "v2",
-                         overrides: Mapping[str, Any] | Iterable[str] | None = None) -> Any:
-    """A registered name, or ``path/to/file.py:NAME`` (an object with get_control, or a factory of the robot).
+_SANDBOXED: dict[str, list[Path]] = {}  # file spec -> the data files its controller process declared
 
-    A plain (unbatched) controller is deep-copied once per run by the simulator; one that cannot be copied is
-    built once per run by its factory where the spec names one, and is otherwise a one-line error."""
+
+def load_controller_spec(spec: str, robot: str, params: ModelParameters | None = None, stage: str = "v2",
+                         overrides: Mapping[str, Any] | Iterable[str] | None = None, limits: Any = None) -> Any:
+    """A registered name (built in this process), or ``path/to/file.py:NAME`` (an object with get_control, or a
+    factory of the robot): a :class:`controllers.sandbox.SandboxedController`, the user's code running in a
+    process of its own behind the trust boundary, with the time limits ``limits``
+    (:class:`controllers.sandbox.Limits`, default its defaults)."""
     if not is_file_spec(spec):
         return make_controller(spec, robot, params=params, stage=stage, overrides=overrides)
     check_overrides(spec, overrides)  # a user's file takes none: raises if any are given
+    from controllers.sandbox import Limits, SandboxedController
+    from simulator.stage import load_stage
+
+    path = Path(spec.rsplit(":", 1)[0])
+    if not path.is_file():
+        raise ControllerSpecError(f"controller file '{path}' does not exist" if not path.exists() else
+                                  f"controller file '{path}' is not a regular file")
+    spec = f"{path.resolve()}:{spec.rsplit(':', 1)[1]}"
+    if params is None:
+        params = load_stage(stage).robot_parameters(robot)
+    if isinstance(limits, dict):
+        limits = Limits(**limits)
+    proxy = SandboxedController(spec, robot, params.to_dict(), stage, limits)
+    _SANDBOXED[spec] = proxy.data_files
+    return proxy
+
+
+def load_file_controller(spec: str, robot: str, params: ModelParameters | None = None, stage: str = "v2") -> Any:
+    """The controller object of ``path/to/file.py:NAME``, imported in this process: only the controller's own
+    process (:mod:`controllers.sandbox_child`) calls this. A plain (unbatched) controller gets one copy per run;
+    one that cannot be copied is built once per run by its factory where the spec names one, and is otherwise a
+    one-line error."""
     path_text, attr = spec.rsplit(":", 1)
     path = Path(path_text)
     module = _import_user_file(path)

@@ -43,6 +43,11 @@ class _PassiveLimitBatch(BatchController):
     def reset_batch(self, n: int) -> None:
         self.inner.reset_batch(n)
 
+    def pop_row_faults(self) -> dict[int, str]:
+        """The runs that failed in a sandboxed controller's process (:mod:`controllers.sandbox`), else none."""
+        rows = getattr(self.inner, "pop_row_faults", None)
+        return rows() if callable(rows) else {}
+
     def get_control_batch(self, t: float, X: np.ndarray) -> np.ndarray:
         u = np.array(self.inner.get_control_batch(t, X), dtype=float)
         if u.ndim == 2 and u.shape[1] == 2:

@@ -84,6 +84,7 @@ class _Paused:
         self.faults: dict[int, str] = {}  # a batch controller's fault fails the whole batch (the simulator's driver)
 
     def reset(self, n: int) -> None:
+        self.faults = {}
         self.controller.reset_batch(n)
 
     def __call__(self, t: float, X: np.ndarray, active: np.ndarray) -> np.ndarray:
@@ -95,6 +96,9 @@ class _Paused:
             u = self.controller.get_control_batch(t, X)
         if restore is not None:
             restore(paused)
+        rows = getattr(self.controller, "pop_row_faults", None)  # a sandboxed controller's runs that failed
+        if callable(rows):
+            self.faults.update(rows())
         return np.asarray(u, dtype=float)
 
 

@@ -52,6 +52,10 @@ class ControllerSpecError(HarnessError, ValueError):
     """Unknown controller name, an unusable ``file.py:NAME`` spec, or a bad controller option."""
 
 
+class ControllerTimeout(ControllerSpecError):
+    """A user's controller that gave no answer within its time limit (loading, reset or a control step)."""
+
+
 class LQRConfigError(HarnessError, ValueError):
     """A Q or R weight that is not a valid positive (semi-)definite matrix of the right size."""
 

@@ -73,6 +73,10 @@ def rhs_rows(x: np.ndarray, u: np.ndarray, c: plant.PlantConstants) -> np.ndarra
     return np.stack([x[2], x[3], a1, a2])
 
 
+#: the dtype kinds a controller's torques may have: float, signed and unsigned int (not bool, complex, strings)
+TORQUE_KINDS = "fiu"
+
+
 class _ControllerDriver:
     """Calls a batch controller once per step, or one copy of a plain controller per run; turns faults (raised
     exceptions, wrong shapes, NaN/inf) into per-run failures whose torque is then zero."""
@@ -86,6 +90,8 @@ class _ControllerDriver:
         self.instances: list[Any] = []
         if self.batch:
             self.controller = controller
+            rows = getattr(controller, "pop_row_faults", None)
+            self.row_faults = rows if callable(rows) else None
             try:
                 controller.reset_batch(n)
             except CONTROLLER_FAULTS as err:  # a faulty controller fails its runs, not the harness
@@ -104,9 +110,9 @@ class _ControllerDriver:
                 except CONTROLLER_FAULTS as err:
                     self._fail(i, 0.0, f"reset raised {fault_text(err)}")
 
-    def _fail(self, i: int, t: float, reason: str) -> None:
+    def _fail(self, i: int, t: float, reason: str, stamped: bool = False) -> None:
         if self.failure[i] is None:
-            self.failure[i] = f"t={t:.3f} s: {reason}"
+            self.failure[i] = reason if stamped else f"t={t:.3f} s: {reason}"
             self.failed[i] = True
             if i in self.active:
                 self.active.remove(i)
@@ -118,13 +124,19 @@ class _ControllerDriver:
             if not self.active:
                 return np.zeros((n, 2))
             try:
-                out = np.array(self.controller.get_control_batch(t, xm_rows), dtype=float, order="C")
-                if out.shape != (n, 2):
-                    raise ValueError(f"get_control_batch returned shape {out.shape}, expected ({n}, 2)")
+                raw = np.asarray(self.controller.get_control_batch(t, xm_rows))
+                if raw.shape != (n, 2):
+                    raise ValueError(f"get_control_batch returned shape {raw.shape}, expected ({n}, 2)")
+                if raw.dtype.kind not in TORQUE_KINDS:
+                    raise TypeError(f"get_control_batch returned torques of type {raw.dtype} (expected real numbers)")
+                out = np.array(raw, dtype=float, order="C")
             except CONTROLLER_FAULTS as err:  # a faulty controller fails its runs, not the harness
                 for i in list(self.active):
                     self._fail(i, t, fault_text(err))
                 return np.zeros((n, 2))
+            if self.row_faults is not None:  # a sandboxed controller: the runs that failed in its process
+                for i, text in self.row_faults().items():
+                    self._fail(i, t, text, stamped=True)
         else:
             out = np.zeros((n, 2))
             calls = self.calls
@@ -132,9 +144,12 @@ class _ControllerDriver:
             for i in self.active:
                 try:
                     u = calls[i](t, xm_rows[i])
-                    shape = u.shape if type(u) is ndarray else np.shape(u)
-                    if shape != (2,):
-                        raise ValueError(f"get_control returned shape {shape}, expected (2,)")
+                    if type(u) is not ndarray:
+                        u = np.asarray(u)
+                    if u.shape != (2,):
+                        raise ValueError(f"get_control returned shape {u.shape}, expected (2,)")
+                    if u.dtype.kind not in TORQUE_KINDS:
+                        raise TypeError(f"get_control returned torques of type {u.dtype} (expected real numbers)")
                     out[i] = u
                 except CONTROLLER_FAULTS as err:
                     self._fail(i, t, fault_text(err))
