@@ -159,11 +159,12 @@ class SandboxedController(BatchController):
                 raise _Broken("broke the protocol while loading")
             text = read_exact(rep_r, extra, deadline).decode("utf-8", "replace")
         except _Broken as err:
-            how = self._kill()
+            how = self._kill(ended=not err.timed_out)
             if err.timed_out:
                 raise ControllerTimeout(f"controller '{self.spec}' timed out while loading (no answer within "
                                         f"{self.limits.load:g} s; --load-timeout)") from None
-            raise ControllerSpecError(f"controller '{self.spec}': its process {err}{how} while loading") from None
+            raise ControllerSpecError(f"controller '{self.spec}' ended its process while being loaded "
+                                      f"({how.strip(' ()') or err})") from None
         if tag == b"FAIL":
             self._kill()
             raise ControllerSpecError(one_line(text)[:2000])
@@ -177,12 +178,16 @@ class SandboxedController(BatchController):
             raise ControllerSpecError(f"controller '{self.spec}': its process broke the protocol while loading") from None
         return {"data_files": files}
 
-    def _kill(self) -> str:
-        """Kill the controller's process group; `` (exit N)`` / `` (signal N)`` of how it had ended, if it had."""
+    def _kill(self, ended: bool = False) -> str:
+        """Kill the controller's process group; `` (exit N)`` / `` (signal N)`` of how it had ended, if it had
+        (``ended``: its pipe closed, so it is ending: wait a moment for its status)."""
         proc, self._proc = self._proc, None
         if proc is None:
             return ""
-        code = proc.poll()
+        try:
+            code = proc.wait(timeout=2.0) if ended else proc.poll()
+        except subprocess.TimeoutExpired:
+            code = None
         try:
             os.killpg(proc.pid, signal.SIGKILL)  # its children too (a thread that forked, a subprocess)
         except (ProcessLookupError, PermissionError):
@@ -241,7 +246,7 @@ class SandboxedController(BatchController):
         self._failed[:] = True
 
     def _broken(self, err: _Broken, t: float, what: str) -> None:
-        how = self._kill()
+        how = self._kill(ended=not err.timed_out)
         if err.timed_out:
             limit = self.limits.step if what == "step" else self.limits.reset
             reason = f"timed out: the controller gave no answer within {limit:g} s (--{what}-timeout)"

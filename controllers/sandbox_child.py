@@ -199,6 +199,9 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    code = main(sys.argv[1:])
-    sys.stdout.flush()
+    try:
+        code = main(sys.argv[1:])
+        sys.stdout.flush()
+    except BaseException:  # noqa: BLE001 - the harness went away (a broken pipe): nothing to tell anyone
+        code = 1
     os._exit(code)  # no interpreter teardown of whatever the user's code left running

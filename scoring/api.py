@@ -18,6 +18,7 @@ import os
 import shutil
 import sys
 import tempfile
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,7 @@ from scoring.machine import machine
 from scoring.outputs import FINAL_OUTPUTS, RUN_MARKER, clear_stale_outputs, json_safe, open_out
 from scoring.seeds import parse_seeds, seed_list
 from simulator.common import HarnessError, ParameterError, write_atomic
-from simulator.errors import shown
+from simulator.errors import ControllerFaultWarning, shown
 
 PERF_KEYS = ("swingup_success", "swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost",
              "realai_score")
@@ -260,7 +261,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
              seeds: int | str | Iterable[int] = (0,), jobs: int | None = None, out: str | Path | None = None,
              params: Any = None, scheduler: Any = None, progress: bool = True,
              overrides: Mapping[str, Any] | Iterable[str] | None = None, plots: bool = True,
-             notice: Callable[[str], None] | None = None) -> Evaluation:
+             notice: Callable[[str], None] | None = None, limits: Any = None) -> Evaluation:
     """Score ``controller`` on ``robot``: the nominal performance run and the robustness benchmark per seed.
 
     ``controller``: a registered name, ``"path/file.py:NAME"``, an object with ``get_control(t, x)`` (or the batch
@@ -270,7 +271,9 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
     (a Dask LocalCluster), a scheduler address (``"tcp://host:8786"``) or a ``distributed.Client``. ``out``: a
     folder for checkpoints (resumable) and the output files (written at the end, as by the CLI); None writes
     nothing. ``params``: a model-parameter file or :class:`~simulator.parameters.ModelParameters`.
-    ``overrides``: options of a registered controller (as ``--set``). Errors: :class:`HarnessError` (one line).
+    ``overrides``: options of a registered controller (as ``--set``). ``limits``: the time limits of a user
+    file's controller process (:class:`controllers.sandbox.Limits`; docs/trust.md). Errors: :class:`HarnessError`
+    (one line).
     """
     from scoring.performance import score_trajectory as perf_of
     from scoring.robustness import sub_scores
@@ -293,7 +296,8 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
         # the nominal run alone is no work for the pool (a user's file runs there all the same)
         with Benchmark(spec, robot, plant, st, seed_values, 1 if criteria == "performance" else jobs,
                        overrides=overrides, controller=obj, progress_bar=progress, scheduler=scheduler,
-                       in_memory=obj is not None, robustness=criteria != "performance", **extra) as bench:
+                       in_memory=obj is not None, robustness=criteria != "performance", limits=limits,
+                       **extra) as bench:
             bench.prepare()  # pooled: the workers start loading the controller
             # pooled, the plotting libraries (matplotlib, pandas: 0.65 s) load once the workers have their tasks
             # (in _plot_nominal, or for the first sweep figure): loaded before, they held back the tasks as long
@@ -329,6 +333,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                     traj = nominal.trajectory(0)
                 if failure is not None:
                     notes.append(f"nominal run failed: {failure}")
+                    warnings.warn(notes[-1], ControllerFaultWarning, stacklevel=2)
                     scores["nominal_failure"] = failure
                     perf = {k: 0.0 for k in PERF_KEYS} | {"swingup_success": 0}
                 else:
@@ -360,6 +365,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                         reasons[reason] = reasons.get(reason, 0) + 1
                     top = "; ".join(f"{n}x {k}" for k, n in sorted(reasons.items(), key=lambda kv: -kv[1])[:3])
                     notes.append(f"{len(failed)} of {len(rows)} robustness runs failed in the controller ({top})")
+                    warnings.warn(notes[-1], ControllerFaultWarning, stacklevel=2)
             if scores["performance"] and scores["robustness"]:
                 scores["average"] = 0.5 * (scores["performance"]["realai_score"] + scores["robustness"]["overall"])
             scores["machine"] = machine()  # what made it: docs/reproducibility.md

@@ -59,7 +59,7 @@ def _load(setup: dict[str, Any], obj: Any) -> Any:
             controller, info = obj, {"data_files": []}
         else:
             controller = load_controller_spec(setup["spec"], setup["robot"], params=params, stage=stage.name,
-                                              overrides=setup["overrides"])
+                                              overrides=setup["overrides"], limits=setup.get("limits"))
             info = {"data_files": [str(p) for p in data_files(setup["spec"], setup["robot"], setup["overrides"])]}
     except CONTROLLER_FAULTS as err:
         return ("setup_error", str(err) if isinstance(err, HarnessError) else fault_text(err))
@@ -151,8 +151,10 @@ class DaskBackend:
                                                 env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
                 self.client = Client(self.cluster)
             else:
-                try:
-                    self.client = Client(self.address, timeout="5s")
+                try:  # a server that accepts and never answers: the handshake's own time limit too
+                    with dask.config.set({"distributed.comm.timeouts.connect": "5s",
+                                          "distributed.comm.timeouts.tcp": "30s"}):
+                        self.client = Client(self.address, timeout="5s")
                 except (OSError, TimeoutError) as err:
                     raise HarnessError(f"--scheduler {self.address}: cannot reach the Dask scheduler "
                                        f"({type(err).__name__})") from None

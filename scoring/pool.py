@@ -93,7 +93,6 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's business: it ends the workers
     parent = os.getppid()
     from controllers.registry import data_files, load_controller_spec
-    from scoring.chunks import nominal_run, simulate_chunk
     from scoring.jobs import Job, build_jobs
     from scoring.seeds import seed_list
     from simulator.controller import CONTROLLER_FAULTS, fault_text
@@ -107,7 +106,7 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
             stage = load_stage(setup["stage"])
         params = ModelParameters.from_dict(setup["params"])
         controller = load_controller_spec(setup["spec"], setup["robot"], params=params, stage=stage.name,
-                                          overrides=setup["overrides"])
+                                          overrides=setup["overrides"], limits=setup.get("limits"))
         info = {"data_files": [str(p) for p in data_files(setup["spec"], setup["robot"], setup["overrides"])]}
     except CONTROLLER_FAULTS as err:
         conn.send(("setup_error", str(err) if isinstance(err, HarnessError) else fault_text(err)))
@@ -119,6 +118,22 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
     if setup.get("runs", True):  # the run list now, while the harness sets up its chunks (not after the first one)
         runs = build_jobs(stage, params, seed_list(setup["seed"]))
     n_steps = len(stage.time_grid()) - 1
+    try:
+        _serve(conn, parent, controller, stage, params, setup, runs, n_steps)
+    finally:
+        close = getattr(controller, "close", None)  # a sandboxed controller: its process (group) ends too
+        if callable(close):
+            close()
+
+
+def _serve(conn: Any, parent: int, controller: Any, stage: Any, params: Any, setup: dict[str, Any],
+           runs: Any, n_steps: int) -> None:
+    """The worker's task loop (:func:`_worker_main`)."""
+    from scoring.chunks import nominal_run, simulate_chunk
+    from scoring.jobs import build_jobs
+    from scoring.seeds import seed_list
+    from simulator.controller import CONTROLLER_FAULTS, fault_text
+
     while True:
         try:
             msg = conn.recv()

@@ -20,10 +20,12 @@ import argparse
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from simulator.common import HarnessError, one_line
+from simulator.errors import ControllerFaultWarning
 
 if TYPE_CHECKING:
     from simulator.stage import Stage
@@ -87,6 +89,13 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="change an option of a registered controller (repeatable; types in the controller's YAML)")
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots and the GIF")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    ap.add_argument("--allow-failure", action="store_true",
+                    help="exit 0 even when the nominal run failed in the controller (default: exit 3)")
+    for what, default, text in (("load", 120, "import and construction of a user's controller file"),
+                                ("reset", 60, "one reset of a batch of runs"),
+                                ("step", 10, "one control step of a batch of runs")):
+        ap.add_argument(f"--{what}-timeout", type=float, default=float(default), metavar="SECONDS",
+                        help=f"time limit of {text} (default {default} s); past it the runs fail 'timed out'")
     args = ap.parse_args(argv)
     if args.list:
         return args
@@ -96,6 +105,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         ap.error("give exactly one of --controller SPEC or --trajectory FILE.csv")
     if args.jobs < 0:
         ap.error("--jobs must be >= 0")
+    if args.out is not None and not args.out.strip():
+        ap.error("--out: an empty folder name (leave the flag out for the default results/<robot>/<controller>)")
+    for what in ("load", "reset", "step"):
+        value = getattr(args, f"{what}_timeout")
+        if not 0 < value <= 86400:  # NaN too
+            ap.error(f"--{what}-timeout must be in (0, 86400] seconds, got {value:g}")
     if args.seed is not None and args.seeds is not None:
         ap.error("give --seed N or --seeds LIST, not both")
     if args.seed is not None and args.seed < 0:
@@ -155,13 +170,21 @@ def score_controller(args: argparse.Namespace) -> int:
     if stage.kind in ("v3", "hw"):
         return score_stage(args, stage, out)
     t_start = time.perf_counter()
-    ev = evaluate(args.controller, args.robot, stage=args.stage, criteria=args.criteria, seeds=args.seed_list,
-                  jobs=args.jobs or os.cpu_count() or 1, out=out, params=args.params, scheduler=args.scheduler,
-                  progress=not args.quiet, overrides=args.overrides, plots=not args.no_plots)
+    from controllers.sandbox import Limits
+
+    limits = Limits(load=args.load_timeout, reset=args.reset_timeout, step=args.step_timeout)
+    with warnings.catch_warnings(record=True) as caught:  # the API's warnings, shown as one line each on stderr
+        warnings.simplefilter("always", ControllerFaultWarning)
+        ev = evaluate(args.controller, args.robot, stage=args.stage, criteria=args.criteria, seeds=args.seed_list,
+                      jobs=args.jobs or os.cpu_count() or 1, out=out, params=args.params, scheduler=args.scheduler,
+                      progress=not args.quiet, overrides=args.overrides, plots=not args.no_plots, limits=limits)
     elapsed = time.perf_counter() - t_start
     print(comparison_table(args.robot, label, ev.scores))
+    for w in caught:
+        print(f"warning: {one_line(w.message)}", file=sys.stderr)
     for note in ev.notes:
-        print(f"note: {note}")
+        if not any(str(w.message) == note for w in caught):
+            print(f"note: {note}")
     if ev.performance:
         p = ev.performance
         print(f"performance: success {p['swingup_success']}, swing-up {p['swingup_time']:.3f} s, "
@@ -174,6 +197,10 @@ def score_controller(args: argparse.Namespace) -> int:
         else:
             print("robustness: " + ", ".join(f"{k} {v:.3f}" for k, v in ev.robustness.items()))
     print(f"wrote {out}/ in {elapsed:.1f} s")
+    if ev.scores.get("nominal_failure") and not args.allow_failure:
+        print("error: the nominal run failed in the controller (see the warning above); the results are written; "
+              "--allow-failure exits 0", file=sys.stderr)
+        return 3
     return 0
 
 

@@ -94,7 +94,7 @@ class Benchmark:
                  jobs: int, overrides: Mapping[str, Any] | None = None, controller: Any = None,
                  progress_bar: bool = True, notice: Callable[[str], None] = _stderr_notice,
                  scheduler: Any = None, in_memory: bool = False, robustness: bool = True,
-                 chunk_runs: int | None = None):
+                 chunk_runs: int | None = None, limits: Any = None):
         from controllers.registry import check_overrides, is_file_spec
 
         self.spec, self.robot, self.params, self.stage = spec, robot, params, stage
@@ -102,6 +102,7 @@ class Benchmark:
         self.chunk_runs = chunk_runs or CHUNK_RUNS
         self.seed = self.seeds[0] if len(self.seeds) == 1 else None
         self.jobs = max(1, jobs)
+        self.limits = limits  # a user's file: the time limits of its controller process (controllers.sandbox)
         self.in_memory = in_memory
         self.overrides = {} if in_memory else check_overrides(spec, overrides)
         self.controller = controller
@@ -157,6 +158,8 @@ class Benchmark:
         setup = {"spec": spec, "robot": self.robot, "params": self.params.to_dict(), "stage": self.stage.source,
                  "seed": self.seeds[0] if len(self.seeds) == 1 else self.seeds, "overrides": self.overrides,
                  "runs": self.robustness_runs}
+        if self.limits is not None:
+            setup["limits"] = self.limits.to_dict()
         if (self.dask is None or not self.dask.local) and Path(self.stage.source).suffix in (".yml", ".yaml"):
             # a remote worker need not see the harness's stage file; a pool worker need not parse it again (with
             # the pure-Python YAML parser, each one), and runs the contents this process validated

@@ -56,6 +56,11 @@ class ControllerTimeout(ControllerSpecError):
     """A user's controller that gave no answer within its time limit (loading, reset or a control step)."""
 
 
+class ControllerFaultWarning(UserWarning):
+    """A controller that faulted in some runs (the nominal run, robustness runs): the reason, with the file and line
+    of a user's code. Issued by :func:`scoring.evaluate` whatever its ``progress``; the CLI prints it on stderr."""
+
+
 class LQRConfigError(HarnessError, ValueError):
     """A Q or R weight that is not a valid positive (semi-)definite matrix of the right size."""
 

@@ -25,35 +25,42 @@ def test_sys_exit_in_get_control_fails_those_runs_and_the_benchmark_completes(tm
     scores = assert_complete(proc, tmp_path)
     rows = read_rows(tmp_path)
     failed = [r for r in rows if r["failure"]]
-    assert failed and all(r["failure"].endswith("sys.exit(3) called") for r in failed)
+    # the reason, with the file and line of the user's code
+    assert failed and all(r["failure"].endswith(f"sys.exit(3) called (at {FIXTURES / 'exit_in_control.py'}:21)")
+                          for r in failed)
     # the undisturbed runs (model sweep, responsiveness, delay) ran to the end, the disturbed ones exited
     assert {r["criterion"] for r in failed} == {"measurement_noise", "u_noise", "perturbation"}
     assert all(not r["failure"] for r in rows if r["criterion"] in ("model", "u_responsiveness", "delay"))
     assert scores["performance"]["swingup_success"] == 0 and "nominal_failure" not in scores
-    assert "failed in the controller" in proc.stdout
+    assert "warning: " in proc.stderr and "failed in the controller" in proc.stderr
 
 
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_os_exit_in_get_control_kills_only_its_worker(tmp_path, jobs):
-    """Chunk 1 (runs 0-209, the model sweep, undisturbed) finishes and is kept; the other three chunks end their worker,
-    are retried once in a fresh worker and then recorded as failed runs."""
+    """Chunk 1 (runs 0-209, the model sweep, undisturbed) finishes and is kept; in the other three chunks the
+    controller's process ends (behind the trust boundary: the harness's worker lives on); their runs fail with the
+    reason, and the next chunk gets a fresh controller process."""
     proc = cli("--controller", spec("exit_in_control.py", "KILLER"), "--robot", "pendubot", "--jobs", jobs,
                "--out", str(tmp_path), *QUICK)
     assert_complete(proc, tmp_path)
     rows = read_rows(tmp_path)
     assert all(not r["failure"] for r in rows[:210])
-    assert all(r["failure"] == "worker died, exit 3" for r in rows[210:])
-    assert proc.stderr.count("retrying it once in a fresh worker") == 3
+    assert all(r["failure"].endswith("the controller's process ended (exit 3)") for r in rows[210:])
     assert "BrokenProcessPool" not in proc.stderr
 
 
 def test_os_exit_in_the_nominal_run(tmp_path):
+    """A failed nominal run: exit status 3 (the results written), 0 with --allow-failure."""
+    failing = cli("--controller", spec("osexit_nominal.py"), "--robot", "acrobot", "--jobs", "1",
+                  "--criteria", "performance", "--out", str(tmp_path / "strict"), *QUICK)
+    assert failing.returncode == 3 and "--allow-failure" in failing.stderr, failing.stderr
+    assert (tmp_path / "strict" / "scores.json").is_file()
     proc = cli("--controller", spec("osexit_nominal.py"), "--robot", "acrobot", "--jobs", "1",
-               "--criteria", "performance", "--out", str(tmp_path), *QUICK)
+               "--criteria", "performance", "--out", str(tmp_path), "--allow-failure", *QUICK)
     scores = assert_complete(proc, tmp_path, "performance")
-    assert scores["nominal_failure"] == "worker died, exit 5"
+    assert scores["nominal_failure"] == "t=1.000 s: the controller's process ended (exit 5)"
     assert scores["performance"]["realai_score"] == 0.0
-    assert "nominal run failed: worker died, exit 5" in proc.stdout
+    assert "warning: nominal run failed: t=1.000 s: the controller's process ended (exit 5)" in proc.stderr
 
 
 @pytest.mark.parametrize(("name", "expect"), [("exit_at_import.py", "sys.exit"),
