@@ -52,7 +52,14 @@ def load_params(robot: str, params: Any, stage: Any) -> Any:
     default = stage.robot_parameters(robot)  # raises with the valid robot names
     if params is None:
         return default
-    loaded = params if isinstance(params, ModelParameters) else ModelParameters.load(params)
+    if isinstance(params, Mapping):
+        loaded = ModelParameters.from_dict(dict(params), "params")
+    elif isinstance(params, (str, os.PathLike, ModelParameters)):
+        loaded = params if isinstance(params, ModelParameters) else ModelParameters.load(params)
+    else:
+        raise ParameterError(f"params: expected a parameter file, a mapping or ModelParameters, got "
+                             f"{type(params).__name__}")
+    loaded.check_physical("params" if not isinstance(params, (str, os.PathLike)) else str(params))
     if loaded.actuation != default.actuation:
         raise ParameterError(
             f"{params if not isinstance(params, ModelParameters) else 'params'}: torque limits tl1={loaded.tl1:g}, "
@@ -73,6 +80,9 @@ def _resolve_controller(controller: Any, robot: str) -> tuple[str, Any]:
 
     if isinstance(controller, (str, os.PathLike)):
         return str(controller), None
+    if isinstance(controller, type):  # its methods unbound: every run would fail
+        raise ControllerSpecError(f"controller {controller.__name__} is a class: pass an instance "
+                                  f"({controller.__name__}()) or a factory function of the robot name")
     factory = None
     if not is_controller(controller) and callable(controller):
         factory = controller
@@ -383,6 +393,20 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
             tmp.cleanup()
 
 
+def _check_trajectory(traj: Any, plant: Any, st: Any, name: str, warn: Callable[[str], None]) -> None:
+    """Warnings (scored all the same) for a trajectory that does not fit the robot or the stage: torques above the
+    robot's limits, a time step unlike the stage's."""
+    limit = np.asarray(plant.torque_limit, dtype=float)
+    over = np.abs(traj.U) > limit * (1 + 1e-9) + 1e-12
+    if over.any():
+        j = int(np.flatnonzero(over.any(axis=0))[0])
+        warn(f"warning: {name}: {int(over.any(axis=1).sum())} rows have torques above the robot's limit "
+             f"(tau_con{j + 1} up to {float(np.abs(traj.U[:, j]).max()):g} Nm, limit {limit[j]:g} Nm)")
+    dt = float(np.median(np.diff(traj.T)))
+    if not 0.5 * st.dt <= dt <= 2.0 * st.dt:
+        warn(f"warning: {name}: its time step {dt:g} s is unlike the stage's {st.dt:g} s (times in seconds?)")
+
+
 def score_trajectory(path_or_frame: Any, robot: str, *, stage: str = "v2", params: Any = None,
                      warn: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The performance criteria and RealAI score (``PERF_KEYS``) of a trajectory: a reference-layout CSV path or
@@ -407,6 +431,7 @@ def score_trajectory(path_or_frame: Any, robot: str, *, stage: str = "v2", param
             csv = Path(tmp) / "trajectory.csv"
             path_or_frame[list(CSV_COLUMNS)].to_csv(csv, index=False, float_format="%.17g")
             traj = read_trajectory_csv(csv)
+    _check_trajectory(traj, plant, st, name, warn or (lambda s: print(s, file=sys.stderr)))
     if traj.T[-1] < 0.99 * st.t_final:
         text = (f"warning: {name} ends at t = {traj.T[-1]:g} s, before the stage's {st.t_final:g} s: scored as it "
                 "is (a run shorter than the stage never counts as swung up, as in the reference)")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import stat
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -51,7 +52,8 @@ def _file_digest(p: Path) -> bytes:
     digest = _DIGESTS.get(key)
     if digest is None:
         try:
-            digest = hashlib.sha256(p.read_bytes()).digest()
+            with open(p, "rb") as fh:  # in a stream: a large data file is never read whole
+                digest = hashlib.file_digest(fh, "sha256").digest()
         except OSError:
             return b"<missing>"
         if time.time_ns() - st.st_mtime_ns > _SETTLED_NS:
@@ -161,6 +163,17 @@ def verify_chunk(record: Any, fp_hash: str, k: int, indices: Sequence[int], runs
     return None
 
 
+MAX_CHUNK_BYTES = 64 * 2**20  # a checkpoint chunk of 210 runs is about 60 kB
+
+
+def _remove(f: Path) -> None:
+    """Remove a damaged checkpoint entry of any kind (a file, a folder, a FIFO, a link)."""
+    if f.is_dir() and not f.is_symlink():
+        shutil.rmtree(f, ignore_errors=True)
+    else:
+        f.unlink(missing_ok=True)
+
+
 class Checkpoints:
     """The verified chunk files of one run in ``folder``; anything that does not verify is discarded."""
 
@@ -168,6 +181,9 @@ class Checkpoints:
                  seed: int | None, notice: Callable[[str], None]):
         self.folder, self.parts, self.runs, self.seed, self.notice = folder, parts, runs, seed, notice
         self.fp_hash = fingerprint_hash(fingerprint)
+        if (folder.is_symlink() or folder.exists()) and not folder.is_dir():  # a file (or FIFO...) in its place
+            notice(f"checkpoint folder {folder.name} is not a folder: discarded, every chunk is recomputed")
+            folder.unlink()
         folder.mkdir(parents=True, exist_ok=True)
         # for people only: every chunk carries (and is verified against) the fingerprint itself
         write_atomic(folder / "fingerprint.json",
@@ -181,25 +197,31 @@ class Checkpoints:
         other_inputs = 0
         for k, indices in enumerate(self.parts):
             f = self.path(k)
-            if not f.exists():
+            if not (f.exists() or f.is_symlink()):
                 continue
-            try:
-                record = json.loads(f.read_text(encoding="utf-8"))
-            except (OSError, UnicodeDecodeError, ValueError) as err:
-                why: str | None = "empty file" if f.stat().st_size == 0 else f"unreadable ({type(err).__name__})"
+            why: str | None
+            if f.is_symlink() or not f.is_file():  # a folder, a FIFO (a reader would block), a device, a link
+                why = "not a regular file"
+            elif f.stat().st_size > MAX_CHUNK_BYTES:
+                why = "too large"
             else:
-                why = verify_chunk(record, self.fp_hash, k, indices, self.runs, self.seed)
+                try:
+                    record = json.loads(f.read_text(encoding="utf-8"))
+                except (OSError, UnicodeDecodeError, ValueError, RecursionError) as err:
+                    why = "empty file" if f.stat().st_size == 0 else f"unreadable ({type(err).__name__})"
+                else:
+                    why = verify_chunk(record, self.fp_hash, k, indices, self.runs, self.seed)
             if why is None:
                 done[k] = record["rows"]
                 continue
-            f.unlink()
+            _remove(f)
             if why == "made with other inputs":
                 other_inputs += 1
             else:
                 self.notice(f"checkpoint {f.name} discarded ({why}): recomputing its {len(indices)} runs")
         for f in self.folder.glob("chunk_*.json"):  # chunk files this run does not have (another chunking)
             if f not in {self.path(k) for k in range(len(self.parts))}:
-                f.unlink()
+                _remove(f)
                 other_inputs += 1
         if other_inputs:
             self.notice(f"discarded {other_inputs} checkpoint chunk(s) of an earlier run with other inputs")

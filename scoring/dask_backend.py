@@ -23,6 +23,7 @@ import json
 import os
 import re
 import sys
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -110,6 +111,36 @@ def parse_scheduler(text: str) -> tuple[str, int | None]:
                        "tcp://HOST:8786")
 
 
+CONNECT_TIMEOUT = 20.0  # seconds to reach a scheduler and finish its handshake
+RESULT_TIMEOUT = 600.0  # seconds for a worker to load the controller (its own time limits are shorter)
+
+
+def _connect_within(client_cls: Any, address: str, limit: float) -> Any:
+    """``Client(address)`` within ``limit`` seconds, else a one-line error. The client is made in a thread of its
+    own: a server that accepts the connection and never answers holds ``Client()`` forever (its ``timeout``
+    bounds the TCP connect only); that thread is then left behind (a daemon)."""
+    import dask
+
+    out: list[Any] = []
+
+    def connect() -> None:
+        try:
+            with dask.config.set({"distributed.comm.timeouts.connect": f"{limit:g}s"}):
+                out.append(client_cls(address, timeout=f"{limit:g}s"))
+        except Exception as err:  # noqa: BLE001 - reported below, in one line
+            out.append(err)
+
+    thread = threading.Thread(target=connect, name="dpbench-dask-connect", daemon=True)
+    thread.start()
+    thread.join(limit + 5.0)
+    if not out:
+        raise HarnessError(f"--scheduler {address}: cannot reach the Dask scheduler (no handshake within "
+                           f"{limit:g} s)")
+    if isinstance(out[0], Exception):
+        raise HarnessError(f"--scheduler {address}: cannot reach the Dask scheduler ({type(out[0]).__name__})")
+    return out[0]
+
+
 class DaskBackend:
     """The executor interface of :class:`scoring.pool.WorkerPool` (``start``, ``run``, ``close``) on Dask."""
 
@@ -151,13 +182,7 @@ class DaskBackend:
                                                 env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
                 self.client = Client(self.cluster)
             else:
-                try:  # a server that accepts and never answers: the handshake's own time limit too
-                    with dask.config.set({"distributed.comm.timeouts.connect": "5s",
-                                          "distributed.comm.timeouts.tcp": "30s"}):
-                        self.client = Client(self.address, timeout="5s")
-                except (OSError, TimeoutError) as err:
-                    raise HarnessError(f"--scheduler {self.address}: cannot reach the Dask scheduler "
-                                       f"({type(err).__name__})") from None
+                self.client = _connect_within(Client, self.address, CONNECT_TIMEOUT)
         self.startup_s = time.perf_counter() - t0
 
     def start(self, setup: dict[str, Any], obj: Any = None) -> dict[str, Any]:
@@ -166,7 +191,7 @@ class DaskBackend:
         self._connect()
         self.setup, self.obj, self.started = setup, obj, True
         try:
-            status, info = self.client.submit(setup_task, setup, obj, pure=False).result()
+            status, info = self.client.submit(setup_task, setup, obj, pure=False).result(timeout=RESULT_TIMEOUT)
         except Exception as err:  # noqa: BLE001 - KilledWorker: the controller ended its process at import
             raise ControllerSpecError(f"controller '{setup['spec']}' ended its worker process while being loaded "
                                       f"({type(err).__name__})") from None

@@ -19,7 +19,7 @@ from typing import Any
 import yaml
 
 from simulator.errors import ParameterError, YAMLInputError, shown
-from simulator.validate import is_number
+from simulator.validate import is_number, regular_file
 from simulator.yaml_loader import load_yaml
 
 #: a plain decimal number (5e-1, -2.5E3, 7.): what YAML 1.1 leaves a string when it has an exponent but no dot
@@ -66,6 +66,16 @@ class ModelParameters:
         for key in _NON_NEGATIVE:
             if getattr(self, key) < 0.0:
                 raise ParameterError(f"parameter '{key}' must be non-negative, got {getattr(self, key)!r}")
+
+    def check_physical(self, source: str = "parameters") -> None:
+        """Refuse a plant no real pendulum has: a link's inertia about its joint below ``m r^2`` (the inertia of
+        its mass at its centre; the robustness sweeps vary a nominal plant beyond this on purpose, a plant given
+        by a user may not). Masses, lengths and inertias are positive already (construction)."""
+        for j in (1, 2):
+            m, r, inertia = (getattr(self, f"{k}{j}") for k in ("m", "r", "I"))
+            if inertia < m * r * r * (1 - 1e-9):
+                raise ParameterError(f"{source}: I{j} = {inertia:g} is below m{j} r{j}^2 = {m * r * r:g}: no link has "
+                                     "less inertia about its joint than its mass at its centre of mass")
 
     # ------------------------------------------------------------------ derived views
     @property
@@ -130,6 +140,8 @@ class ModelParameters:
     def load(cls, path: str | Path) -> ModelParameters:
         """Load a reference-style ``model_parameters.yml``."""
         path = Path(path)
+        if path.exists():
+            regular_file(path, "a parameter file", ParameterError, 1 << 20)
         try:
             text = path.read_text(encoding="utf-8")
         except OSError as err:

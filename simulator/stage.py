@@ -33,7 +33,7 @@ import numpy as np
 
 from simulator.errors import ParameterError, StageError, YAMLInputError, one_line, shown
 from simulator.parameters import KEYS, ModelParameters
-from simulator.validate import Checker
+from simulator.validate import Checker, regular_file
 from simulator.yaml_loader import load_yaml
 
 KINDS = ("v2", "v3", "hw")
@@ -151,18 +151,25 @@ def _check_performance(c: Checker, perf: Any) -> None:
         c.number(v, f"performance.normalisations.{k}", positive=True)
 
 
+#: the stated maxima of a stage file's counts (docs/trust.md): levels of a sweep (and pulses per joint, resets per
+#: run), repetitions (and perturbation profiles, v3 repetitions, hw experiments), steps of one run
+MAX_LEVELS = 1000
+MAX_REPETITIONS = 1000
+MAX_STEPS = 50_000
+
+
 def _check_sweep(c: Checker, data: Any, key: str, extra: tuple[str, ...] = (), reps: bool = False) -> None:
     c.mapping(data, key, ("lo", "hi", "n") + (("repetitions",) if reps else ()) + extra)
     c.number(data["lo"], f"{key}.lo")
     c.number(data["hi"], f"{key}.hi")
-    c.number(data["n"], f"{key}.n", positive=True, integer=True)
+    c.number(data["n"], f"{key}.n", positive=True, integer=True, high=MAX_LEVELS)
     if reps:
-        c.number(data["repetitions"], f"{key}.repetitions", positive=True, integer=True)
+        c.number(data["repetitions"], f"{key}.repetitions", positive=True, integer=True, high=MAX_REPETITIONS)
 
 
 def _check_pulses(c: Checker, data: Any, key: str, required: tuple[str, ...], optional: tuple[str, ...]) -> None:
     c.mapping(data, key, required, optional)
-    c.number(data["n_per_joint"], f"{key}.n_per_joint", positive=True, integer=True)
+    c.number(data["n_per_joint"], f"{key}.n_per_joint", positive=True, integer=True, high=MAX_LEVELS)
     c.number(data["min_t_dist"], f"{key}.min_t_dist", low=0.0)
     c.interval(data["sigma"], f"{key}.sigma", positive=True)
     c.interval(data["amplitude"], f"{key}.amplitude", low=0.0)
@@ -199,7 +206,8 @@ def _check_robustness(c: Checker, rob: Any) -> None:
     c.text(rob["delay"]["mode"], "robustness.delay.mode", ("vel", "posvel"))
     _check_pulses(c, rob["perturbation"], "robustness.perturbation",
                   ("n_profiles", "n_per_joint", "min_t_dist", "sigma", "amplitude"), ("passive_joint_effect",))
-    c.number(rob["perturbation"]["n_profiles"], "robustness.perturbation.n_profiles", low=0.0, integer=True)
+    c.number(rob["perturbation"]["n_profiles"], "robustness.perturbation.n_profiles", low=0.0, integer=True,
+             high=MAX_REPETITIONS)
     if "passive_joint_effect" in rob["perturbation"]:
         c.flag(rob["perturbation"]["passive_joint_effect"], "robustness.perturbation.passive_joint_effect")
 
@@ -210,7 +218,7 @@ def _check_v3(c: Checker, v3: Any) -> None:
                          "swingup_deadtime"))
     c.numbers(v3["plant_torque_limit"], "v3.plant_torque_limit", 2, low=0.0)
     c.number(v3["controller_passive_limit"], "v3.controller_passive_limit", low=0.0)
-    c.number(v3["n_resets"], "v3.n_resets", low=0.0, integer=True)
+    c.number(v3["n_resets"], "v3.n_resets", low=0.0, integer=True, high=MAX_LEVELS)
     c.number(v3["reset_length"], "v3.reset_length", positive=True)
     c.number(v3["reset_jitter"], "v3.reset_jitter", low=0.0)
     c.number(v3["n_targets_factor"], "v3.n_targets_factor", positive=True, integer=True)
@@ -220,7 +228,7 @@ def _check_v3(c: Checker, v3: Any) -> None:
     c.number(pid["dt"], "v3.pid.dt", positive=True)
     c.numbers(pid["torque_limit"], "v3.pid.torque_limit", 2, low=0.0)
     c.flag(pid["gravity_compensation"], "v3.pid.gravity_compensation")
-    c.number(v3["repetitions"], "v3.repetitions", positive=True, integer=True)
+    c.number(v3["repetitions"], "v3.repetitions", positive=True, integer=True, high=MAX_REPETITIONS)
     c.number(v3["height_fraction"], "v3.height_fraction", positive=True, high=1.0)
     c.number(v3["swingup_deadtime"], "v3.swingup_deadtime", low=0.0)
 
@@ -228,7 +236,7 @@ def _check_v3(c: Checker, v3: Any) -> None:
 def _check_hw(c: Checker, hw: Any) -> None:
     c.mapping(hw, "hw", ("n_experiments", "controller_passive_limit", "pulses", "measurement_noise", "delay",
                          "responsiveness"), ("controller_overrides",))
-    c.number(hw["n_experiments"], "hw.n_experiments", positive=True, integer=True)
+    c.number(hw["n_experiments"], "hw.n_experiments", positive=True, integer=True, high=MAX_REPETITIONS)
     c.number(hw["controller_passive_limit"], "hw.controller_passive_limit", low=0.0)
     _check_pulses(c, hw["pulses"], "hw.pulses", ("n_per_joint", "min_t_dist", "sigma", "amplitude", "on_both_joints"), ())
     c.flag(hw["pulses"]["on_both_joints"], "hw.pulses.on_both_joints")
@@ -284,8 +292,10 @@ def validate(raw: Any, where: str) -> dict[str, Any]:
     t_final = c.number(raw["t_final"], "t_final")
     if t_final <= t0:
         c.fail("t_final", f"must be after t0 ({t0:g} s), got {t_final!r}")
-    if (t_final - t0) / float(raw["dt"]) > 1e7:
-        c.fail("dt", f"makes more than 10 million steps ({t_final - t0:g} s at {raw['dt']!r} s)")
+    steps = (t_final - t0) / float(raw["dt"])
+    if steps > MAX_STEPS:  # a chunk of 210 runs keeps about 100 bytes per run and step: 1 GB at the maximum
+        c.fail("dt", f"makes {steps:.3g} steps per run ({t_final - t0:g} s at {raw['dt']!r} s), more than the "
+                     f"{MAX_STEPS} allowed (a chunk of runs would need about {steps * 210 * 100 / 1e9:.3g} GB)")
     c.numbers(raw["x0"], "x0", 4)
     c.numbers(raw["goal"], "goal", 4)
     check_sections(c, raw)
@@ -337,6 +347,8 @@ def load_stage(name_or_path: str | Path = "v2") -> Stage:
     """Load and validate a stage by name (``v2``, ``v3``, ``hw``) or from a yml path (a user's stage file)."""
     if is_stage_path(name_or_path):
         path = Path(str(name_or_path)).expanduser()
+        if path.exists():
+            regular_file(path, "a stage file", StageError, 1 << 20)
         try:
             data = path.read_bytes()
         except FileNotFoundError:

@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from simulator.common import TrajectoryError, write_atomic
+from simulator.validate import regular_file
 
+MAX_CSV_BYTES = 64 * 2**20  # a trajectory file larger than this is refused (stage v2's: 0.7 MB)
 CSV_COLUMNS = ("time", "pos_meas1", "pos_meas2", "vel_meas1", "vel_meas2", "tau_con1", "tau_con2")
 
 
@@ -60,6 +62,7 @@ def read_csv_columns(path: str | Path, columns: tuple[str, ...], what: str = "tr
     """The named columns of a numeric CSV with a header line (other columns are ignored); at least 2 finite rows.
     Raises :class:`TrajectoryError` with a one-line message naming the file and the problem."""
     path = Path(path)
+    regular_file(path, what, TrajectoryError, MAX_CSV_BYTES)
     try:
         with open(path, encoding="utf-8") as fh:
             first = fh.readline()

@@ -13,6 +13,8 @@ file), ``floats`` (a non-empty list of numbers), ``mapping``; any other word is 
 from __future__ import annotations
 
 import math
+import os
+import stat
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -146,3 +148,19 @@ def coerce(value: Any, type_spec: str) -> Any:
         if kind == "mapping" and isinstance(value, dict):
             return dict(value)
     raise ConfigError(f"expected {type_spec.replace('|', ' or ')}, got {shown(value)}")
+
+
+def regular_file(path: Any, what: str, error: type[Exception], max_bytes: int | None = None) -> int:
+    """The size of ``path``, a regular file (not a FIFO, device or directory, which could block a reader or never
+    end) of at most ``max_bytes``; else raise ``error`` with a one-line message."""
+    try:
+        st = os.stat(path)
+    except OSError as err:
+        raise error(f"{path}: cannot read {what} ({err.strerror or err})") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file (a FIFO, socket or device)"
+        raise error(f"{path}: {kind}; expected {what}")
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise error(f"{path}: {st.st_size / 2**20:.0f} MiB is more than the {max_bytes / 2**20:.0f} MiB allowed for "
+                    f"{what}")
+    return st.st_size

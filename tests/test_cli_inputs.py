@@ -51,7 +51,7 @@ def test_params_not_utf8_or_lqr_unsolvable_or_other_robot(tmp_path):
     latin.write_bytes("m1: 0.6 # \u00e9".encode("latin-1"))
     assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--params", str(latin), "--out",
                               str(tmp_path / "o"), *PERF), "not a UTF-8 text file")
-    big = params_file(tmp_path, m1=1e300)
+    big = params_file(tmp_path, m1=1e300, I1=1e300)  # physical (I1 >= m1 r1^2), yet no LQR solution
     err = assert_one_line_error(cli("--controller", "lqr", "--robot", "pendubot", "--params", str(big), "--out",
                                     str(tmp_path / "o"), *PERF), "cannot be built", "LQR")
     assert "Warning" not in err
