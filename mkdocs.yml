@@ -22,6 +22,7 @@ nav:
   - Learning a robot: learning.md
   - Exactness: exactness.md
   - Speed: speed.md
+  - Trust boundary and limits: trust.md
   - Reproducibility: reproducibility.md
   - Architecture: architecture.md
   - Python API reference: api.md

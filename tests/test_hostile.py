@@ -315,3 +315,20 @@ def test_a_non_physical_plant_is_refused(tmp_path):
     path.write_text(yaml.safe_dump(p))
     assert_one_line_error(hostile("--controller", "lqr", "--robot", "pendubot", "--params", str(path), timeout=60),
                           "m1", "positive")
+
+
+# --------------------------------------------------------------------------------------- files behave like scripts
+def test_a_controller_file_imports_the_module_beside_it_and_faults_are_warnings(tmp_path):
+    """The file's folder is importable in its process; a fault in the nominal run is a ControllerFaultWarning of
+    the API with the user's file and line, also with progress=False."""
+    import scoring
+    from simulator.errors import ControllerFaultWarning
+
+    (tmp_path / "helpers_beside.py").write_text("LIMIT = 0.5\n")
+    body = ("from helpers_beside import LIMIT\n\nclass Late:\n    def get_control(self, t, x):\n"
+            "        if t > LIMIT:\n            raise ValueError('too late')\n        return np.zeros(2)\n\n"
+            "CONTROLLER = Late()\n")
+    spec = controller_file(tmp_path, body)
+    with pytest.warns(ControllerFaultWarning, match=r"ValueError: too late \(at .*ctl\.py:7\)"):
+        ev = scoring.evaluate(spec, "pendubot", criteria="performance", progress=False, plots=False)
+    assert ev.scores["nominal_failure"].startswith("t=0.50") and "ValueError: too late" in ev.scores["nominal_failure"]
