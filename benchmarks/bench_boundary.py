@@ -26,10 +26,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.bench_scoring import machine, naive_run  # noqa: E402
-from benchmarks.plain_controller import plain_mcpilco  # noqa: E402
-from scoring.robustness import noise_rngs, run_definitions  # noqa: E402
-from simulator.stage import load_stage  # noqa: E402
+from benchmarks.bench_scoring import machine, naive_run
+from benchmarks.plain_controller import plain_mcpilco
+from scoring.robustness import noise_rngs, run_definitions
+from simulator.stage import load_stage
 
 
 def cli(tree: Path, args: list[str]) -> float:

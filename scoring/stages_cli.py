@@ -1,14 +1,12 @@
 """``scoring.run`` for the stages without robustness sweeps: v3 (uptime) and hw (hardware-like experiments).
 
-A registered controller is evaluated in this process; a ``file.py:NAME`` controller is built and evaluated in a
-child process only (as for stage v2, a controller that ends its process cannot take the harness with it): the
-child writes the outputs, the parent checks that it finished and that ``scores.json`` is complete.
+Both run in this process; a ``file.py:NAME`` controller's code runs behind the trust boundary, in a process of its
+own (:mod:`controllers.sandbox`, as on stage v2): one that ends its process fails its runs, not the harness.
 """
 
 from __future__ import annotations
 
 import json
-import multiprocessing
 from pathlib import Path
 from typing import Any
 
@@ -64,21 +62,6 @@ def _evaluate(spec: str, robot: str, stage_source: str, seeds: list[int], out: s
     return scores
 
 
-def _child(*args: Any) -> None:
-    import threading
-
-    from tqdm import tqdm
-
-    from simulator.common import one_line
-
-    tqdm.set_lock(threading.RLock())  # no multiprocessing lock: a controller that ends the process leaks nothing
-    try:
-        _evaluate(*args)
-    except HarnessError as err:
-        print(f"error: {one_line(err)}", flush=True)
-        raise SystemExit(2) from None
-
-
 def evaluate_stage(spec: str, robot: str, stage: Stage, seeds: list[int], out: Path, plots: bool, quiet: bool,
                    overrides: dict[str, Any] | None = None, file_spec: bool = False,
                    runs: int | None = None) -> dict[str, Any]:
@@ -93,18 +76,7 @@ def evaluate_stage(spec: str, robot: str, stage: Stage, seeds: list[int], out: P
         from controllers.registry import check_overrides
 
         checked = check_overrides(spec, overrides)
-    args = (spec, robot, stage.source, list(seeds), str(out), plots, quiet, checked, runs)
-    if not file_spec:
-        return _evaluate(*args)
-    if ":" in spec:
+    if file_spec and ":" in spec:  # a user's file: behind the trust boundary (controllers.sandbox), as on v2
         path, attr = spec.rsplit(":", 1)
-        args = (f"{Path(path).resolve()}:{attr}",) + args[1:]
-    proc = multiprocessing.get_context("spawn").Process(target=_child, args=args)
-    proc.start()
-    proc.join()
-    if proc.exitcode == 2:
-        raise HarnessError(f"the {stage.kind} evaluation of {spec} stopped with the error above")
-    if proc.exitcode != 0 or not scores_file.exists():
-        raise HarnessError(f"the controller's process died (exit {proc.exitcode}) during the {stage.kind} "
-                           "evaluation: no scores written")
-    return json.loads(scores_file.read_text())
+        spec = f"{Path(path).resolve()}:{attr}"
+    return _evaluate(spec, robot, stage.source, list(seeds), str(out), plots, quiet, checked, runs)

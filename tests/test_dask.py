@@ -114,8 +114,9 @@ def test_in_memory_objects_are_refused_by_a_remote_cluster_and_bad_schedulers_ar
 
 def test_remote_path_sends_the_stage_file_and_file_specs_and_records_dying_workers(cluster, tmp_path):
     """Through the scheduler's address (as from another machine): a custom stage file travels with the task, a
-    file.py:NAME controller is built by the workers from its path, and a controller that ends its worker process
-    (os._exit in every run) gives failed runs (`worker died`), the benchmark complete."""
+    file.py:NAME controller is built by the workers from its path, and a controller that ends its process (os._exit
+    in every run: behind the trust boundary, its own process, not the Dask worker) gives failed runs, the benchmark
+    complete."""
     from tests.cli import FIXTURES
 
     stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
@@ -126,5 +127,6 @@ def test_remote_path_sends_the_stage_file_and_file_specs_and_records_dying_worke
     dying = scoring.evaluate(f"{FIXTURES / 'osexit_nominal.py'}:CONTROLLER", "pendubot", stage=stage,
                              criteria="robustness", scheduler="local:1", progress=False)
     assert len(dying.rows) == 3 * 10 + 3 + 3 + 2 * 3 * 2 + 2
-    assert all(r["failure"].startswith("worker died") and not r["success"] for r in dying.rows)
+    assert all(r["failure"].endswith("the controller's process ended (exit 5)") and not r["success"]
+               for r in dying.rows)
     assert dying.robustness["overall"] == 0.0

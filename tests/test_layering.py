@@ -231,7 +231,8 @@ def test_every_exception_is_a_harness_error_of_one_module():
 
     from simulator import errors
 
-    classes = [c for _, c in inspect.getmembers(errors, inspect.isclass) if issubclass(c, BaseException)]
+    classes = [c for _, c in inspect.getmembers(errors, inspect.isclass)
+               if issubclass(c, BaseException) and not issubclass(c, Warning)]  # ControllerFaultWarning: a warning
     assert len(classes) >= 10 and all(issubclass(c, errors.HarnessError) for c in classes)
     defined = {f"{m}.{node.name}" for m, path in MODULES.items()
                for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))

@@ -103,9 +103,11 @@ def test_the_code_fingerprint_reads_a_file_again_only_when_it_changed(tmp_path, 
 
     from scoring import runner
 
+    import hashlib
+
     reads = []
-    real = Path.read_bytes
-    monkeypatch.setattr(Path, "read_bytes", lambda self: reads.append(self) or real(self))
+    real = hashlib.file_digest  # files are hashed in a stream
+    monkeypatch.setattr(hashlib, "file_digest", lambda fh, name: reads.append(Path(fh.name)) or real(fh, name))
     data = tmp_path / "policy.npz"
     data.write_bytes(b"1")
     old = time.time_ns() - 3600 * 10**9

@@ -72,13 +72,16 @@ def run_main(argv: list[str]) -> tuple[int, str, str]:
 
 def check(rc: int, stdout: str, stderr: str, out: Path | None = None, criteria: str = "all",
           trajectory: bool = False) -> None:
-    """The promise: 0 with complete outputs, or 2 with one line; never a traceback."""
+    """The promise: 0 with complete outputs (3 when the nominal run failed in the controller), or 2 with one line;
+    never a traceback."""
     assert "Traceback" not in stderr and "Traceback" not in stdout, stderr
-    assert rc in (0, 2), (rc, stderr)
+    assert rc in (0, 2, 3), (rc, stderr)
     if rc == 2:
         lines = stderr.strip().splitlines()
         assert len(lines) == 1 and "error" in lines[0], stderr
         return
+    if rc == 3:
+        assert "the nominal run failed" in stderr and "--allow-failure" in stderr, stderr
     if trajectory:
         perf = json.loads(stdout)
         assert set(perf) == set(PERF_KEYS)

@@ -41,15 +41,15 @@ def test_hw_file_spec_controller_runs_in_a_child_process(tmp_path):
     assert hw == {"successes": 0, "n_experiments": 10, "best": 0.0, "mean": 0.0}
 
 
-def test_a_controller_that_kills_its_process_gives_one_line_and_no_scores(tmp_path):
+def test_a_controller_that_kills_its_process_fails_its_runs_only(tmp_path):
+    """Behind the trust boundary the controller's process ends, the harness does not: every experiment (each
+    disturbed by pulses) fails, and the scores are written."""
     (tmp_path / "scores.json").write_text("{}")  # an earlier run's scores must not survive
     spec = f"{FIXTURES / 'exit_in_control.py'}:KILLER"
     proc = cli("--controller", spec, "--robot", "pendubot", "--stage", "hw", "--out", str(tmp_path), "--no-plots")
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert lines[-1].startswith("error: the controller's process died (exit 3)"), proc.stderr
-    assert "Traceback" not in proc.stderr
-    assert not (tmp_path / "scores.json").exists()
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    scores = json.loads((tmp_path / "scores.json").read_text())
+    assert scores["hw"]["successes"] == 0 and scores["hw"]["n_experiments"] == 10
 
 
 def test_flags_that_do_not_apply_to_v3_are_one_line_errors(tmp_path):
