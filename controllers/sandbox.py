@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from simulator.controller import BatchController
-from simulator.errors import ControllerSpecError, ControllerTimeout, one_line
+from simulator.errors import ControllerLost, ControllerSpecError, ControllerTimeout, one_line
 
 HEADER = struct.Struct("<4sqqd")  # tag, n (rows), extra (a length or a flag), t
 MAX_TEXT = 1 << 20  # the most text bytes in one message (fault reasons, the ready message)
@@ -62,27 +62,19 @@ class Limits:
 
 
 # ------------------------------------------------------------------------------------------------ framing
-class _Broken(Exception):
-    """The controller process is gone, too slow, or broke the protocol (the reason is the message)."""
-
-    def __init__(self, reason: str, timed_out: bool = False):
-        super().__init__(reason)
-        self.timed_out = timed_out
-
-
 def write_all(fd: int, data: bytes, deadline: float | None) -> None:
     view = memoryview(data)
     while view:
         if deadline is not None:
             left = deadline - time.monotonic()
             if left <= 0 or not select.select([], [fd], [], left)[1]:
-                raise _Broken("timed out", timed_out=True)
+                raise ControllerLost("timed out", timed_out=True)
         try:
             k = os.write(fd, view)
         except BlockingIOError:
             continue
         except OSError as err:
-            raise _Broken(f"its pipe closed ({err.strerror})") from None
+            raise ControllerLost(f"its pipe closed ({err.strerror})") from None
         view = view[k:]
 
 
@@ -92,15 +84,15 @@ def read_exact(fd: int, size: int, deadline: float | None) -> bytes:
         if deadline is not None:
             left = deadline - time.monotonic()
             if left <= 0 or not select.select([fd], [], [], left)[0]:
-                raise _Broken("timed out", timed_out=True)
+                raise ControllerLost("timed out", timed_out=True)
         try:
             chunk = os.read(fd, min(size, 1 << 20))
         except BlockingIOError:
             continue
         except OSError as err:
-            raise _Broken(f"its pipe closed ({err.strerror})") from None
+            raise ControllerLost(f"its pipe closed ({err.strerror})") from None
         if not chunk:
-            raise _Broken("ended")
+            raise ControllerLost("ended")
         parts.append(chunk)
         size -= len(chunk)
     return b"".join(parts)
@@ -156,9 +148,9 @@ class SandboxedController(BatchController):
             write_all(cmd_w, pack(b"INIT", 0, len(self._setup)) + self._setup, deadline)
             tag, _, extra, _ = self._header(deadline)
             if tag not in (b"REDY", b"FAIL") or not 0 <= extra <= MAX_TEXT:
-                raise _Broken("broke the protocol while loading")
+                raise ControllerLost("broke the protocol while loading")
             text = read_exact(rep_r, extra, deadline).decode("utf-8", "replace")
-        except _Broken as err:
+        except ControllerLost as err:
             how = self._kill(ended=not err.timed_out)
             if err.timed_out:
                 raise ControllerTimeout(f"controller '{self.spec}' timed out while loading (no answer within "
@@ -207,7 +199,7 @@ class SandboxedController(BatchController):
             try:
                 write_all(self._cmd, pack(b"STOP"), time.monotonic() + 1.0)
                 self._proc.wait(timeout=2.0)
-            except (_Broken, subprocess.TimeoutExpired):
+            except (ControllerLost, subprocess.TimeoutExpired):
                 pass
             self._kill()
 
@@ -228,7 +220,7 @@ class SandboxedController(BatchController):
         """Read one OKAY answer of ``n`` rows: torques (n, 2) and {row: reason} of the rows that failed now."""
         tag, rows, extra, _ = self._header(deadline)
         if tag != b"OKAY" or rows != n or not 0 <= extra <= MAX_TEXT:
-            raise _Broken("broke the protocol (a malformed answer)")
+            raise ControllerLost("broke the protocol (a malformed answer)")
         body = read_exact(self._rep, n * 16 + n + extra, deadline)
         u = np.frombuffer(body, dtype="<f8", count=2 * n).reshape(n, 2).astype(float)
         flags = np.frombuffer(body, dtype=np.uint8, count=n, offset=16 * n)
@@ -236,7 +228,7 @@ class SandboxedController(BatchController):
         failed = np.flatnonzero(flags)
         reasons = text.split("\n") if extra else []
         if (flags > 1).any() or len(reasons) != len(failed):
-            raise _Broken("broke the protocol (fault flags that do not match their reasons)")
+            raise ControllerLost("broke the protocol (fault flags that do not match their reasons)")
         return u, {int(i): one_line(r)[:500] for i, r in zip(failed, reasons)}
 
     def _fail_rest(self, t: float, reason: str) -> None:
@@ -245,7 +237,7 @@ class SandboxedController(BatchController):
             self._faults[int(i)] = f"t={t:.3f} s: {reason}"
         self._failed[:] = True
 
-    def _broken(self, err: _Broken, t: float, what: str) -> None:
+    def _broken(self, err: ControllerLost, t: float, what: str) -> None:
         how = self._kill(ended=not err.timed_out)
         if err.timed_out:
             limit = self.limits.step if what == "step" else self.limits.reset
@@ -279,7 +271,7 @@ class SandboxedController(BatchController):
         try:
             write_all(self._cmd, pack(b"RSET", n, int(pausable)), time.monotonic() + self.limits.reset)
             _, faults = self._answer(n, time.monotonic() + self.limits.reset)
-        except _Broken as err:
+        except ControllerLost as err:
             self._broken(err, t, "reset")
             return
         self._record(faults)
@@ -298,7 +290,7 @@ class SandboxedController(BatchController):
         try:
             write_all(self._cmd, pack(b"STEP", n, int(active is not None), float(t), X.tobytes(), mask), deadline)
             u, faults = self._answer(n, deadline)
-        except _Broken as err:
+        except ControllerLost as err:
             self._broken(err, float(t), "step")
             return np.zeros((n, 2))
         self._record(faults)

@@ -61,6 +61,15 @@ class ControllerFaultWarning(UserWarning):
     of a user's code. Issued by :func:`scoring.evaluate` whatever its ``progress``; the CLI prints it on stderr."""
 
 
+class ControllerLost(HarnessError, RuntimeError):
+    """A sandboxed controller's process that is gone, too slow or broke the protocol (:mod:`controllers.sandbox`
+    turns it into failed runs or a :class:`ControllerSpecError`; the message is the reason)."""
+
+    def __init__(self, reason: str, timed_out: bool = False):
+        super().__init__(reason)
+        self.timed_out = timed_out
+
+
 class LQRConfigError(HarnessError, ValueError):
     """A Q or R weight that is not a valid positive (semi-)definite matrix of the right size."""
 

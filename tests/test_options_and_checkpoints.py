@@ -98,12 +98,11 @@ def test_the_fingerprint_covers_seed_params_set_values_stage_and_data_files(tmp_
 
 
 def test_the_code_fingerprint_reads_a_file_again_only_when_it_changed(tmp_path, monkeypatch):
+    import hashlib
     import os
     import time
 
     from scoring import runner
-
-    import hashlib
 
     reads = []
     real = hashlib.file_digest  # files are hashed in a stream

@@ -269,8 +269,9 @@ def test_controller_outputs(work, data, robot, jobs, criteria):
     path = data.draw(controller_files(work))
     out = fresh(work, "out")
     rc, so, se = run_main(["--controller", f"{path}:CONTROLLER", "--robot", robot, "--stage", str(work / "tiny.yml"),
-                           "--jobs", jobs, "--criteria", criteria, "--out", str(out), "--no-plots", "--quiet"])
-    # notes about retried workers go to stderr on success; an error is one line
+                           "--jobs", jobs, "--criteria", criteria, "--out", str(out), "--no-plots", "--quiet",
+                           "--allow-failure"])
+    # notes about retried workers and the controller's faults go to stderr on success; an error is one line
     check(rc, so, "" if rc == 0 else se, out, criteria)
     assert "Traceback" not in se
     assert rc == 0  # every scripted fault is a controller fault: runs fail, the benchmark completes
