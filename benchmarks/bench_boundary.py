@@ -1,6 +1,6 @@
 """The cost of the trust boundary (docs/trust.md), measured side by side (docs/speed.md):
 
-1. the full stage-v2 benchmarks of two registered controllers (``mcpilco``, ``tvlqr``; ``--jobs 2``; they run in
+1. the full stage-v2 benchmarks of two registered controllers (and, ``--plain-before``, of the plain controller file) (``mcpilco``, ``tvlqr``; ``--jobs 2``; they run in
    the harness's workers, not behind the boundary) on this tree against a checkout of the version before it
    (``--base``: e.g. ``git worktree add /tmp/base <commit>``, with ``simulator/_aot`` copied in so both use the
    same compiled kernels), alternated, best of ``--repeat``; target: within 10 %;
@@ -31,6 +31,8 @@ from benchmarks.plain_controller import plain_mcpilco
 from scoring.robustness import noise_rngs, run_definitions
 from simulator.stage import load_stage
 
+PLAIN = f"{ROOT / 'benchmarks' / 'plain_controller.py'}:plain_mcpilco"
+
 
 def cli(tree: Path, args: list[str]) -> float:
     """Wall time [s] of one ``python -m scoring.run`` of the project in ``tree`` into a fresh folder."""
@@ -45,8 +47,9 @@ def cli(tree: Path, args: list[str]) -> float:
     return wall
 
 
-def registered(base: Path, robot: str, repeat: int) -> None:
-    for name in ("mcpilco", "tvlqr"):
+def side_by_side(base: Path, robot: str, repeat: int, names: tuple[str, ...]) -> None:
+    """Full benchmarks of ``names`` on this tree and on ``base``, alternated (the same load for both)."""
+    for name in names:
         args = ["--controller", name, "--robot", robot, "--jobs", "2"]
         now, before = [], []
         for _ in range(repeat):
@@ -66,8 +69,7 @@ def plain(robot: str, repeat: int) -> None:
     run_steps = len(runs) * (len(stage.time_grid()) - 1)
     controller = plain_mcpilco(robot)
     sample = [int(i) for i in np.linspace(0, len(runs) - 1, 4).round()]
-    spec = f"{ROOT / 'benchmarks' / 'plain_controller.py'}:plain_mcpilco"
-    base = ["--controller", spec, "--robot", robot]
+    base = ["--controller", PLAIN, "--robot", robot]
     perf = min(cli(ROOT, base + ["--criteria", "performance"]) for _ in range(repeat))
     ratios = []
     for _ in range(repeat):
@@ -92,10 +94,14 @@ def main() -> None:
     ap.add_argument("--robot", default="pendubot")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-plain", action="store_true", help="skip part 2")
+    ap.add_argument("--plain-before", action="store_true",
+                    help="with --base: also the plain controller file's full run before and after, side by side")
     args = ap.parse_args()
     print(f"machine: {machine()}")
     if args.base is not None:
-        registered(args.base.resolve(), args.robot, args.repeat)
+        side_by_side(args.base.resolve(), args.robot, args.repeat, ("mcpilco", "tvlqr"))
+        if args.plain_before:  # the plain file controller before the boundary (in the harness's worker) and now
+            side_by_side(args.base.resolve(), args.robot, args.repeat, (PLAIN,))
     if not args.no_plain:
         plain(args.robot, args.repeat)
     print(f"machine at the end: {machine()}")
