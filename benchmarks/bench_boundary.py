@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.bench_scoring import machine, naive_run
+from benchmarks.bench_scoring import machine, plain_against_ideal
 from benchmarks.plain_controller import plain_mcpilco
 from scoring.robustness import noise_rngs, run_definitions
 from simulator.stage import load_stage
@@ -73,13 +73,8 @@ def plain(robot: str, repeat: int) -> None:
     perf = min(cli(ROOT, base + ["--criteria", "performance"]) for _ in range(repeat))
     ratios = []
     for _ in range(repeat):
-        own, n = 0.0, 0
-        for i in sample[:3]:
-            _x, tc, k = naive_run(controller, runs[i], rngs[i], stage)
-            own, n = own + tc, n + k
-        call = own / n
-        full = cli(ROOT, base + ["--jobs", "2"])
-        ideal = call * run_steps / 2 + perf
+        full, ideal, call = plain_against_ideal(controller, runs, rngs, stage, sample[:3],
+                                                lambda: cli(ROOT, base + ["--jobs", "2"]), perf)
         ratios.append(full / ideal)
         print(f"plain controller file behind the boundary: full run --jobs 2 {full:.1f} s; ideal {ideal:.1f} s = "
               f"{call * 1e6:.1f} us x {run_steps / 1e6:.2f} M calls / 2 cores + nominal run {perf:.1f} s -> ratio "

@@ -143,6 +143,19 @@ def best_cli_pair(a: list[str], b: list[str], repeat: int) -> tuple[float, float
     return min(ta), min(tb)
 
 
+def plain_against_ideal(controller, runs, rngs, stage: Stage, sample: list[int], full_run, perf: float):
+    """(full run [s], ideal [s], call time [s]): the call time of ``controller`` inside get_control on the runs of
+    ``sample`` (timed just before: the machine's speed drifts), then ``full_run()``; the ideal is the call time x
+    every run-step / 2 cores + ``perf`` (the nominal run)."""
+    own, n = 0.0, 0
+    for i in sample:
+        _x, tc, k = naive_run(controller, runs[i], rngs[i], stage)
+        own, n = own + tc, n + k
+    call = own / n
+    full = full_run()
+    return full, call * len(runs) * (len(stage.time_grid()) - 1) / 2 + perf, call
+
+
 # ------------------------------------------------------------------------------------------------ overhead
 class Trivial:
     """The cheapest possible unbatched controller."""
@@ -258,13 +271,8 @@ def main() -> None:
         perf = best_cli(pbase + ["--criteria", "performance"], args.repeat)
         ratios = []
         for _ in range(args.repeat):
-            own, n = 0.0, 0
-            for i in sample[:: max(1, len(sample) // 3)]:  # about 3 of the sampled runs, inside get_control only
-                _x, tc, k = naive_run(controller, runs[i], rngs[i], stage)
-                own, n = own + tc, n + k
-            call_r = own / n
-            pfull = cli(pbase + ["--jobs", "2"])
-            ideal = call_r * run_steps / 2 + perf
+            pfull, ideal, call_r = plain_against_ideal(controller, runs, rngs, stage, sample[:: max(1, len(sample) // 3)],
+                                                       lambda: cli(pbase + ["--jobs", "2"]), perf)
             ratios.append(pfull / ideal)
             print(f"plain controller (mcpilco as get_control only): full run --jobs 2 {pfull:.1f} s; ideal "
                   f"{ideal:.1f} s = {call_r * 1e6:.1f} us (timed just before) x {run_steps / 1e6:.2f} M calls / 2 "
