@@ -56,6 +56,9 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "ilqr_mpc": ("controllers/ilqr",),
     **{name: _MCPILCO_INPUTS for name in ("mcpilco", "mcpilco_report", "mcpilco_hw", "mcpilco_global")},
 }
+#: the stated maxima of a ``--set`` value: an integer option (a horizon, an iteration count), a list or mapping
+MAX_OPTION_INT = 1_000_000
+MAX_OPTION_ITEMS = 10_000
 #: the published baselines the report compares against (shown next to a user's controller)
 BASELINES = ("tvlqr", "ilqr_riccati", "ilqr_mpc", "mcpilco", "mcpilco_report")
 
@@ -157,6 +160,11 @@ def check_overrides(name: str, overrides: Mapping[str, Any] | Iterable[str] | No
         except ValueError as err:
             why = f"not valid yaml ({refused})" if refused is not None else str(err)
             raise ControllerSpecError(f"--set {key}: {why}") from None
+    for key, value in out.items():  # counts (horizons, iterations) and lists have stated maxima (docs/trust.md)
+        if isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_OPTION_INT:
+            raise ControllerSpecError(f"--set {key}: {shown(value)} is beyond the +-{MAX_OPTION_INT} allowed")
+        if isinstance(value, (list, dict)) and len(value) > MAX_OPTION_ITEMS:
+            raise ControllerSpecError(f"--set {key}: {len(value)} items, more than the {MAX_OPTION_ITEMS} allowed")
     return out
 
 

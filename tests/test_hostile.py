@@ -304,6 +304,11 @@ def test_seed_counts_beyond_the_limit_are_refused(seeds):
                           "--seeds")
 
 
+def test_set_counts_beyond_the_limit_are_refused():
+    assert_one_line_error(hostile("--controller", "ilqr_mpc", "--robot", "pendubot", "--set", "N=1000000000",
+                                  "--criteria", "performance", timeout=60), "--set N", "allowed")
+
+
 def test_a_non_physical_plant_is_refused(tmp_path):
     p = load_stage("v2").robot_parameters("pendubot").to_dict()
     p["I2"] = 0.5 * p["m2"] * p["r2"] ** 2
