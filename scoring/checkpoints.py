@@ -52,8 +52,11 @@ def _file_digest(p: Path) -> bytes:
     digest = _DIGESTS.get(key)
     if digest is None:
         try:
-            with open(p, "rb") as fh:  # in a stream: a large data file is never read whole
-                digest = hashlib.file_digest(fh, "sha256").digest()
+            if st.st_size <= 1 << 20:  # the code and small data: at once
+                digest = hashlib.sha256(p.read_bytes()).digest()
+            else:  # in a stream: a large data file is never read whole
+                with open(p, "rb") as fh:
+                    digest = hashlib.file_digest(fh, "sha256").digest()
         except OSError:
             return b"<missing>"
         if time.time_ns() - st.st_mtime_ns > _SETTLED_NS:

@@ -98,15 +98,14 @@ def test_the_fingerprint_covers_seed_params_set_values_stage_and_data_files(tmp_
 
 
 def test_the_code_fingerprint_reads_a_file_again_only_when_it_changed(tmp_path, monkeypatch):
-    import hashlib
     import os
     import time
 
     from scoring import runner
 
     reads = []
-    real = hashlib.file_digest  # files are hashed in a stream
-    monkeypatch.setattr(hashlib, "file_digest", lambda fh, name: reads.append(Path(fh.name)) or real(fh, name))
+    real = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes", lambda self: reads.append(self) or real(self))
     data = tmp_path / "policy.npz"
     data.write_bytes(b"1")
     old = time.time_ns() - 3600 * 10**9
@@ -147,3 +146,16 @@ def test_sub_scores_only_from_the_complete_run_set():
     runs, _, rows, _ = chunk0()
     with pytest.raises(HarnessError, match="210 result rows for 722"):
         check_complete(rows, runs, 0)
+
+
+def test_a_large_data_file_is_hashed_in_a_stream(tmp_path, monkeypatch):
+    """A data file over 1 MiB is never read whole (a 10 GB one would need 10 GB of memory): hashed in a stream,
+    with the same digest."""
+    import hashlib
+
+    from scoring import checkpoints
+
+    data = tmp_path / "big.npz"
+    data.write_bytes(b"x" * (3 << 20))
+    monkeypatch.setattr(Path, "read_bytes", lambda self: pytest.fail(f"{self} read whole"))
+    assert checkpoints._file_digest(data) == hashlib.sha256(b"x" * (3 << 20)).digest()
