@@ -17,6 +17,7 @@ import shutil
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,7 @@ from scoring.machine import machine
 from scoring.outputs import FINAL_OUTPUTS, RUN_MARKER, clear_stale_outputs, json_safe, open_out
 from scoring.seeds import parse_seeds, seed_list
 from simulator.common import HarnessError, ParameterError
-from simulator.errors import shown
+from simulator.errors import ControllerFaultWarning, shown
 
 CRITERIA = ("all", "performance", "robustness")
 
@@ -49,7 +50,14 @@ def load_params(robot: str, params: Any, stage: Any) -> Any:
     default = stage.robot_parameters(robot)  # raises with the valid robot names
     if params is None:
         return default
-    loaded = params if isinstance(params, ModelParameters) else ModelParameters.load(params)
+    if isinstance(params, Mapping):
+        loaded = ModelParameters.from_dict(dict(params), "params")
+    elif isinstance(params, (str, os.PathLike, ModelParameters)):
+        loaded = params if isinstance(params, ModelParameters) else ModelParameters.load(params)
+    else:
+        raise ParameterError(f"params: expected a parameter file, a mapping or ModelParameters, got "
+                             f"{type(params).__name__}")
+    loaded.check_physical("params" if not isinstance(params, (str, os.PathLike)) else str(params))
     if loaded.actuation != default.actuation:
         raise ParameterError(
             f"{params if not isinstance(params, ModelParameters) else 'params'}: torque limits tl1={loaded.tl1:g}, "
@@ -70,6 +78,9 @@ def _resolve_controller(controller: Any, robot: str) -> tuple[str, Any]:
 
     if isinstance(controller, (str, os.PathLike)):
         return str(controller), None
+    if isinstance(controller, type):  # its methods unbound: every run would fail
+        raise ControllerSpecError(f"controller {controller.__name__} is a class: pass an instance "
+                                  f"({controller.__name__}()) or a factory function of the robot name")
     factory = None
     if not is_controller(controller) and callable(controller):
         factory = controller
@@ -160,7 +171,8 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
              seeds: int | str | Iterable[int] = (0,), jobs: int | None = None, out: str | Path | None = None,
              params: Any = None, scheduler: Any = None, progress: bool = True,
              overrides: Mapping[str, Any] | Iterable[str] | None = None, plots: bool = True,
-             notice: Callable[[str], None] | None = None, runs: int | None = None) -> Evaluation:
+             notice: Callable[[str], None] | None = None, runs: int | None = None,
+             limits: Any = None) -> Evaluation:
     """Score ``controller`` on ``robot``: the nominal performance run and the robustness benchmark per seed.
 
     ``controller``: a registered name, ``"path/file.py:NAME"``, an object with ``get_control(t, x)`` (or the batch
@@ -173,7 +185,9 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
     ``overrides``: options of a registered controller (as ``--set``). ``stage``: v2, v3, hw or a stage file of any
     kind; v3 and hw (:mod:`scoring.stages_cli`) take ``runs`` (the repetitions per seed or the experiments;
     default: the stage file's) and no ``criteria``, ``params`` or ``scheduler``. The same :class:`Evaluation` on
-    every stage. Errors: :class:`HarnessError` (one line).
+    every stage. ``limits``: the time limits
+    of a user file's controller process (:class:`controllers.sandbox.Limits`; docs/trust.md). Errors:
+    :class:`HarnessError` (one line).
     """
     from scoring.performance import score_trajectory as perf_of
     from scoring.robustness import sub_scores
@@ -210,7 +224,8 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
         # the nominal run alone is no work for the pool (a user's file runs there all the same)
         with Benchmark(spec, robot, plant, st, seed_values, 1 if criteria == "performance" else jobs,
                        overrides=overrides, controller=obj, progress_bar=progress, scheduler=scheduler,
-                       in_memory=obj is not None, robustness=criteria != "performance", **extra) as bench:
+                       in_memory=obj is not None, robustness=criteria != "performance", limits=limits,
+                       **extra) as bench:
             bench.prepare()  # pooled: the workers start loading the controller
             # pooled, the plotting libraries (matplotlib, pandas: 0.65 s) load once the workers have their tasks
             # (in _plot_nominal, or for the first sweep figure): loaded before, they held back the tasks as long
@@ -246,6 +261,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                     traj = nominal.trajectory(0)
                 if failure is not None:
                     notes.append(f"nominal run failed: {failure}")
+                    warnings.warn(notes[-1], ControllerFaultWarning, stacklevel=2)
                     scores["nominal_failure"] = failure
                     perf = {k: 0.0 for k in PERF_KEYS} | {"swingup_success": 0}
                 else:
@@ -277,6 +293,7 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
                         reasons[reason] = reasons.get(reason, 0) + 1
                     top = "; ".join(f"{n}x {k}" for k, n in sorted(reasons.items(), key=lambda kv: -kv[1])[:3])
                     notes.append(f"{len(failed)} of {len(rows)} robustness runs failed in the controller ({top})")
+                    warnings.warn(notes[-1], ControllerFaultWarning, stacklevel=2)
             if scores["performance"] and scores["robustness"]:
                 scores["average"] = 0.5 * (scores["performance"]["realai_score"] + scores["robustness"]["overall"])
             scores["machine"] = machine()  # what made it: docs/reproducibility.md
@@ -292,6 +309,20 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
             lock.close()
         if tmp is not None:
             tmp.cleanup()
+
+
+def _check_trajectory(traj: Any, plant: Any, st: Any, name: str, warn: Callable[[str], None]) -> None:
+    """Warnings (scored all the same) for a trajectory that does not fit the robot or the stage: torques above the
+    robot's limits, a time step unlike the stage's."""
+    limit = np.asarray(plant.torque_limit, dtype=float)
+    over = np.abs(traj.U) > limit * (1 + 1e-9) + 1e-12
+    if over.any():
+        j = int(np.flatnonzero(over.any(axis=0))[0])
+        warn(f"warning: {name}: {int(over.any(axis=1).sum())} rows have torques above the robot's limit "
+             f"(tau_con{j + 1} up to {float(np.abs(traj.U[:, j]).max()):g} Nm, limit {limit[j]:g} Nm)")
+    dt = float(np.median(np.diff(traj.T)))
+    if not 0.5 * st.dt <= dt <= 2.0 * st.dt:
+        warn(f"warning: {name}: its time step {dt:g} s is unlike the stage's {st.dt:g} s (times in seconds?)")
 
 
 def score_trajectory(path_or_frame: Any, robot: str, *, stage: str = "v2", params: Any = None,
@@ -318,6 +349,7 @@ def score_trajectory(path_or_frame: Any, robot: str, *, stage: str = "v2", param
             csv = Path(tmp) / "trajectory.csv"
             path_or_frame[list(CSV_COLUMNS)].to_csv(csv, index=False, float_format="%.17g")
             traj = read_trajectory_csv(csv)
+    _check_trajectory(traj, plant, st, name, warn or (lambda s: print(s, file=sys.stderr)))
     if traj.T[-1] < 0.99 * st.t_final:
         text = (f"warning: {name} ends at t = {traj.T[-1]:g} s, before the stage's {st.t_final:g} s: scored as it "
                 "is (a run shorter than the stage never counts as swung up, as in the reference)")

@@ -52,6 +52,24 @@ class ControllerSpecError(HarnessError, ValueError):
     """Unknown controller name, an unusable ``file.py:NAME`` spec, or a bad controller option."""
 
 
+class ControllerTimeout(ControllerSpecError):
+    """A user's controller that gave no answer within its time limit (loading, reset or a control step)."""
+
+
+class ControllerFaultWarning(UserWarning):
+    """A controller that faulted in some runs (the nominal run, robustness runs): the reason, with the file and line
+    of a user's code. Issued by :func:`scoring.evaluate` whatever its ``progress``; the CLI prints it on stderr."""
+
+
+class ControllerLost(HarnessError, RuntimeError):
+    """A sandboxed controller's process that is gone, too slow or broke the protocol (:mod:`controllers.sandbox`
+    turns it into failed runs or a :class:`ControllerSpecError`; the message is the reason)."""
+
+    def __init__(self, reason: str, timed_out: bool = False):
+        super().__init__(reason)
+        self.timed_out = timed_out
+
+
 class LQRConfigError(HarnessError, ValueError):
     """A Q or R weight that is not a valid positive (semi-)definite matrix of the right size."""
 

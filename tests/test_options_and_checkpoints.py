@@ -146,3 +146,16 @@ def test_sub_scores_only_from_the_complete_run_set():
     runs, _, rows, _ = chunk0()
     with pytest.raises(HarnessError, match="210 result rows for 722"):
         check_complete(rows, runs, 0)
+
+
+def test_a_large_data_file_is_hashed_in_a_stream(tmp_path, monkeypatch):
+    """A data file over 1 MiB is never read whole (a 10 GB one would need 10 GB of memory): hashed in a stream,
+    with the same digest."""
+    import hashlib
+
+    from scoring import checkpoints
+
+    data = tmp_path / "big.npz"
+    data.write_bytes(b"x" * (3 << 20))
+    monkeypatch.setattr(Path, "read_bytes", lambda self: pytest.fail(f"{self} read whole"))
+    assert checkpoints._file_digest(data) == hashlib.sha256(b"x" * (3 << 20)).digest()
