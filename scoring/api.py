@@ -185,9 +185,8 @@ def evaluate(controller: Any, robot: str, *, stage: str = "v2", criteria: str = 
     ``overrides``: options of a registered controller (as ``--set``). ``stage``: v2, v3, hw or a stage file of any
     kind; v3 and hw (:mod:`scoring.stages_cli`) take ``runs`` (the repetitions per seed or the experiments;
     default: the stage file's) and no ``criteria``, ``params`` or ``scheduler``. The same :class:`Evaluation` on
-    every stage. ``limits``: the time limits
-    of a user file's controller process (:class:`controllers.sandbox.Limits`; docs/trust.md). Errors:
-    :class:`HarnessError` (one line).
+    every stage. ``limits``: the time limits of a user file's controller process
+    (:class:`controllers.sandbox.Limits`; docs/trust.md). Errors: :class:`HarnessError` (one line).
     """
     from scoring.performance import score_trajectory as perf_of
     from scoring.robustness import sub_scores

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import html
 import json
+import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ import numpy as np
 
 from scoring.outputs import json_safe
 from simulator.common import write_atomic
+from simulator.errors import HarnessError, shown
 
 PERF_KEYS = ("swingup_success", "swingup_time", "energy", "torque_cost", "torque_smoothness", "velocity_cost",
              "realai_score")
@@ -235,8 +237,15 @@ class Evaluation:
         Stages v3 and hw: ``scores.json`` and the per-run table (their plots are drawn by the evaluation)."""
         from scoring.chunks import rows_to_csv
 
+        if isinstance(out, bool) or not isinstance(out, (str, os.PathLike)) or not str(out):
+            raise HarnessError(f"Evaluation.save: out must be a folder's path, got {shown(out)}")
         out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
+        if out.exists() and not out.is_dir():
+            raise HarnessError(f"Evaluation.save: {shown(str(out))} exists and is not a folder")
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise HarnessError(f"Evaluation.save: cannot create {shown(str(out))} ({err.strerror or err})") from None
         if self.kind != "v2":
             _write_stage_runs(self, out)
             write_atomic(out / "scores.json", self.to_json())

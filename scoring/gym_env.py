@@ -37,6 +37,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from simulator.errors import shown
 from simulator.integrators import INTEGRATORS
 from simulator.plant import constants
 from simulator.simulate import rhs_rows
@@ -78,6 +79,7 @@ class DoublePendulumEnv(gym.Env):
         self.meas_noise_sigma = float(meas_noise_sigma)
         self.x = np.zeros(4)
         self.k = 0
+        self._running = False  # between reset() and the episode's last step
         n = len(self.times)
         self._X, self._U, self._X_meas = np.zeros((n, 4)), np.zeros((n - 1, 2)), np.zeros((n - 1, 4))
 
@@ -98,15 +100,32 @@ class DoublePendulumEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         x0 = (options or {}).get("x0", self.stage.x0)
-        self.x = np.asarray(x0, dtype=float).reshape(4).copy()
+        try:
+            x = np.array(x0, dtype=float).reshape(4)
+        except (TypeError, ValueError):
+            raise ValueError(f"reset: options x0 must be 4 numbers, got {shown(x0)}") from None
+        if not np.isfinite(x).all():
+            raise ValueError(f"reset: options x0 must be finite, got {shown(x0)}")
+        self.x = x
         self.k = 0
+        self._running = True
         self._X[0] = self.x
         return self._observe(), {"t": float(self.times[0])}
 
     def step(self, action):
+        if not self._running:
+            raise gym.error.ResetNeeded("step() after the episode's last step (or before reset()): call reset()")
+        try:
+            a = np.asarray(action)
+            value = float(a.reshape(-1)[0]) if a.size == 1 and a.dtype.kind in "iuf" else None
+        except (TypeError, ValueError):
+            value = None
+        if value is None or not np.isfinite(value):
+            raise gym.error.InvalidAction(f"action must be one finite real number (shape (1,)), got "
+                                                f"{shown(action)}")
         u = np.zeros(2)
         tl = self.params.torque_limit[self.joint]
-        u[self.joint] = float(np.clip(np.asarray(action, dtype=float).reshape(-1)[0], -tl, tl))
+        u[self.joint] = float(np.clip(value, -tl, tl))
         dt = self.stage.dt
         x = self.step_fn(lambda xx, uu: rhs_rows(xx, uu, self.c), self.x[:, None], u[:, None], dt)[:, 0]
         e = x - self.goal
@@ -118,6 +137,7 @@ class DoublePendulumEnv(gym.Env):
         self.k += 1
         self._X[self.k] = x
         truncated = self.k >= len(self.times) - 1
+        self._running = not truncated
         info: dict[str, Any] = {"t": float(self.times[self.k])}
         if truncated:
             from scoring.performance import score_trajectory

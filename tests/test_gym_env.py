@@ -60,3 +60,39 @@ def test_truncates_after_10_s():
         if trunc:
             break
     assert steps == 5000
+
+
+@pytest.mark.parametrize("action", [[np.nan], [np.inf], [1.0, 2.0], [], "x", [1 + 2j], None])
+def test_a_bad_action_is_refused_and_the_state_stays_finite(action):
+    """Issue 33: a NaN, infinite, complex, string, empty or two-element action is gymnasium's InvalidAction (the
+    state is not touched: it was NaN for good before), not an IndexError or a silent first element."""
+    env = gym.make("dpbench/Pendubot-v0")
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(gym.error.InvalidAction, match="one finite real number"):
+        env.step(action)
+    obs2, *_ = env.step(np.array([0.0]))
+    assert np.isfinite(obs2).all()
+
+
+def test_step_after_the_last_step_needs_a_reset():
+    env = DoublePendulumEnv("acrobot")
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step([0.0])  # before reset
+    env.reset(seed=0)
+    n, truncated = 0, False
+    while not truncated:
+        *_, truncated, info = env.step([0.0])
+        n += 1
+    assert n == len(env.times) - 1 and "score" in info
+    with pytest.raises(gym.error.ResetNeeded, match="call reset"):
+        env.step([0.0])
+    env.reset(seed=0)
+    env.step([0.0])  # a reset starts a new episode
+
+
+@pytest.mark.parametrize("x0", [[0.0, 0.0], [np.nan, 0, 0, 0], "up"])
+def test_a_bad_start_state_is_a_one_line_error(x0):
+    env = DoublePendulumEnv("pendubot")
+    with pytest.raises(ValueError, match="x0 must be") as err:
+        env.reset(seed=0, options={"x0": x0})
+    assert len(str(err.value).splitlines()) == 1

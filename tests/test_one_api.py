@@ -84,3 +84,17 @@ def test_cli_prints_the_comparison_table_on_every_stage(stage, tmp_path):
     assert any(("published" if stage == "v3" else "measured on the robot") in ln for ln in lines)
     scores = json.loads((tmp_path / stage / "scores.json").read_text())
     assert list(scores)[:6] == HEAD and scores["controller"] == "zero_batch.CONTROLLER"
+
+
+def test_save_into_a_file_or_a_bad_path_is_a_harness_error(small, tmp_path):
+    """Issue 33: Evaluation.save's bad arguments are one-line HarnessErrors (were FileExistsError / TypeError)."""
+    ev = scoring.evaluate("lqr", "pendubot", stage=small, criteria="performance", progress=False, plots=False)
+    a_file = tmp_path / "scores.txt"
+    a_file.write_text("x")
+    for out, message in ((a_file, "is not a folder"), (3, "must be a folder's path"), ("", "must be a folder's path"),
+                         (a_file / "below", "cannot create")):
+        with pytest.raises(HarnessError, match=message) as err:
+            ev.save(out, plots=False)
+        assert len(str(err.value).splitlines()) == 1
+    assert a_file.read_text() == "x"
+    assert (ev.save(tmp_path / "ok", plots=False) / "scores.json").is_file()
