@@ -52,14 +52,9 @@ from simulator.stage import Stage, load_stage
 
 
 def machine() -> str:
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from scoring.machine import cpu_model
+
+    model = cpu_model()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     return f"{model}, {os.cpu_count()} cores, load average {load:.2f}, Python {platform.python_version()}, numpy {np.__version__}"
 

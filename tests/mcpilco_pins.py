@@ -29,14 +29,9 @@ def machine() -> dict[str, str]:
     """What the pinned arithmetic depends on: the CPU, torch's and numpy's versions and torch's vector ISA."""
     import torch
 
-    model = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from scoring.machine import cpu_model
+
+    model = cpu_model()
     return {"machine": platform.machine(), "cpu": model, "torch": torch.__version__, "numpy": np.__version__,
             "torch_cpu_capability": str(torch.backends.cpu.get_cpu_capability())}
 
