@@ -2,16 +2,21 @@
 stage (``controllers/mcpilco/learning/recipes.yml``).
 
     python -m controllers.mcpilco.train --robot pendubot|acrobot [--stage v2|v3|hw|FILE] [--variant report|robust]
-        [--init POLICY|none] [--seed N] [--out DIR] [--settings YAML] [--randomise YAML] [--balance-head [YAML]]
+        [--init POLICY|none] [--seed N] [--out DIR] [--budget S] [--settings YAML] [--randomise YAML]
+        [--balance-head [YAML]]
         [--horizon N] [--hold-mode zoh|ramp] [--u-max U] [--n-starts N] [--region-factor F]
         [--region-softness S] [--no-compile]
 
 The recipe: stage v2 ``--variant report`` (from a random policy, nominal particles: ``mcpilco_report``) or
 ``robust`` (default; from ``--init``, by default the report deployment's policy, with randomised particles), stage
-v3 ``global`` (``mcpilco_global``), stage hw ``hw`` (retrains ``--init``, required, on the hardware-like robot:
-``mcpilco_hw``). The flags replace recipe keys (``--settings``: a YAML of recipe keys, ``common`` and / or a robot's
-entry). Writes ``DIR/policy.npz`` + ``policy.json`` (the record), ``DIR/trials/`` and ``DIR/train.log`` (default DIR:
-``runs/train/<robot>_<recipe>_seed<N>``), with a progress bar. Single-threaded float64 torch: the same seed gives
+v3 ``global`` (``mcpilco_global``), stage hw or a user's stage file of kind hw: ``hw`` (learns the robot through
+:class:`simulator.robot.Robot`, every second on its clock, at most ``--budget`` s, default the recipe's 60; from
+``--init``, default ``trained_policies/<robot>``, or ``none``: a random policy). The flags replace recipe keys
+(``--settings``: a YAML of recipe keys, ``common`` and / or a robot's entry). Writes ``DIR/policy.npz`` +
+``policy.json`` (the record), ``DIR/trials/`` and ``DIR/train.log`` (default DIR:
+``runs/train/<robot>_<recipe>_seed<N>``), with a progress bar; on a robot also ``DIR/deployment.yml`` (the deployment:
+``python -m scoring.run --controller mcpilco --robot R --stage STAGE --set deployment=DIR``) and
+``DIR/deployment.json`` (command, seed, commit, wall time, the robot time its clock counted). Single-threaded float64 torch: the same seed gives
 the same policy bytes on the same machine. Bad input: a one-line error, exit status 2.
 """
 
@@ -37,11 +42,12 @@ from controllers.mcpilco.learning.records import (
     deployed_policy,
     resolve_init,
     training_record,
+    write_deployment,
     write_outputs,
 )
 from controllers.mcpilco.learning.settings import SettingsError, overrides_file, recipe
 from controllers.mcpilco.learning.trainlog import training_log
-from simulator.errors import HarnessError
+from simulator.errors import HarnessError, RobotError
 from simulator.stage import load_stage
 
 ROBOTS = ("acrobot", "pendubot")
@@ -59,9 +65,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--init", default=None,
                    help="the initial policy: an npz, a run folder or trained_policies/<robot> (the deployed mcpilco "
-                   "policy); 'none': a random one. Default: the report deployment's policy (robust), none (v3); "
-                   "required on stage hw")
+                   "policy); 'none': a random one. Default: the report deployment's policy (robust), none (v3), "
+                   "trained_policies/<robot> (hw)")
     p.add_argument("--out", type=Path, default=None, help="output folder (default runs/train/<robot>_<recipe>_seed<N>)")
+    p.add_argument("--budget", type=float, default=None,
+                   help="stage hw or a stage file: the robot time of the whole run [s] (default the recipe's, 60)")
     p.add_argument("--settings", type=Path, default=None, help="a YAML of recipe keys (common and / or per robot)")
     p.add_argument("--randomise", default=None, help="the particle distribution: a file of "
                    "controllers/mcpilco/learning/particles/ or a path (the robust and hw recipes)")
@@ -136,6 +144,12 @@ def _overrides(args: argparse.Namespace, name: str, kind: str, head: dict | None
             out["n_trials"] = head["n_trials"]
         if head["steps"] is not None:
             out["steps"] = [head["steps"]]
+    if args.budget is not None:
+        if kind != "hw":
+            raise HarnessError(f"--budget is for a robot (stage hw or a stage file of kind hw), not --stage {args.stage}")
+        if not (args.budget > 0 and args.budget < float("inf")):
+            raise HarnessError(f"--budget must be a positive number of seconds, got {args.budget:g}")
+        out["robot_budget_s"] = args.budget
     if args.no_compile:
         out.setdefault("opt", {})["compile"] = False
     return out
@@ -149,14 +163,10 @@ def _init(args: argparse.Namespace, name: str) -> Any:
             raise HarnessError("--init is for the robust, global and hw recipes (report starts from a random policy)")
         return None
     if spec is None:
-        if name == "hw":
-            raise HarnessError("--init is required on stage hw (the policy to retrain)")
         if name == "global":
             return None
-        spec = str(deployed_policy(args.robot, "mcpilco_report"))
+        spec = f"trained_policies/{args.robot}" if name == "hw" else str(deployed_policy(args.robot, "mcpilco_report"))
     if spec.lower() == "none":
-        if name == "hw":
-            raise HarnessError("--init none: stage hw retrains a given policy")
         return None
     return resolve_init(args.robot, spec, plain=name in ("global", "hw"))
 
@@ -173,6 +183,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             raise HarnessError(f"--seed must be >= 0, got {args.seed}")
         stage = load_stage(args.stage)
         name = _recipe_name(args, stage.kind)
+        if stage.kind == "hw" and args.robot not in stage.robots:
+            raise HarnessError(f"--stage {args.stage} has no robot {args.robot} (valid: {', '.join(stage.robots)})")
         try:
             head = None if args.balance_head is None else load_head_config(args.balance_head)
         except HeadConfigError as err:
@@ -191,8 +203,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         except OSError as err:
             raise HarnessError(f"--out '{out}': {err.strerror or err}") from None
     except (HarnessError, SettingsError, InitPolicyError) as err:
-        print(f"error: {str(err).splitlines()[0]}", file=sys.stderr)
-        sys.exit(2)
+        _fail(err)
     command = "python -m controllers.mcpilco.train " + " ".join(shlex.quote(a) for a in argv)
     threads, dtype = torch.get_num_threads(), torch.get_default_dtype()
     try:
@@ -204,10 +215,15 @@ def main(argv: Sequence[str] | None = None) -> None:
             log(f"command: {command}")
             try:
                 result = learn(rec, args.seed, init, out, log, progress, stage=stage)
+            except RobotError as err:  # a budget without room for one trial, a stage without the robot: one line
+                _fail(err)
             finally:
                 bar.close()
             meta = training_record(rec, result, command, args.seed, init)
             write_outputs(out, result, meta)
+            if name == "hw":
+                write_deployment(out, args.robot, result, meta)
+                log(f"deployment: {out / 'deployment.yml'} (robot time {result['interaction_seconds']:g} s)")
             log(f"saved {out / 'policy.npz'} (wall {meta['wall_time_s']:.0f} s, interaction {meta['interaction_s']:.1f} "
                 f"s, of which this run {result['wall_seconds']:.0f} s, {result['interaction_seconds']:.1f} s; chosen "
                 f"trial {result['chosen_trial']})")
@@ -215,6 +231,11 @@ def main(argv: Sequence[str] | None = None) -> None:
         torch.set_flush_denormal(False)
         torch.set_num_threads(threads)
         torch.set_default_dtype(dtype)
+
+
+def _fail(err: Exception) -> None:
+    print(f"error: {str(err).splitlines()[0]}", file=sys.stderr)
+    sys.exit(2)
 
 
 if __name__ == "__main__":

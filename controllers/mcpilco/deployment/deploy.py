@@ -33,6 +33,7 @@ from controllers.mcpilco.deployment.delay import DelayCompensation
 from controllers.mcpilco.deployment.fused import FusedDeployment
 from controllers.mcpilco.deployment.hold import PolicyController
 from controllers.mcpilco.deployment.lead import LeadLQR
+from controllers.mcpilco.deployment.learnt import LearntLQR
 from controllers.mcpilco.deployment.options import HOLD_MODES, DeploymentOptions
 from controllers.mcpilco.policy.files import load_policy
 from controllers.mcpilco.policy.sum_of_gaussians import NumpyPolicy
@@ -41,8 +42,9 @@ from controllers.registry import controller_config
 from controllers.roa import region_of_attraction
 from controllers.switching import SwitchingController, in_region
 from controllers.velocity_estimate import VelocityFromPositions
-from simulator.errors import HarnessError
+from simulator.errors import DeploymentOptionsError, HarnessError, YAMLInputError
 from simulator.parameters import ModelParameters
+from simulator.yaml_loader import load_yaml
 
 PROJECT_ROOT = Path(__file__).resolve().parents[3]
 #: the options' types and which take null, for the registry's ``--set`` checks (controllers/registry.py)
@@ -61,12 +63,50 @@ def _policy_dir() -> Path:
 POLICY_DIR = _policy_dir()
 
 
-def options(config: DeploymentOptions | Mapping[str, Any]) -> DeploymentOptions:
+def options(config: DeploymentOptions | Mapping[str, Any], robot: str | None = None) -> DeploymentOptions:
     """The deployment's options: ``config`` as it is, or a merged mapping (the registered YAML and the overrides)
-    checked into :class:`~controllers.mcpilco.deployment.options.DeploymentOptions`."""
+    checked into :class:`~controllers.mcpilco.deployment.options.DeploymentOptions`; with ``deployment`` set, the
+    options of that training run's ``deployment.yml`` for ``robot`` (:func:`deployment_file_options`)."""
     if isinstance(config, DeploymentOptions):
-        return config
-    return DeploymentOptions.from_mapping(config, "MC-PILCO deployment")
+        opts = config
+    else:
+        opts = DeploymentOptions.from_mapping(config, "MC-PILCO deployment")
+    if opts.deployment is None:
+        return opts
+    return deployment_file_options(opts.deployment, robot)
+
+
+def deployment_file(given: str) -> Path:
+    """The ``deployment.yml`` of option ``deployment``: the file, or the one in the folder given."""
+    path = Path(given).expanduser().resolve()
+    return path / "deployment.yml" if path.is_dir() else path
+
+
+def deployment_file_options(given: str, robot: str | None) -> DeploymentOptions:
+    """The options a training run wrote (``DIR/deployment.yml``: a section per robot, as a registered YAML): its
+    ``robot``'s section (None: its only one), policy files relative to the file. A missing or bad file, another
+    robot's deployment: :class:`DeploymentOptionsError` (one line)."""
+    path = deployment_file(given)
+    if not path.is_file():
+        raise DeploymentOptionsError(f"deployment '{given}': no deployment.yml there (the folder a training run "
+                                     "wrote with --out)")
+    try:
+        raw = load_yaml(path.read_text(encoding="utf-8"), str(path))
+    except (OSError, UnicodeDecodeError, YAMLInputError) as err:
+        raise DeploymentOptionsError(f"deployment '{given}': {str(err).splitlines()[0]}") from None
+    if not isinstance(raw, dict) or not raw or not all(isinstance(v, dict) for v in raw.values()):
+        raise DeploymentOptionsError(f"deployment '{path}': expected a mapping of robots to their options")
+    if robot is None and len(raw) == 1:
+        robot = next(iter(raw))
+    if robot not in raw:
+        raise DeploymentOptionsError(f"deployment '{path}' is for {', '.join(map(str, raw))}, not {robot}")
+    section = dict(raw[robot])
+    if section.get("deployment") is not None:
+        raise DeploymentOptionsError(f"deployment '{path}': a deployment file cannot name another deployment")
+    for key in ("policy", "recovery_policy"):
+        if isinstance(section.get(key), str) and not Path(section[key]).expanduser().is_absolute():
+            section[key] = str(path.parent / section[key])
+    return DeploymentOptions.from_mapping(section, str(path))
 
 
 def resolve(given: str) -> Path:
@@ -79,8 +119,8 @@ def resolve(given: str) -> Path:
 
 
 def policy_path(robot: str, config: DeploymentOptions | Mapping[str, Any]) -> Path:
-    """The configured policy file (``robot``: unused, the registry's call shape)."""
-    return resolve(options(config).policy)
+    """The configured policy file."""
+    return resolve(options(config, robot).policy)
 
 
 def recovery_path(config: DeploymentOptions | Mapping[str, Any]) -> Path | None:
@@ -92,9 +132,11 @@ def recovery_path(config: DeploymentOptions | Mapping[str, Any]) -> Path | None:
 def data_files(robot: str, config: DeploymentOptions | Mapping[str, Any]) -> list[Path]:
     """The files this controller reads besides the code: the policy npz and its json (checkpoint fingerprint), and
     the recovery policy's."""
-    opts = options(config)
+    given = None if isinstance(config, DeploymentOptions) else config.get("deployment")
+    opts = options(config, robot)
     paths = [policy_path(robot, opts), recovery_path(opts)]
-    return [q for p in paths if p is not None for q in (p, p.with_suffix(".json"))]
+    extra = [] if given is None else [deployment_file(given)]
+    return [q for p in paths if p is not None for q in (p, p.with_suffix(".json"))] + extra
 
 
 def stabiliser_design(robot: str, opts: DeploymentOptions) -> tuple[list[float], list[float]]:
@@ -114,7 +156,7 @@ def gated_head(robot: str, params: ModelParameters,
     time: k = -K of the actuated joint, and the gate exp(-1/2 e^T W e) with W = S / (level rho), S the Riccati
     matrix and rho its computed region of attraction (:func:`controllers.roa.region_of_attraction`), so the gate is
     exp(-1/2) on the boundary of ``level`` x that region. Computed from the equations alone, no data."""
-    opts = options(config)
+    opts = options(config, robot)
     if opts.balance_head_level is None:
         return None
     Q, R = stabiliser_design(robot, opts)
@@ -128,7 +170,7 @@ def _parts(robot: str, params: ModelParameters, config: DeploymentOptions | Mapp
     """The deployment's pieces for ``robot``: the policy controller ``first``, the LQR ``lqr`` (None with
     ``use_lqr: false``), the switch level ``rho``, the switch backs ``back`` (rad) and ``back_rho`` (x rho), the
     rate limit ``rate`` and its ``lqr_steps``, the velocity blend, the policy's json ``meta``."""
-    opts = options(config)
+    opts = options(config, robot)
     arrays, meta = load_policy(policy_path(robot, opts))
     u_max = float(opts.u_max or meta.get("u_max") or 1.5)
     active = 0 if params.actuation[0] == 1.0 else 1
@@ -161,6 +203,14 @@ def _parts(robot: str, params: ModelParameters, config: DeploymentOptions | Mapp
         parts["lqr_steps"] = None  # use_lqr: false, the policy alone: the limit acts on every step
         return parts
     lcfg = controller_config("lqr", robot)
+    if opts.stabiliser_K is not None:  # learnt with the robot: its gain, form and level as trained
+        parts["lqr"] = LearntLQR(opts.stabiliser_K, opts.stabiliser_S, opts.stabiliser_limit,
+                                 goal=lcfg.get("goal", (np.pi, 0.0, 0.0, 0.0)),
+                                 cost_to_go_cut=lcfg.get("cost_to_go_cut", 1000.0),
+                                 failure_value=lcfg.get("failure_value", 0.0))
+        parts["rho"] = float(opts.rho) * opts.rho_factor
+        parts["back"], parts["back_rho"] = opts.switch_back_distance, opts.switch_back_rho_factor
+        return parts
     Q, R = stabiliser_design(robot, opts)  # the deployment's own stabiliser, if given
     parts["lqr"] = LQRController(
         params,
@@ -182,7 +232,7 @@ def build(robot: str, params: ModelParameters, config: DeploymentOptions | Mappi
     """Policy + LQR switching controller for ``robot`` (the options of a registered deployment's YAML), stepped in
     two compiled calls (:class:`~controllers.mcpilco.deployment.fused.FusedDeployment`; bit for bit
     :func:`build_composed`'s torques)."""
-    opts = options(config)
+    opts = options(config, robot)
     p = _parts(robot, params, opts)
     back_level = None if p["back_rho"] is None else p["back_rho"] * p["rho"]
     ctrl = FusedDeployment(p["first"], p["lqr"], p["rho"], p["back"], back_level, p["rate"], p["lqr_steps"])
@@ -194,7 +244,7 @@ def build_composed(robot: str, params: ModelParameters, config: DeploymentOption
     """The same controller composed of general parts (the reference form of :func:`build`): the policy controller,
     switched to the LQR by :class:`controllers.switching.SwitchingController` inside the region ``rho``, behind
     :class:`controllers.rate_limit.RateLimited`."""
-    opts = options(config)
+    opts = options(config, robot)
     p = _parts(robot, params, opts)
     first, lqr, rho = p["first"], p["lqr"], p["rho"]
     if lqr is None:

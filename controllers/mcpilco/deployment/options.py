@@ -76,6 +76,16 @@ class DeploymentOptions:
     delay_compensation: int | None = _option(None, "simulator steps: a measurement delay up to this many "
                                              "is identified at the onset of the motion and predicted over "
                                              "(deployment/delay.py); null: off")
+    stabiliser_K: tuple[float, ...] | None = _option(None, "a learnt stabiliser's gain K [2 x 4, row by row] "
+                                                     "(u = -K (y - goal), both joints; deployment/learnt.py) in "
+                                                     "place of the LQR of lqr.yml; null: that LQR")
+    stabiliser_S: tuple[float, ...] | None = _option(None, "the learnt stabiliser's switch form S [4 x 4] (the "
+                                                     "region V = e^T S e < rho_factor x rho); with stabiliser_K")
+    stabiliser_limit: tuple[float, ...] | None = _option(None, "Nm: the learnt stabiliser's torque limits per "
+                                                         "joint [2]; with stabiliser_K")
+    deployment: str | None = _option(None, "a training run's folder (or its deployment.yml): every option "
+                                     "from that file (its robot's section), the policy relative to it; the "
+                                     "registered deployment's other options are not used; null: none")
     balance_head_level: float | None = _option(None, "both policies get, in place of their own head, "
                                                "the stabiliser's LQR gain (on the nominal model) as a balance head "
                                                "gated by exp(-1/2 V / (level rho)); null: their own heads")
@@ -117,6 +127,18 @@ class DeploymentOptions:
             bad("lqr_Q", "4 numbers >= 0")
         if self.lqr_R is not None and (len(self.lqr_R) != 2 or min(self.lqr_R) <= 0.0):
             bad("lqr_R", "2 positive numbers")
+        learnt = (self.stabiliser_K, self.stabiliser_S, self.stabiliser_limit)
+        if any(v is not None for v in learnt):
+            if any(v is None for v in learnt):
+                bad("stabiliser_K", "given with stabiliser_S and stabiliser_limit (all three or none)")
+            if len(self.stabiliser_K) != 8:
+                bad("stabiliser_K", "8 numbers (K [2 x 4])")
+            if len(self.stabiliser_S) != 16:
+                bad("stabiliser_S", "16 numbers (S [4 x 4])")
+            if len(self.stabiliser_limit) != 2 or min(self.stabiliser_limit) < 0.0:
+                bad("stabiliser_limit", "2 numbers >= 0")
+            if self.rho is None:
+                bad("rho", "the learnt stabiliser's switch level (a positive number)")
 
     @classmethod
     def option_types(cls) -> dict[str, str]:

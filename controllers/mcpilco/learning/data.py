@@ -8,12 +8,9 @@ run on the plant (the interaction, the robot time of a real robot). The learner 
 ``X500``) is for the log's summary (:func:`trial_summary`).
 
 * :class:`SimulatorTrials`: a stage's nominal plant (v2, v3), sampled exactly at the control instants;
-* :class:`HardwareTrials`: the hw stage's robot (its identified model with friction and motor inertia) with the
-  stage's sensing (velocity noise, delay, responsiveness; no pulses, those belong to its experiments): the data are
-  the measured states at the control instants. Trial k's noise: ``SeedSequence([TRAIN_ENTROPY, seed],
-  spawn_key=(k,))``.
-
-A source for a real robot (a black box with a clock) is a third class with the same ``run`` and ``seconds``.
+* :class:`RobotTrials`: a robot (:class:`simulator.robot.Robot`, the black box with a clock: a ``hw`` stage or a
+  user's stage file): the data are the measured states at the control instants, every second is on the robot's
+  clock, and the learner never sees the true plant (its summaries use the measured states and the design model).
 """
 
 from __future__ import annotations
@@ -21,18 +18,20 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from controllers.mcpilco.deployment.hold import PolicyController
 from simulator import plant
 from simulator.disturbances import Delay, Disturbances, MeasurementNoise, Responsiveness
+from simulator.errors import RobotBudgetError
 from simulator.parameters import ModelParameters
-from simulator.simulate import SimConfig, simulate, simulate_batch
+from simulator.robot import Robot, Trials
+from simulator.simulate import SimConfig, simulate
 from simulator.stage import Stage, load_stage
 
 HOLD = 10  # simulator steps per control period
-TRAIN_ENTROPY = 12_005_012  # noise streams of the training trials on the hw plant
 
 #: a policy as a data source runs it: states [n, 4] -> the actuated joint's torques [n]
 PolicyFn = Callable[[np.ndarray], np.ndarray]
@@ -111,32 +110,104 @@ def sensing(st: Stage) -> Disturbances:
     )
 
 
-class HardwareTrials:
-    """Trials on the hw stage's robot with its sensing (module docstring); the k-th ``run`` (k = 0, 1, ...) draws
-    its noise from ``SeedSequence([TRAIN_ENTROPY, seed], spawn_key=(k,))``."""
+class RobotTrials:
+    """Trials on a robot (:class:`simulator.robot.Robot`): the only source a learner has on a ``hw`` stage or a
+    user's stage file. Every second runs on the robot's clock (``seconds`` is its counter, ``used_s``); a trial
+    asked for longer than the budget has left is cut to what is left (whole control periods), and with nothing left
+    :class:`~simulator.errors.RobotBudgetError` stops the run. The learner knows ``design`` (the robot's design
+    model) and the torque limits; the trial's summary comes from the measured states.
 
-    def __init__(self, stage: Stage, robot: str, seed: int):
-        self.stage, self.robot, self.seed = stage, robot, int(seed)
-        self.params = stage.robot_parameters(robot)
-        self.design = stage.controller_parameters(robot)
-        self.seconds = 0.0
-        self.k = 0
+    ``run(fn, seconds)``: ``fn(X [n, 4]) -> [n]`` the active joint's torque, or, for a callable with
+    ``two_inputs = True``, ``fn(X) -> [n, 2]`` both joints' torques (a stabiliser driving the passive joint's motor
+    too, within the robot's limit for it); ``fn`` may have ``reset()``, called before the trial."""
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        self.design = robot.design
+        self.params = robot.design  # what the learner's summaries use: the design geometry (no true plant here)
+        self.active = 0 if self.design.actuation[0] == 1.0 else 1
+        self.trials: list[Trials] = []
+
+    @property
+    def seconds(self) -> float:
+        return self.robot.used_s
+
+    @property
+    def remaining_s(self) -> float:
+        return self.robot.remaining_s
+
+    @property
+    def torque_limit(self) -> tuple[float, float]:
+        return self.robot.torque_limit
+
+    def record(self) -> dict[str, Any]:
+        """What the robot's clock counted: robot time [s], budget, its runs (trials of :attr:`Robot.log`)."""
+        r = self.robot
+        return {"stage": r.stage_name, "stage_sha256": r.stage_sha256, "robot_time_s": r.used_s,
+                "budget_s": r.budget_s, "trials": r.n_trials, "runs": list(r.log)}
 
     def run(self, fn: PolicyFn, seconds: float, x0: np.ndarray | None = None) -> Trial:
         if x0 is not None:
-            raise ValueError("a trial on the hw robot starts where the robot is (at rest), not at a chosen state")
-        rng = np.random.default_rng(np.random.SeedSequence([TRAIN_ENTROPY, self.seed], spawn_key=(self.k,)))
-        self.k += 1
-        active = 0 if self.params.actuation[0] == 1.0 else 1
-        ctrl = PolicyController(fn, active=active, hold=HOLD)
-        res = simulate_batch(ctrl, self.params, [sensing(self.stage)], [rng],
-                             config=SimConfig(dt=self.stage.dt, t_final=seconds))
-        if res.failure[0] is not None:
-            raise RuntimeError(f"hw trial failed: {res.failure[0]}")
-        self.seconds += seconds
-        K = len(res.U[0]) // HOLD
-        return Trial(res.X_meas[0][: K * HOLD : HOLD].copy(), res.U[0][: K * HOLD : HOLD, active].copy(), res.T,
-                     res.X[0])
+            raise ValueError("a trial on the robot starts where the robot is (at rest), not at a chosen state")
+        dt = self.robot.control_dt
+        left = self.robot.remaining_s
+        periods = round(seconds / dt)
+        if math.isfinite(left):
+            periods = min(periods, math.floor(left / dt + 1e-9))
+        if periods < 1:
+            raise RobotBudgetError(f"robot budget exhausted: {self.robot.used_s:g} s of {self.robot.budget_s:g} s used")
+        if hasattr(fn, "reset"):
+            fn.reset()
+        active, two = self.active, bool(getattr(fn, "two_inputs", False))
+
+        def policy(t: float, X: np.ndarray) -> np.ndarray:
+            if two:
+                return np.asarray(fn(X), dtype=float)
+            U = np.zeros((len(X), 2))
+            U[:, active] = np.asarray(fn(X), dtype=float)
+            return U
+
+        tr = self.robot.run(policy, periods * dt)
+        self.trials.append(tr)
+        X, U2 = tr.x[0], tr.u[0]
+        return RobotTrial(X, U2[:, active].copy(), tr.t, X, U2, self.design, dt)
+
+
+@dataclasses.dataclass
+class RobotTrial(Trial):
+    """A trial on the robot: ``U2`` [K, 2] both joints' commands; its transitions have the passive joint's command's
+    effect taken out of the next states (the design model's accelerations with and without it over the period), so
+    the model, whose input is the active joint's torque, learns the robot's own dynamics (friction, motor inertia)."""
+
+    U2: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2)))
+    design: ModelParameters | None = None
+    Ts: float = 0.02
+
+    def transitions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        X, U, Xn = super().transitions()
+        passive = 1 - (0 if self.design.actuation[0] == 1.0 else 1)
+        up = self.U2[: len(U), passive]
+        if not np.any(up):
+            return X, U, Xn
+        return X, U, Xn - passive_effect(self.design, X, self.U2[: len(U)], self.Ts)
+
+
+def both_motors(design: ModelParameters) -> ModelParameters:
+    """``design`` with both joints actuated (a torque limit is only the actuation's selector in the equations)."""
+    return design.replace(tl1=design.tl1 or 1.0, tl2=design.tl2 or 1.0)
+
+
+def passive_effect(design: ModelParameters, X: np.ndarray, U2: np.ndarray, Ts: float) -> np.ndarray:
+    """The design model's change of the next state [n, 4] over ``Ts`` due to the passive joint's torque in ``U2``
+    [n, 2] (the speed-integration step's form: velocities by Ts q'', positions by Ts^2 / 2 q'')."""
+    c = plant.constants(both_motors(design))
+    passive = 1 - (0 if design.actuation[0] == 1.0 else 1)
+    U0 = U2.copy()
+    U0[:, passive] = 0.0
+    a = np.stack(plant.accelerations(X[:, 0], X[:, 1], X[:, 2], X[:, 3], U2[:, 0], U2[:, 1], c), 1)
+    b = np.stack(plant.accelerations(X[:, 0], X[:, 1], X[:, 2], X[:, 3], U0[:, 0], U0[:, 1], c), 1)
+    d = Ts * (a - b)
+    return np.concatenate([0.5 * Ts * d, d], 1)
 
 
 def real_cost(X: np.ndarray, lc: float, H: int) -> float:
@@ -147,8 +218,9 @@ def real_cost(X: np.ndarray, lc: float, H: int) -> float:
 
 
 def trial_summary(trial: Trial, params: ModelParameters) -> dict[str, float]:
-    """Max end-effector height [m] and the first time above 0.9 (l1 + l2) [s] (nan if never), of the true
-    trajectory."""
+    """Max end-effector height [m] and the first time above 0.9 (l1 + l2) [s] (nan if never), of the trajectory
+    the source gives (the true 500 Hz one in simulation; on a robot the measured states at the control instants,
+    with the design model's geometry)."""
     h = plant.end_effector_height(trial.X500, params)
     up = np.flatnonzero(h > 0.9 * (params.l1 + params.l2))
     return {"max_height": float(h.max()), "t_up": float(trial.T500[up[0]]) if len(up) else float("nan")}

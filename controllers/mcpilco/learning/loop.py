@@ -6,18 +6,22 @@
    optimised in it from the current policy (:mod:`.optimise`, the particles and cost of :mod:`.rollout`; before
    the first trial from a random policy, ``n_starts`` random policies optimised and the best kept) -> the policy run
    on the plant for ``trial_seconds`` (:mod:`.data`); every trial's data are kept;
-3. the kept policy: the recipe's ``choice`` (:mod:`.selection`).
+3. the kept policy: the recipe's ``choice`` (:mod:`.selection`);
+4. with the recipe's ``stabiliser`` (stage hw): the stabiliser designed on the model of all data
+   (:mod:`.stabiliser`); with ``in_trials`` every trial runs the policy switched to the stabiliser of that trial's
+   model, so the data reach the top.
+
+On a robot (:class:`~.data.RobotTrials`) the budget stops the run: the trial that does not fit is cut to what is
+left, and with nothing left the loop ends with the trials it has.
 
 The data are the states at the 50 Hz control instants and the torques applied over each period (with the
 first-order hold, their mean over the period, the torque the particles' model gets too). Every second on the plant
-counts as interaction (``interaction_seconds``); everything else runs on the learnt model or is a simulated
-validation.
+counts as interaction (``interaction_seconds``; on a robot, its clock); everything else runs on the learnt model.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import io
 import tempfile
 import time
 from collections.abc import Callable
@@ -31,13 +35,14 @@ from controllers.mcpilco.learning.data import Trial, exploration, real_cost, tri
 from controllers.mcpilco.learning.head import freeze_flags, model_lqr_gain, with_balance_head
 from controllers.mcpilco.learning.optimise import OptConfig, Rollout, optimise_policy
 from controllers.mcpilco.learning.rollout import rollout_cost
-from controllers.mcpilco.learning.selection import by_real_cost, by_validation, model_check
+from controllers.mcpilco.learning.selection import by_real_cost, model_check
 from controllers.mcpilco.learning.settings import Recipe
+from controllers.mcpilco.learning.stabiliser import SwitchedPolicy, learnt_stabiliser
 from controllers.mcpilco.learning.stages import StageStrategy, strategy
 from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 from controllers.mcpilco.policy.files import load_policy, save_policy
 from controllers.mcpilco.policy.sum_of_gaussians import GAIN_SCALE, NumpyPolicy, TorchPolicy
-from simulator.trajectory import write_atomic
+from simulator.errors import RobotBudgetError
 
 
 @dataclasses.dataclass
@@ -101,12 +106,12 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
         log(f"shipped transitions: {len(init.transitions['U'])}")
     if recipe.explore_seconds > 0:
         trial = s.source.run(exploration(recipe.u_max, recipe.explore_seconds, recipe.model.Ts, s.explore_rng),
-                             recipe.explore_seconds)
+                             recipe.explore_seconds)  # the first data: a budget too small for them stops here
         data.add(trial)
         log(f"exploration: {recipe.explore_seconds:.1f} s, max height "
             f"{trial_summary(trial, s.source.params)['max_height']:.3f} m")
     head = recipe.balance_head
-    policy = TorchPolicy.random(recipe.n_basis, recipe.u_max, gen) if s.draws_random_policy else None
+    policy = TorchPolicy.random(recipe.n_basis, recipe.u_max, gen) if s.draws_random_policy or init is None else None
     history: list[dict[str, Any]] = []
     if init is None:
         if head is not None:
@@ -128,6 +133,9 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
     trial_arrays: list[dict[str, np.ndarray]] = []
     initial_candidate: dict[str, np.ndarray] | None = None
     for k in range(1, recipe.n_trials + 1):
+        if s.source_left() <= 0.0:
+            log(f"robot budget used ({s.source.seconds:g} s): no trial {k}")
+            break
         t0 = time.perf_counter()
         stats = model.fit(*data.stacked(), rng)
         t_fit = time.perf_counter() - t0
@@ -150,13 +158,16 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
         t_opt = time.perf_counter() - t0
         arrays = policy.arrays()
         x0 = s.trial_start()
-        run = s.source.run(NumpyPolicy.from_arrays(arrays, recipe.u_max), recipe.trial_seconds, x0)
+        fn, stab = _trial_policy(recipe, s, model, arrays, log)
+        run = s.source.run(fn, recipe.trial_seconds, x0)
         data.add(run)
         J = trace["J"]
-        entry = {"trial": k, "seconds": recipe.trial_seconds, "model": stats, "steps": len(J),
+        entry = {"trial": k, "seconds": float(run.U.shape[0] * recipe.model.Ts), "model": stats, "steps": len(J),
                  "J_first": J[0] if J else float("nan"), "J_last_mean10": float(np.mean(J[-10:])) if J else float("nan"),
                  "lr_final": trace["lr"][-1] if J else float("nan"),
                  **({} if x0 is None else {"x0": [float(v) for v in x0]}),
+                 **({} if stab is None else {"stabiliser_level": stab.level,
+                                             "stabilised_s": float(np.sum(fn.on_steps) * recipe.model.Ts)}),
                  "real_cost": real_cost(run.X, recipe.opt.cost_lc, recipe.opt.horizon),
                  **trial_summary(run, s.source.params), "fit_seconds": t_fit, "opt_seconds": t_opt,
                  "wall_s_so_far": time.perf_counter() - t_start, "interaction_s_so_far": s.source.seconds}
@@ -168,10 +179,19 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
     if initial_candidate is not None:
         save_policy(Path(out) / "trials" / "trial_0.npz", initial_candidate, _trial_meta(recipe, 0, seed))
     result: dict[str, Any] = {"trial_arrays": trial_arrays, "initial_arrays": initial_candidate}
-    chosen = _choose(recipe, s, model, data, history, trial_arrays, initial_candidate, rand, region, init, out,
-                     seed, log, result)
+    if not trial_arrays:
+        raise RobotBudgetError(f"the robot budget ({s.source.seconds:g} s used) leaves no time for a trial")
+    chosen = _choose(recipe, s, model, data, history, trial_arrays, initial_candidate, rand, region, log)
     log(f"chosen policy: trial {chosen}")
     arrays = initial_candidate if chosen == 0 else trial_arrays[chosen - 1]
+    if recipe.stabiliser is not None:
+        if recipe.choice != "model_check":  # (the check fitted the model of all data)
+            model.fit(*data.stacked(), s.streams.model)
+        stab = learnt_stabiliser(model, s.source.torque_limit, recipe.stabiliser)
+        result["stabiliser"] = stab
+        log(f"stabiliser of the model of all data: K {np.round(stab.K, 3).tolist()}, switch level {stab.level:g}")
+    if hasattr(s.source, "record"):
+        result["robot"] = s.source.record()
     return {**result, "arrays": arrays, "chosen_trial": chosen, "history": history,
             "interaction_seconds": s.source.seconds, "wall_seconds": time.perf_counter() - t_start}
 
@@ -224,22 +244,23 @@ def _multi_start(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel,
     return best[1]
 
 
+def _trial_policy(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel, arrays: dict[str, np.ndarray],
+                  log: Callable[[str], None]) -> tuple[Any, Any]:
+    """The controller a trial runs: the policy, or with the recipe's stabiliser ``in_trials`` the policy switched to
+    the stabiliser of this trial's model (returns it as the second value, else None)."""
+    fn = NumpyPolicy.from_arrays(arrays, recipe.u_max)
+    cfg = recipe.stabiliser
+    if cfg is None or not cfg.in_trials:
+        return fn, None
+    stab = learnt_stabiliser(model, s.source.torque_limit, cfg)
+    log(f"  the trial's stabiliser: switch level {stab.level:g}")
+    return SwitchedPolicy(fn, stab, model.active), stab
+
+
 def _choose(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel, data: Data, history: list,
-            trial_arrays: list, initial: dict | None, rand: dict | None, region: Any, init: InitialPolicy | None,
-            out: Path, seed: int, log: Callable[[str], None], result: dict[str, Any]) -> int:
-    """The kept trial by the recipe's choice (:mod:`.selection`); validation adds its table to ``result``."""
-    if recipe.choice == "validation":
-        X, U, Xn = data.stacked()
-        buf = io.BytesIO()
-        np.savez(buf, X=X, U=U, Xn=Xn)
-        write_atomic(Path(out) / "transitions.npz", buf.getvalue())
-        result["train_wall_seconds"] = history[-1]["wall_s_so_far"]
-        files = [(0, init.path), *((k, Path(out) / "trials" / f"trial_{k}.npz") for k in range(1, recipe.n_trials + 1))]
-        best, table = by_validation(files, s.stage, recipe.robot, recipe.rho_factors, recipe.n_validation, seed, log)
-        log(f"chosen on validation: trial {best['trial']}, rho_factor {best['rho_factor']:g}"
-            f"{' (policy alone, no LQR)' if best['rho_factor'] == 0 else ''} (mean {best['mean']:.3f})")
-        result.update(rho_factor=best["rho_factor"], validation=table)
-        return best["trial"]
+            trial_arrays: list, initial: dict | None, rand: dict | None, region: Any,
+            log: Callable[[str], None]) -> int:
+    """The kept trial by the recipe's choice (:mod:`.selection`)."""
     fallback = by_real_cost(history)
     log(f"best real trial: {fallback}")
     if recipe.choice == "real_cost":

@@ -19,8 +19,8 @@ base:
   starts: null
   region_rho_factor: null
   region_softness: 0.0
-  n_validation: 20
-  rho_factors: [1.0]
+  robot_budget_s: 60.0
+  stabiliser: null
   flush_subnormals: true
   balance_head: null
   model: {Ts: 0.02, n_inducing: 100, hyper_max_points: 500, hyper_steps: 200, hyper_lr: 0.05,
@@ -49,17 +49,20 @@ global:
     starts: {hanging: 0.15, pose: 0.35, reset: 0.5, pose_velocity_sigma: 1.0, reset_pool: 2000, reset_from_top: 0.75,
              reset_sigma: [0.02, 0.02, 0.2, 0.2]}
     model: {prior_substeps: 2}
-# stage hw: a shipped policy retrained on the hardware-like robot (registry mcpilco_hw)
+# stage hw or a user's stage file: a robot learnt through simulator.robot.Robot (every second on its clock, at most
+# robot_budget_s), from --init or a random policy; the kept trial chosen in the learnt model; the stabiliser (both
+# motors) and its switch level designed on the learnt model (learning/stabiliser.py), in the trials too
 hw:
   common:
     stage: hw
     u_max: 3.0
     explore_seconds: 0.0
     init_seconds: 2.5
-    trial_seconds: 2.5
-    n_trials: 3
+    trial_seconds: 5.0
+    n_trials: 4
     steps: [200]
-    choice: validation
+    choice: model_check
     randomise: hw.yml
-    rho_factors: [0.0, 1.0, 2.0, 4.0, 8.0]
     flush_subnormals: false
+    stabiliser: {Q: [0.97, 0.93, 0.39, 0.26], R: [0.11, 0.11], dx: [0.05, 0.05, 0.3, 0.3], du: 0.2,
+                 levels: [0.25, 0.5, 1.0, 2.0, 4.0, 8.0], n_starts: 32, seconds: 2.0, in_trials: true}

@@ -20,6 +20,7 @@ from controllers.registry import controller_config
 from simulator.errors import (
     InitPolicyError,
 )
+from simulator.trajectory import write_atomic
 
 PROJECT_ROOT = Path(__file__).resolve().parents[3]
 ROBOTS = ("acrobot", "pendubot")
@@ -153,3 +154,23 @@ def training_record(recipe: Recipe, result: dict[str, Any], command: str, seed: 
 def write_outputs(out: Path, result: dict[str, Any], meta: dict[str, Any]) -> None:
     """``out/policy.npz`` + ``.json`` (the trials' files were written by the loop)."""
     save_policy(Path(out) / "policy.npz", result["arrays"], meta)
+
+
+def write_deployment(out: Path, robot: str, result: dict[str, Any], meta: dict[str, Any]) -> None:
+    """A run on a robot: ``out/deployment.yml``, the deployment (options of
+    controllers/mcpilco/deployment/options.py for ``robot``: the kept policy, beside the file, and the stabiliser
+    learnt with the robot, or the policy alone without one), and ``out/deployment.json``, its record (the command,
+    seed, commit, wall time, the robot time the robot's clock counted and its trials)."""
+    opts: dict[str, Any] = {"policy": "policy.npz", "u_max": meta["u_max"], "hold_mode": meta["hold_mode"]}
+    stab = result.get("stabiliser")
+    opts.update(stab.options() if stab is not None else {"use_lqr": False})
+    lines = ["# written by python -m controllers.mcpilco.train (deployment.json: how); score it with",
+             f"# python -m scoring.run --controller mcpilco --robot {robot} --stage STAGE --set deployment=THIS_FOLDER",
+             f"{robot}:"]
+    lines += [f"  {k}: {json.dumps(v)}" for k, v in opts.items()]
+    write_atomic(Path(out) / "deployment.yml", "\n".join(lines) + "\n")
+    record = {"command": meta["training_command"], "seed": meta["seed"], "commit": meta["commit"],
+              "wall_time_s": round(result["wall_seconds"], 1), "robot_time_s": result["interaction_seconds"],
+              "robot": result.get("robot"), "chosen_trial": result["chosen_trial"],
+              "stabiliser": None if stab is None else {"level": stab.level, "A": stab.A.tolist(), "B": stab.B.tolist()}}
+    write_atomic(Path(out) / "deployment.json", json.dumps(record, indent=2) + "\n")

@@ -18,6 +18,7 @@ from typing import Any, Literal
 
 from controllers.mcpilco.learning import randomise
 from controllers.mcpilco.learning.optimise import OptConfig
+from controllers.mcpilco.learning.stabiliser import StabiliserConfig
 from controllers.mcpilco.learning.starts import StartMixture
 from controllers.mcpilco.model.speed_integration import ModelConfig
 from controllers.mcpilco.typed_yaml import RecordError, fill, to_plain
@@ -50,14 +51,14 @@ class Recipe:
     n_starts: int  # from a random policy: this many random policies optimised in the model first, the best kept
     start_steps: int  # optimisation steps of each of those starts
     curriculum_trials: int  # the first trials with every disturbance probability halved and no score-cost terms
-    choice: Literal["real_cost", "model_check", "validation"]  # which trial's policy is kept (selection.py)
+    choice: Literal["real_cost", "model_check"]  # which trial's policy is kept (selection.py)
+    robot_budget_s: float  # stage hw or a stage file: the robot time of the whole run [s] (the robot's clock)
+    stabiliser: StabiliserConfig | None  # stage hw: the stabiliser learnt with the robot (stabiliser.py); null: none
     check_particles: int  # particles of the in-model check (choice model_check)
     randomise: str | None  # the particle distribution: a file of particles/ (or a path); null: nominal particles
     starts: StartMixture | None  # stage v3: the particles' and the trials' start mixture; null: from rest
     region_rho_factor: float | None  # the deployment's switch region, absorbing in the particle cost; null: off
     region_softness: float  # 0: a hard mask of that region; s > 0: a sigmoid mask of width s x its level
-    n_validation: int  # choice validation: hw-plant validation runs per candidate
-    rho_factors: tuple[float, ...]  # choice validation: the switch levels validated with every trial (0: no LQR)
     flush_subnormals: bool  # torch flushes subnormal floats (the hw recipe's files were trained without)
     balance_head: dict | None  # a balance head (head.py's settings, from --balance-head); null: none
     model: ModelConfig
@@ -156,8 +157,8 @@ def _check(r: Recipe) -> None:
         bad("robot", f"one of {', '.join(ROBOTS)}")
     if not 0.0 < r.u_max <= 6.0:
         bad("u_max", "in (0, 6] Nm (the stages' torque limit)")
-    if r.n_trials < 1 or not r.steps or min(r.steps) < 1 or r.n_starts < 1 or r.n_validation < 1:
-        bad("n_trials, steps, n_starts and n_validation", "at least 1")
+    if r.n_trials < 1 or not r.steps or min(r.steps) < 1 or r.n_starts < 1:
+        bad("n_trials, steps and n_starts", "at least 1")
     if r.trial_seconds <= 0.0 or r.explore_seconds < 0.0 or r.init_seconds < 0.0:
         bad("trial_seconds (> 0), explore_seconds and init_seconds (>= 0)", "in range")
     if r.opt.hold_mode not in ("zoh", "ramp"):
@@ -176,7 +177,11 @@ def _check(r: Recipe) -> None:
         bad("region_rho_factor", f"positive or null, got {r.region_rho_factor}")
     if r.region_softness < 0.0:
         bad("region_softness", f">= 0, got {r.region_softness}")
-    if r.choice == "validation" and r.stage != "hw":
-        bad("choice", "real_cost or model_check off stage hw (validation runs on the hw plant)")
+    if not r.robot_budget_s > 0.0:
+        bad("robot_budget_s", f"a positive number of seconds, got {r.robot_budget_s}")
+    if r.stabiliser is not None and (len(r.stabiliser.Q) != 4 or len(r.stabiliser.R) != 2
+                                     or len(r.stabiliser.dx) != 4 or not r.stabiliser.levels
+                                     or r.stabiliser.n_starts < 1 or min(r.stabiliser.R) <= 0.0):
+        bad("stabiliser", "Q (4), R (2, positive), dx (4), levels (at least one) and n_starts (>= 1)")
     if r.randomise is not None and not particles_file(r.randomise).is_file():
         bad("randomise", f"a file of {PARTICLES} or a path, got {r.randomise!r}")

@@ -12,19 +12,22 @@ initialisation, particles, dropout) is seeded from ``SeedSequence(seed).generate
 * :class:`V3Stage` (stage v3): the nominal plant, the trials and the particles from the start mixture with its pool
   of v3 reset hand-over states; the prior mean is the equations' RK4 (the recipe's ``model.prior_substeps``);
   optionally the deployment's switch region absorbing in the cost; the check compares every trial.
-* :class:`HWStage` (stage hw): the hw robot with its sensing (:class:`~.data.HardwareTrials`), no random
-  exploration and no random policy (it retrains a given one); the prior mean is the design model.
+* :class:`HWStage` (stage hw or a user's stage file of that kind): the robot (:class:`simulator.robot.Robot`,
+  through :class:`~.data.RobotTrials`) with the recipe's ``robot_budget_s``, its trials' noise from the training
+  seed; a random policy only without an initial one; the prior mean is the design model, the only model of the
+  robot the learner has.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 import torch
 
 from controllers.mcpilco.learning.costs import AbsorbingRegion
-from controllers.mcpilco.learning.data import HardwareTrials, SimulatorTrials
+from controllers.mcpilco.learning.data import RobotTrials, SimulatorTrials
 from controllers.mcpilco.learning.selection import CHECK_SEEDS, reached_the_top
 from controllers.mcpilco.learning.settings import Recipe
 from controllers.mcpilco.learning.starts import (
@@ -36,6 +39,7 @@ from controllers.mcpilco.learning.starts import (
 )
 from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 from simulator.errors import HarnessError
+from simulator.robot import Robot
 from simulator.stage import Stage, StageError, load_stage_of_kind
 
 
@@ -89,6 +93,10 @@ class StageStrategy:
             return None
         return AbsorbingRegion.for_robot(r.robot, r.region_rho_factor, r.region_softness, self.stage.name)
 
+    def source_left(self) -> float:
+        """The data source's time left [s] (a robot's budget; inf in simulation)."""
+        return float(getattr(self.source, "remaining_s", math.inf))
+
     def trial_start(self) -> np.ndarray | None:
         """The start state of the next trial (None: the plant at rest)."""
         return None
@@ -132,7 +140,8 @@ class HWStage(StageStrategy):
     draws_random_policy = False
 
     def make_source(self) -> Any:
-        return HardwareTrials(self.stage, self.recipe.robot, self.seed)
+        return RobotTrials(Robot(self.stage, self.recipe.robot, budget_s=self.recipe.robot_budget_s,
+                                 control_dt=self.recipe.model.Ts, seed=self.seed))
 
 
 STAGES = {"v2": V2Stage, "v3": V3Stage, "hw": HWStage}
