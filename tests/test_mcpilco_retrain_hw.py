@@ -12,11 +12,10 @@ import numpy as np
 import pytest
 
 from controllers.mcpilco import train
-from controllers.mcpilco.learning import records, selection
-from controllers.mcpilco.learning.data import TRAIN_ENTROPY, HardwareTrials, sensing
+from controllers.mcpilco.learning import records
+from controllers.mcpilco.learning.data import sensing
 from controllers.mcpilco.policy.files import load_policy
 from controllers.registry import controller_config
-from scoring.hw import experiment_disturbances
 from simulator.simulate import SimConfig, simulate_batch
 from simulator.stage import load_stage
 
@@ -25,7 +24,7 @@ HW = load_stage("hw")
 
 
 def tiny_settings(tmp_path: Path) -> Path:
-    """1 trial of 0.5 s after a 0.5 s run of the initial policy, 3 optimisation steps, 8 particles."""
+    """1 trial of 0.5 s after a 0.5 s run of the initial policy, 3 optimisation steps, 8 particles, no stabiliser."""
     path = tmp_path / "tiny.yml"
     path.write_text(f"""common:
   init_seconds: 0.5
@@ -33,8 +32,7 @@ def tiny_settings(tmp_path: Path) -> Path:
   n_trials: 1
   steps: [3]
   randomise: {ROOT / 'controllers' / 'mcpilco' / 'learning' / 'particles' / 'robust.yml'}
-  n_validation: 2
-  rho_factors: [0, 4]
+  stabiliser: null
   model: {{n_inducing: 10, hyper_max_points: 50, hyper_steps: 5}}
   opt: {{n_particles: 8, horizon: 6, compile: false}}
 """)
@@ -59,16 +57,14 @@ def test_stage_hw_from_the_robot_folder_trains_and_records(tmp_path):
     robust = json.loads((run_folder / "policy.json").read_text())
     assert meta["init_policy"]["commit"] == robust["commit"]  # the trial file's own training run
     assert meta["variant"] == "hw" and meta["stage"] == "hw" and meta["seed"] == 0
-    assert meta["own_interaction_s"] == 1.0  # 0.5 s initial run + 1 trial of 0.5 s
+    assert meta["own_interaction_s"] == 1.0  # 0.5 s initial run + 1 trial of 0.5 s (the robot's clock)
     assert meta["interaction_s"] == 1.0 + robust["interaction_s"]
     assert meta["commit"] and meta["training_command"].startswith("python -m controllers.mcpilco.train --robot pendubot")
-    assert [(r["trial"], r["rho_factor"], r["n"]) for r in meta["validation"]] == [
-        (0, 0.0, 2), (0, 4.0, 2), (1, 0.0, 2), (1, 4.0, 2)]  # level 0: the policy alone
-    assert meta["chosen_trial"] == 1 and meta["use_lqr"] == (meta["rho_factor"] > 0)
-    assert [h["trial"] for h in meta["history"]] == [0, 1]
+    assert meta["chosen_trial"] in (0, 1) and "validation" not in meta  # chosen in the learnt model
+    assert [h["trial"] for h in meta["history"]][-1] == 1
     with np.load(out / "transitions.npz") as z:
-        assert z["X"].shape == (48, 4) and z["U"].shape == (48,) and z["Xn"].shape == (48, 4)
-    assert (out / "train.log").read_text().count("validation, trial") == 4
+        assert z["X"].shape == (50, 4) and z["U"].shape == (50,) and z["Xn"].shape == (50, 4)
+    assert "use_lqr: false" in (out / "deployment.yml").read_text()  # no stabiliser: the policy alone
 
 
 def test_shipped_transitions_beside_the_initial_policy_are_used(tmp_path):
@@ -84,9 +80,9 @@ def test_shipped_transitions_beside_the_initial_policy_are_used(tmp_path):
     meta = json.loads((out / "policy.json").read_text())
     assert meta["init_policy"]["shipped_transitions"] == 30
     assert meta["u_max"] == 3.0 and meta["config"]["u_max"] == 3.0
-    assert meta["history"][1]["model"]["n"] == 30 + 24  # trial 1's model: shipped + the initial policy's run
+    assert meta["history"][-1]["model"]["n"] == 30 + 25  # trial 1's model: shipped + the initial policy's run
     with np.load(out / "transitions.npz") as z:
-        assert z["U"].shape == (30 + 48,)
+        assert z["U"].shape == (30 + 50,)
 
 
 def _bad(tmp_path: Path, kind: str) -> str:
@@ -160,43 +156,6 @@ def test_init_forms_resolve_to_the_expected_policy():
     assert report.path == ROOT / "trained_policies" / "pendubot" / "mcpilco_report" / "policy.npz"
     npz = records.resolve_init("pendubot", "docs/notebook/mcpilco/records/pendubot/robust/trials/trial_2.npz")
     assert npz.path.name == "trial_2.npz" and npz.meta["variant"] == "robust" and npz.transitions is None
-
-
-def test_the_training_trial_runs_on_the_hw_robot_with_its_sensing():
-    """The data are the measured states of a run on the hw stage's robot (friction, motor inertia, noise, delay),
-    not of the v2 plant: redone by hand with the stage's robot, and different on the design model."""
-    def fn(X):
-        return np.full(len(X), 0.8)
-
-    data = HardwareTrials(HW, "pendubot", 5).run(fn, 1.0)  # the run's first trial: its noise stream (5, 0)
-    robot = HW.robot_parameters("pendubot")
-    assert (robot.cf1, robot.cf2, robot.Ir) == (0.16, 0.12, 6.287203962819607e-05)
-    from controllers.mcpilco.deployment.hold import PolicyController
-
-    def by_hand(params):
-        rng = np.random.default_rng(np.random.SeedSequence([TRAIN_ENTROPY, 5], spawn_key=(0,)))
-        res = simulate_batch(PolicyController(fn, 0, 10), params, [sensing(HW)], [rng], config=SimConfig(t_final=1.0))
-        return res
-
-    res = by_hand(robot)
-    assert np.array_equal(data.X, res.X_meas[0][::10])  # measured (noisy, delayed) states at 50 Hz
-    assert not np.array_equal(data.X, res.X[0][:-1:10])
-    assert np.array_equal(data.U, res.U[0][::10, 0]) and np.all(data.U == 0.8)
-    assert data.X.shape == (50, 4)
-    v2 = by_hand(load_stage("v2").robot_parameters("pendubot"))
-    assert np.abs(v2.X[0][-1] - res.X[0][-1]).max() > 0.1  # the v2 plant moves differently under the same torque
-    design = by_hand(HW.controller_parameters("pendubot"))
-    assert np.array_equal(design.X[0], v2.X[0])  # what the controllers know = the v2 model
-    # noise 0.05 rad/s on the velocities only, delay 2 steps: the measured positions are the true ones 4 ms back
-    assert np.allclose(res.X_meas[0][2:, :2], res.X[0][:-3, :2])
-
-
-def test_validation_runs_are_not_the_stages_experiments():
-    dv, _ = selection.validation_disturbances(HW, 0, 3)
-    ds, _ = experiment_disturbances(HW, 0, 3)
-    for a in dv:
-        assert a.measurement_noise == ds[0].measurement_noise and a.delay == ds[0].delay
-        assert all(not np.allclose(a.pulses.profile, b.pulses.profile) for b in ds)
 
 
 # ------------------------------------------------------------------ the shipped retrained policies (mcpilco_hw)

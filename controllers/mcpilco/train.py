@@ -196,6 +196,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         except HarnessError as err:
             raise HarnessError(f"--randomise: {err}") from None
         init = _init(args, name)
+        if init is None and name == "hw" and rec.explore_seconds <= 0.0:
+            raise HarnessError("--init none on a robot needs data before the first model: set explore_seconds > 0 "
+                               "(--settings)")
         out = args.out or PROJECT_ROOT / "runs" / "train" / f"{args.robot}_{name}_seed{args.seed}"
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -213,12 +216,16 @@ def main(argv: Sequence[str] | None = None) -> None:
         with log_file:
             bar, log, progress = training_log(log_file, f"{args.robot} {name}")
             log(f"command: {command}")
+            failed = None
             try:
                 result = learn(rec, args.seed, init, out, log, progress, stage=stage)
             except RobotError as err:  # a budget without room for one trial, a stage without the robot: one line
-                _fail(err)
+                failed = err
             finally:
                 bar.close()
+            if failed is not None:
+                log(f"error: {failed}")
+                _fail(failed)
             meta = training_record(rec, result, command, args.seed, init)
             write_outputs(out, result, meta)
             if name == "hw":

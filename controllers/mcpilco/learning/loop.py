@@ -22,6 +22,7 @@ counts as interaction (``interaction_seconds``; on a robot, its clock); everythi
 from __future__ import annotations
 
 import dataclasses
+import io
 import tempfile
 import time
 from collections.abc import Callable
@@ -43,6 +44,7 @@ from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 from controllers.mcpilco.policy.files import load_policy, save_policy
 from controllers.mcpilco.policy.sum_of_gaussians import GAIN_SCALE, NumpyPolicy, TorchPolicy
 from simulator.errors import RobotBudgetError
+from simulator.trajectory import write_atomic
 
 
 @dataclasses.dataclass
@@ -190,8 +192,12 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
         stab = learnt_stabiliser(model, s.source.torque_limit, recipe.stabiliser)
         result["stabiliser"] = stab
         log(f"stabiliser of the model of all data: K {np.round(stab.K, 3).tolist()}, switch level {stab.level:g}")
-    if hasattr(s.source, "record"):
+    if hasattr(s.source, "record"):  # a robot: its clock's record, and all data the model was learnt from
         result["robot"] = s.source.record()
+        X, U, Xn = data.stacked()
+        buf = io.BytesIO()
+        np.savez(buf, X=X, U=U, Xn=Xn)
+        write_atomic(Path(out) / "transitions.npz", buf.getvalue())
     return {**result, "arrays": arrays, "chosen_trial": chosen, "history": history,
             "interaction_seconds": s.source.seconds, "wall_seconds": time.perf_counter() - t_start}
 
