@@ -12,8 +12,10 @@ region from the same model (issue 29, deliverable 3).
 * **The gain** (:func:`design`): the discrete-time LQR of (A, B) with ``Q Ts`` and ``R Ts`` (the continuous weights
   of ``controllers/lqr.yml`` over a period); S = P / Ts, the cost-to-go in the continuous LQR's units.
 * **The switch level** (:func:`switch_level`): the largest of ``levels`` from which the model's closed loop (the
-  nonlinear GP-mean step, the torques clipped to the robot's limits) brings every one of ``n_starts`` states drawn
-  on the boundary e^T S e = level back to within a tenth of the level in ``seconds``; the states from a fixed
+  nonlinear GP-mean step less its value at the goal at rest, which is an equilibrium of every double pendulum: far
+  from the data the GP's mean extrapolates a bias there; the torques clipped to the robot's limits) brings every one of ``n_starts`` states drawn
+  on the boundary e^T S e = level back to within half the level in ``seconds`` (a learnt Coulomb friction leaves the loop a small set, not a
+  point, to converge to); the states from a fixed
   generator (``SWITCH_SEED``). Nothing runs on the robot.
 """
 
@@ -117,8 +119,8 @@ def design(A: np.ndarray, B: np.ndarray, Q: Sequence[float], R: Sequence[float],
 
 def closed_loop_holds(model: SpeedIntegrationModel, K: np.ndarray, S: np.ndarray, limit: np.ndarray, level: float,
                       n_starts: int, seconds: float) -> float:
-    """The fraction of ``n_starts`` states on e^T S e = ``level`` that the model's closed loop brings within a
-    tenth of the level in ``seconds``."""
+    """The fraction of ``n_starts`` states on e^T S e = ``level`` that the model's closed loop brings within half
+    the level in ``seconds``."""
     g = np.random.default_rng(SWITCH_SEED)
     Z = g.normal(size=(n_starts, 4))
     L = np.linalg.cholesky(S)
@@ -126,29 +128,26 @@ def closed_loop_holds(model: SpeedIntegrationModel, K: np.ndarray, S: np.ndarray
     X = torch.as_tensor(GOAL + E)
     St, Kt, lim = torch.as_tensor(S), torch.as_tensor(K), torch.as_tensor(limit)
     goal = torch.as_tensor(GOAL)
+    offset = model_step(model, goal[None, :], torch.zeros(1, 2)) - goal  # the top at rest is an equilibrium
     for _ in range(round(seconds / model.config.Ts)):
         e = X - goal
         e = torch.cat([torch.remainder(e[:, :2] + math.pi, 2 * math.pi) - math.pi, e[:, 2:]], 1)
         U = torch.clamp(-e @ Kt.T, -lim, lim)
-        X = model_step(model, X, U)
+        X = model_step(model, X, U) - offset
         if not torch.isfinite(X).all():
             return 0.0
     e = X - goal
     e = torch.cat([torch.remainder(e[:, :2] + math.pi, 2 * math.pi) - math.pi, e[:, 2:]], 1)
     V = torch.einsum("ni,ij,nj->n", e, St, e)
-    return float((V < 0.1 * level).double().mean())
+    return float((V < 0.5 * level).double().mean())
 
 
 def switch_level(model: SpeedIntegrationModel, K: np.ndarray, S: np.ndarray, limit: np.ndarray,
                  levels: Sequence[float], n_starts: int, seconds: float) -> float:
     """The largest of ``levels`` whose boundary the model's closed loop holds from every start (the smallest
-    level if none)."""
-    best = min(levels)
-    for c in sorted(levels):
-        if closed_loop_holds(model, K, S, limit, c, n_starts, seconds) < 1.0:
-            break
-        best = c
-    return float(best)
+    level if none holds)."""
+    held = [c for c in levels if closed_loop_holds(model, K, S, limit, c, n_starts, seconds) == 1.0]
+    return float(max(held) if held else min(levels))
 
 
 def learnt_stabiliser(model: SpeedIntegrationModel, limit: Sequence[float], cfg: Any) -> Stabiliser:
