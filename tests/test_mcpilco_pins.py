@@ -34,7 +34,7 @@ def _recipe(case: dict, tmp_path: Path) -> Recipe:
         "curriculum_trials": s.get("curriculum_trials", 0), "check_particles": s.get("check_particles", 400),
         "randomise": None if rand is None else str(rand), "starts": s.get("starts"),
         "region_rho_factor": s.get("region_rho_factor"), "region_softness": s.get("region_softness", 0.0),
-        "n_validation": s.get("n_validation", 1), "rho_factors": s.get("rho_factors", [1.0]),
+        "robot_budget_s": 60.0, "stabiliser": None,
         "flush_subnormals": case["flush"], "balance_head": s.get("balance_head"),
         "model": {**s["model"], "prior_substeps": s.get("prior_substeps", 0)}, "opt": s["opt"],
     }
@@ -43,8 +43,6 @@ def _recipe(case: dict, tmp_path: Path) -> Recipe:
                       choice="real_cost" if rand is None else "model_check")
     elif case["loop"] == "v3":
         values.update(explore_seconds=s["explore_seconds"], init_seconds=0.0, choice="model_check")
-    else:
-        values.update(explore_seconds=0.0, init_seconds=s["init_seconds"], choice="validation")
     return fill(Recipe, values, "pinned case")
 
 
@@ -67,7 +65,12 @@ def run_case(case: dict, recipe: Recipe, out: Path) -> dict:
         torch.set_default_dtype(dtype)
 
 
-@pytest.mark.parametrize("name", sorted(PINS["cases"]))
+#: the pinned hw case ran the earlier hw loop (trials on the true plant outside a robot, the choice by simulated runs on
+#: it), which issue 29 replaced by the loop on simulator.robot.Robot: nothing reproduces it any more
+RETIRED = {name for name, case in PINS["cases"].items() if case["loop"] == "hw"}
+
+
+@pytest.mark.parametrize("name", sorted(set(PINS["cases"]) - RETIRED))
 def test_the_loop_reproduces_the_pinned_run(name, tmp_path):
     if machine() != PINS["machine"]:
         pytest.skip(f"the pins were recorded on {PINS['machine']}, this is {machine()}: torch's arithmetic differs "
@@ -84,9 +87,3 @@ def test_the_loop_reproduces_the_pinned_run(name, tmp_path):
     assert len(history) == len(want["history"])
     for ours, theirs in zip(history, want["history"]):  # every pinned number (the history has some more now)
         assert json.dumps({k: ours[k] for k in theirs}, sort_keys=True) == json.dumps(theirs, sort_keys=True)
-    if case["loop"] == "hw":
-        files = [tmp_path / "out" / "trials" / f"trial_{k}.npz" for k in range(1, len(want["trials"]) + 1)]
-        assert [file_sha256(f) for f in files] == want["trial_files"]
-        assert file_sha256(tmp_path / "out" / "transitions.npz") == want["transitions"]
-        assert got["rho_factor"] == want["rho_factor"]
-        assert json.dumps(got["validation"], sort_keys=True) == json.dumps(want["validation"], sort_keys=True)
