@@ -38,6 +38,7 @@ nav:
       - notebook/mcpilco/deployments.md
       - notebook/mcpilco/training.md
       - notebook/2026-12-24-hw-passive-motor.md
+      - notebook/2026-12-24-learning-through-the-robot.md
 
 markdown_extensions:
   - admonition
