@@ -55,6 +55,7 @@ def user_stage(tmp_path: Path) -> Path:
 
 
 def run_train(tmp_path: Path, *extra: str, robot: str = "pendubot", stage: str | None = None) -> Path:
+    tmp_path.mkdir(parents=True, exist_ok=True)
     out = tmp_path / "out"
     train.main(["--robot", robot, "--stage", stage or str(user_stage(tmp_path)), "--out", str(out),
                 "--settings", str(tiny(tmp_path)), "--no-compile", *extra])
@@ -218,3 +219,12 @@ def test_the_stabiliser_of_a_model_without_data_is_the_design_models_lqr():
     assert stab.level in cfg.levels and stab.K[1].any()
     X = torch.as_tensor(np.array([[math.pi + 0.01, 0.0, 0.0, 0.0]]))
     assert np.isfinite(stabiliser.model_step(model, X, torch.zeros(1, 2)).numpy()).all()
+
+
+def test_the_same_seed_gives_the_same_files(tmp_path):
+    """Two runs of the command with one seed write the same policy, transitions and deployment, byte for byte (the
+    robot's streams and the training's from the seed; single-threaded float64 torch)."""
+    a = run_train(tmp_path / "a", "--budget", "2.2", "--seed", "3")
+    b = run_train(tmp_path / "b", "--budget", "2.2", "--seed", "3")
+    for name in ("policy.npz", "transitions.npz", "deployment.yml", "trials/trial_2.npz"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
