@@ -67,7 +67,7 @@ def test_a_bad_action_is_refused_and_the_state_stays_finite(action):
     """Issue 33: a NaN, infinite, complex, string, empty or two-element action is gymnasium's InvalidAction (the
     state is not touched: it was NaN for good before), not an IndexError or a silent first element."""
     env = gym.make("dpbench/Pendubot-v0")
-    obs, _ = env.reset(seed=0)
+    env.reset(seed=0)
     with pytest.raises(gym.error.InvalidAction, match="one finite real number"):
         env.step(action)
     obs2, *_ = env.step(np.array([0.0]))
