@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import shutil
 import subprocess
@@ -158,44 +160,35 @@ def test_init_forms_resolve_to_the_expected_policy():
     assert npz.path.name == "trial_2.npz" and npz.meta["variant"] == "robust" and npz.transitions is None
 
 
-# ------------------------------------------------------------------ the shipped retrained policies (mcpilco_hw)
+# ------------------------------------------------------------------ the shipped deployment (mcpilco_hw)
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
-def test_shipped_hw_policy_record_and_budget(robot):
-    _, meta = load_policy(ROOT / controller_config("mcpilco_hw", robot)["policy"])
-    assert meta["robot"] == robot and meta["variant"] == "hw" and meta["stage"] == "hw"
-    assert meta["training_command"].startswith(f"python -m controllers.mcpilco.train --robot {robot} --stage hw --init")
-    assert isinstance(meta["seed"], int) and meta["commit"] and meta["own_wall_time_s"] > 0
-    trials = [h for h in meta["history"] if h["trial"] > 0]
-    assert len(trials) <= 3 and meta["own_interaction_s"] <= 10.0  # the issue's budget, initial run included
-    assert meta["own_interaction_s"] == sum(h["seconds"] for h in meta["history"])
-    best = max((r for r in meta["validation"] if r["trial"] > 0), key=lambda r: r["mean"])
-    assert (best["trial"], best["rho_factor"]) == (meta["chosen_trial"], meta["rho_factor"])
-    assert meta["use_lqr"] == (meta["rho_factor"] > 0)
+def test_mcpilco_hw_is_the_commands_output_within_the_budget(robot):
+    """The registered mcpilco_hw is one run of ``train --stage hw --seed 0`` (issue 29): its record (the run's
+    deployment.json) counts at most 60 s of robot time, by the robot's clock, and the registered options are the
+    options that run wrote into its deployment.yml (the policy file the shipped copy of its policy)."""
+    from controllers.mcpilco.deployment.deploy import deployment_file_options, options
+
+    entry = json.loads((ROOT / "trained_policies" / "manifest.json").read_text())["files"][
+        f"{robot}/mcpilco_hw/policy.npz"]
+    run = ROOT / Path(entry["record"]).parent
+    record = json.loads((run / "deployment.json").read_text())
+    assert record["command"].startswith(f"python -m controllers.mcpilco.train --robot {robot} --stage hw")
+    assert record["seed"] == entry["seed"] == 0 and record["robot_time_s"] == entry["robot_clock_s"] <= 60.0
+    assert record["robot"]["robot_time_s"] == record["robot_time_s"] and record["wall_time_s"] <= 30 * 60
+    registered = options(controller_config("mcpilco_hw", robot))
+    written = deployment_file_options(str(run), robot)
+    assert dataclasses.replace(registered, policy=None) == dataclasses.replace(written, policy=None)
+    assert hashlib.sha256(Path(written.policy).read_bytes()).hexdigest() == entry["sha256"]
+    assert written.stabiliser_K is not None and written.use_lqr  # the stabiliser learnt with the robot
 
 
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
-def test_retraining_raises_the_hw_score_over_the_v2_policy(robot):
+def test_learning_the_robot_raises_the_hw_score_over_the_v2_policy(robot):
     from scoring.hw import evaluate_hw
 
     v2 = evaluate_hw("mcpilco", robot, seed=0)
     hw = evaluate_hw("mcpilco_hw", robot, seed=0)
     assert hw["mean"] > v2["mean"], (hw["mean"], v2["mean"])
-
-
-@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
-def test_mcpilco_hw_deploys_the_validated_choice(robot):
-    """mcpilco_hw.yml says what the retraining chose on its hw validation runs (the policy json's record): the LQR
-    off where it chose level 0 (the policy alone), else on at that switch level."""
-    from controllers.mcpilco.deployment.fused import FusedDeployment
-    from controllers.registry import make_controller
-
-    cfg = controller_config("mcpilco_hw", robot)
-    _, meta = load_policy(ROOT / cfg["policy"])
-    assert cfg.get("use_lqr", True) == meta["use_lqr"] == (meta["rho_factor"] > 0)
-    ctrl = make_controller("mcpilco_hw", robot, params=HW.controller_parameters(robot))
-    assert isinstance(ctrl, FusedDeployment) and (ctrl.second is None) == (not meta["use_lqr"])
-    if meta["use_lqr"]:
-        assert cfg["rho_factor"] == meta["rho_factor"]
 
 
 @pytest.mark.parametrize("robot, design_min", [("pendubot", 9), ("acrobot", 7)])  # measured 10/10, 8/10

@@ -82,10 +82,8 @@ def test_smoke_learning_loop_is_deterministic_and_improves():
 #: other runs' records: tests_records/test_mcpilco_recipes.py)
 RECORDED_RUNS = [("pendubot", "report", "pendubot/mcpilco_report/policy.json"),
                  ("acrobot", "report", "acrobot/mcpilco_report/policy.json"),
-                 ("pendubot", "robust", "pendubot/mcpilco/policy.json")]
-# (the shipped mcpilco_hw files were trained by the earlier hw recipe, which chose among its trials by simulated runs
-# on the true plant; issue 29 replaced it by the recipe that learns through simulator.robot.Robot, so no recipe gives
-# their configuration any more: their own json records it)
+                 ("pendubot", "robust", "pendubot/mcpilco/policy.json"),
+                 ("pendubot", "hw", "pendubot/mcpilco_hw/policy.json"), ("acrobot", "hw", "acrobot/mcpilco_hw/policy.json")]
 
 
 def recipe_matches_record(robot: str, name: str, recorded: dict) -> None:
@@ -96,6 +94,8 @@ def recipe_matches_record(robot: str, name: str, recorded: dict) -> None:
         ours["opt"].pop("hold_mode")
     if "prior_substeps" in recorded:  # the v3 loop recorded the RK4 prior's steps beside the model
         assert recorded.pop("prior_substeps") == ours["model"]["prior_substeps"]
+    if "prior_substeps" in recorded["model"]:  # the one loop records them in the model
+        assert recorded["model"].pop("prior_substeps") == ours["model"]["prior_substeps"]
     ours["model"].pop("prior_substeps")
     for key in ("randomise", "init_policy", "balance_head", "hold_mode"):
         recorded.pop(key, None)

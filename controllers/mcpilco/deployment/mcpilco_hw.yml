@@ -1,9 +1,26 @@
-# MC-PILCO retrained on stage hw (registry name mcpilco_hw): the policy alone, the LQR off (the retraining's
-# validation on the hw plant chose level 0 for both robots, recorded in each policy's json: rho_factor 0, use_lqr
-# false). Options: controllers/mcpilco/deployment/options.py; the record: docs/notebook/mcpilco/deployments.md#mcpilco_hw.
+# MC-PILCO trained through the robot on stage hw (registry name mcpilco_hw): the output of
+#   python -m controllers.mcpilco.train --robot R --stage hw --seed 0 --out runs/hw_R
+# (22.5 s of robot time counted by simulator.robot.Robot, the recipe 'hw' of learning/recipes.yml, the same for both
+# robots): the kept policy, the LQR of the learnt GP model on both motors (the passive one within 0.5 Nm) and its
+# switch level, as the run's deployment.yml wrote them. Records: docs/notebook/mcpilco/records/<robot>/hw_robot_seed0/;
+# how the recipe was chosen (on validation plants): docs/learning.md. Options: controllers/mcpilco/deployment/options.py.
 pendubot:
   policy: trained_policies/pendubot/mcpilco_hw/policy.npz
-  use_lqr: false
+  u_max: 3.0
+  hold_mode: "zoh"
+  stabiliser_K: [5.558359091712048, 2.8829829904637623, 1.7307877091233783, 0.7460595709012001, 1.493449802976856, 3.171205500450917, 0.507402717587456, 0.6736234340595662]
+  stabiliser_S: [50.11591794874618, 11.158425435156794, 4.471242991928653, 2.175022726361298, 11.158425435156794, 35.819244552491014, 2.794941869278087, 1.8545021094020793, 4.471242991928653, 2.794941869278087, 1.6849008259877296, 0.678168418088554, 2.175022726361298, 1.8545021094020793, 0.678168418088554, 0.6414597973425273]
+  stabiliser_limit: [6.0, 0.5]
+  rho: 2.0
+  rho_factor: 1.0
+  use_lqr: true
 acrobot:
   policy: trained_policies/acrobot/mcpilco_hw/policy.npz
-  use_lqr: false
+  u_max: 3.0
+  hold_mode: "zoh"
+  stabiliser_K: [7.162975089778245, -1.3274826373304005, 1.948695248380266, 0.6500777991553531, 3.0433264073552326, 0.7330237027910983, 0.8179048303312886, 0.8630794524094475]
+  stabiliser_S: [74.54613503848411, -8.961190254137884, 9.185858409903396, 4.22336755013777, -8.961190254137884, 29.425533886296538, -0.8782364733283177, -0.03776607594614405, 9.185858409903396, -0.8782364733283177, 2.7747018705368287, 1.1608809798867894, 4.22336755013777, -0.03776607594614405, 1.1608809798867894, 0.8666932645917559]
+  stabiliser_limit: [0.5, 6.0]
+  rho: 1.0
+  rho_factor: 1.0
+  use_lqr: true
