@@ -300,9 +300,9 @@ def validate(raw: Any, where: str) -> dict[str, Any]:
     c.numbers(raw["goal"], "goal", 4)
     check_sections(c, raw)
     stage = _build(raw, where, "", "")
-    for robot in robots:  # the plants must be valid parameter sets
-        try:
-            stage.robot_parameters(robot)
+    for robot in robots:  # the plants must be valid parameter sets (checked, not handed out: not through
+        try:  # robot_parameters, which simulator.robot.sealed_plant guards)
+            stage._parameters(robot, None)
             stage.controller_parameters(robot)
         except ParameterError as err:
             raise StageError(one_line(f"stage file {where}: {err}")) from None

@@ -94,8 +94,7 @@ def test_training_under_the_seal_never_builds_the_true_plant(tmp_path, monkeypat
         calls["inside"] += 1
         return original(self, robot)
 
-    stage = user_stage(tmp_path)
-    load_stage(stage)  # the file's own validation (it builds the plant to check the file), before the seal; kept
+    stage = user_stage(tmp_path)  # loaded for the first time under the seal: its check does not hand out the plant
     monkeypatch.setattr(Stage, "robot_parameters", counting)
     with sealed_plant():
         out = run_train(tmp_path, "--budget", "3", stage=str(stage))
