@@ -132,3 +132,17 @@ def test_readme_stages_example_prints_what_the_readme_shows(tmp_path):
             assert abs(k_got - k_want) / 10 <= fraction_tolerance(k_want / 10, 10), (got, want)
             continue
         assert all(abs(a - b) <= CHAOTIC_TOL for a, b in zip(got_n, want_n, strict=True)), (got, want)
+
+
+def test_the_learning_table_is_the_benchmarks_record():
+    """The README's learning table is benchmarks/results/learning.json's final-recipe rows, as they came out."""
+    import json
+
+    rows = [r for r in json.loads((ROOT / "benchmarks" / "results" / "learning.json").read_text())
+            if r["recipe"] == "v2"]
+    block = (ROOT / "README.md").read_text().split("<!-- readme-learning:start -->")[1].split(
+        "<!-- readme-learning:end -->")[0]
+    shown = [[c.strip() for c in line.strip("|").split("|")] for line in block.strip().splitlines()[2:]]
+    want = [[r["stage"], r["robot"], f"{r['successes']}/{r['n']}", f"{r['mean']:.3f}", f"{r['robot_time_s']:.1f} s",
+             f"{r['train_wall_s'] / 60:.1f} min"] for r in rows]
+    assert shown == want and any(r == ["hw", "pendubot", "9/10", "0.542", "22.5 s", "9.5 min"] for r in shown)
