@@ -115,6 +115,7 @@ class SandboxedController(BatchController):
 
     pause_kind = "masked"
     supports_active = True
+    per_run = False
 
     def __init__(self, spec: str, robot: str, params: dict[str, Any], stage: str, limits: Limits | None = None):
         self.spec, self.limits = spec, limits or Limits()
@@ -162,12 +163,13 @@ class SandboxedController(BatchController):
             raise ControllerSpecError(one_line(text)[:2000])
         try:
             info = json.loads(text)
-            files = info["data_files"]
-            if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+            files, batch = info["data_files"], info["batch"]
+            if not isinstance(files, list) or not all(isinstance(f, str) for f in files) or type(batch) is not bool:
                 raise ValueError
         except (ValueError, KeyError, TypeError):
             self._kill()
             raise ControllerSpecError(f"controller '{self.spec}': its process broke the protocol while loading") from None
+        self.per_run = not batch  # only how its runs are chunked (simulator.controller.per_run): nothing it can forge
         return {"data_files": files}
 
     def _kill(self, ended: bool = False) -> str:

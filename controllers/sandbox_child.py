@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import json
+import operator
 import os
 import signal
 import sys
@@ -28,6 +29,7 @@ from controllers.sandbox import HEADER, MAX_TEXT, pack, read_exact, write_all
 from simulator.controller import fault_text, has_batch, pause_kind, snapshot_rows
 
 TORQUE_KINDS = "fiu"  # float, signed and unsigned int; not bool, complex, strings or objects
+_ARRAY, _FLOAT, _DTYPE = {np.ndarray}, {np.dtype(np.float64)}, operator.attrgetter("dtype")  # the common answer
 
 
 def where(err: BaseException, folder: Path) -> str:
@@ -106,21 +108,49 @@ class Server:
             except BaseException as err:  # noqa: BLE001
                 reason = self.reason(err, t)
                 faults = {int(i): reason for i in np.flatnonzero(~self.failed)}
-        else:
+        elif self.batch:
             rows = ~self.failed if active is None else (~self.failed & active)
             calls = self.calls
             for i in np.flatnonzero(rows):
                 try:
-                    if self.batch:
-                        out[i] = checked(calls[i](t, X[i : i + 1]), (1, 2), "get_control_batch")[0]
-                    else:
-                        out[i] = checked(calls[i](t, X[i]), (2,), "get_control")
+                    out[i] = checked(calls[i](t, X[i : i + 1]), (1, 2), "get_control_batch")[0]
                 except BaseException as err:  # noqa: BLE001
                     faults[int(i)] = self.reason(err, t)
+        else:
+            self._plain_step(t, X, active, out, faults)
         for i in faults:
             self.failed[i] = True
             out[i] = 0.0
         return out, faults
+
+
+    def _plain_step(self, t: float, X: np.ndarray, active: np.ndarray | None, out: np.ndarray,
+                    faults: dict[int, str]) -> None:
+        """One call per live row of a plain controller's copies; the answers checked together when they are all
+        float arrays (the common case), else one by one (:func:`checked`)."""
+        rows = (~self.failed if active is None else (~self.failed & active)).nonzero()[0].tolist()
+        calls, xs, got, answers = self.calls, list(X), [], []
+        for i in rows:
+            try:
+                answers.append(calls[i](t, xs[i]))
+                got.append(i)
+            except BaseException as err:  # noqa: BLE001 - the user's fault fails its run
+                faults[i] = self.reason(err, t)
+        if not got:
+            return
+        if set(map(type, answers)) == _ARRAY and set(map(_DTYPE, answers)) == _FLOAT:
+            try:
+                arr = np.array(answers)
+            except ValueError:  # shapes that differ: told row by row below
+                arr = None
+            if arr is not None and arr.shape == (len(got), 2):
+                out[got] = arr
+                return
+        for i, u in zip(got, answers):
+            try:
+                out[i] = checked(u, (2,), "get_control")
+            except BaseException as err:  # noqa: BLE001
+                faults[i] = self.reason(err, t)
 
 
 def checked(u: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
@@ -170,7 +200,7 @@ def main(argv: list[str]) -> int:
     try:
         params = ModelParameters.from_dict(setup["params"])
         controller = load_file_controller(spec, setup["robot"], params=params, stage=setup["stage"])
-        info = {"data_files": [str(p) for p in user_data_files(spec)]}
+        info = {"data_files": [str(p) for p in user_data_files(spec)], "batch": has_batch(controller)}
     except BaseException as err:  # noqa: BLE001 - a user's file: one line back to the harness
         text = str(err) if isinstance(err, HarnessError) else f"controller '{spec}': {fault_text(err)}"
         text = one_line(text + where(err, path.parent))[:2000].encode()

@@ -107,9 +107,10 @@ def controller_files(spec: str) -> list[Path]:
 
 def run_fingerprint(spec: str, robot: str, params: ModelParameters, stage: Stage, seed: int | Sequence[int],
                     overrides: Mapping[str, Any] | None = None, data: Sequence[Path] = (),
-                    chunk_runs: int | None = None) -> dict[str, Any]:
+                    chunk_runs: int | None = None, even: bool = False) -> dict[str, Any]:
     """Everything a result depends on (its runs split into chunks of at most ``chunk_runs``, default
-    :data:`scoring.chunks.CHUNK_RUNS`). Not covered: the modules a user's controller file imports itself."""
+    :data:`scoring.chunks.CHUNK_RUNS`, ``even`` as :func:`scoring.chunks.chunks`). Not covered: the modules a user's
+    controller file imports itself."""
     seeds = seed_list(seed)
     seed = seeds[0] if len(seeds) == 1 else seeds
     runs = build_jobs(stage, params, seeds)
@@ -117,7 +118,7 @@ def run_fingerprint(spec: str, robot: str, params: ModelParameters, stage: Stage
     return {
         "format": CHECKPOINT_FORMAT, "spec": spec, "robot": robot, "stage": stage.name,
         "stage_file": hashlib.sha256(stage_text.encode()).hexdigest(), "stage_sha256": stage.sha256, "seed": seed, "params": params.to_dict(),
-        "set": dict(sorted((overrides or {}).items())), "chunks": [[c[0], c[-1]] for c in chunks(runs, chunk_runs)],
+        "set": dict(sorted((overrides or {}).items())), "chunks": [[c[0], c[-1]] for c in chunks(runs, chunk_runs, even)],
         "data_files": sorted(str(p) for p in data),
         "code": code_fingerprint(controller_files(spec) + [Path(p) for p in data]),
     }

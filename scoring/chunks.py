@@ -24,14 +24,23 @@ from simulator.stage import Stage
 CHUNK_RUNS = 210  # stage v2: one chunk per 210-run sweep, one for the three small ones (chunks())
 
 
-def chunks(runs: Sequence[Any], size: int | None = None) -> list[list[int]]:
+def chunks(runs: Sequence[Any], size: int | None = None, even: bool = False) -> list[list[int]]:
     """The chunks (batches, checkpoint units) of ``runs`` (run definitions or jobs): consecutive positions, the
     runs of one criterion together (split evenly into chunks of at most ``size``, default :data:`CHUNK_RUNS`),
     consecutive criteria with fewer runs merged up to that size. A fixed function of the run list, the same for any
     ``jobs``. For stage v2: the model sweep, the two noise sweeps, and responsiveness + delay + perturbation (722
     runs, 4 chunks). So the plot of a criterion can be drawn once its chunk is done, while others are computed,
-    and the stage-by-stage integration of the model sweep's Coulomb-friction runs is paid by that sweep alone."""
+    and the stage-by-stage integration of the model sweep's Coulomb-friction runs is paid by that sweep alone.
+
+    ``even``: the whole list split into the fewest equal consecutive chunks of at most ``size`` (stage v2: 4 of
+    180-181 runs), for a controller whose cost is the same for every run (:func:`simulator.controller.per_run`):
+    by criterion its 722 runs would be 210 + 210 + 210 + 92, and two workers would wait for the one that got 420.
+    The results are the same either way (every run is simulated on its own: ``simulate_batch``)."""
     size = size or CHUNK_RUNS
+    if even:
+        k = -(-len(runs) // size)
+        bounds = [len(runs) * j // k for j in range(k + 1)]
+        return [list(range(a, b)) for a, b in itertools.pairwise(bounds)]
     groups: list[list[int]] = []  # consecutive runs of one criterion
     last = None
     for i, r in enumerate(runs):

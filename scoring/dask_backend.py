@@ -24,6 +24,7 @@ import os
 import re
 import sys
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -41,7 +42,7 @@ def _load(setup: dict[str, Any], obj: Any) -> Any:
     from controllers.registry import data_files, load_controller_spec
     from scoring.jobs import build_jobs
     from scoring.seeds import seed_list
-    from simulator.controller import CONTROLLER_FAULTS, fault_text
+    from simulator.controller import CONTROLLER_FAULTS, fault_text, per_run
     from simulator.parameters import ModelParameters
     from simulator.stage import load_stage, stage_from_dict
 
@@ -57,11 +58,12 @@ def _load(setup: dict[str, Any], obj: Any) -> Any:
             stage = load_stage(setup["stage"])
         params = ModelParameters.from_dict(setup["params"])
         if obj is not None:
-            controller, info = obj, {"data_files": []}
+            controller, info = obj, {"data_files": [], "per_run": per_run(obj)}
         else:
             controller = load_controller_spec(setup["spec"], setup["robot"], params=params, stage=stage.name,
                                               overrides=setup["overrides"], limits=setup.get("limits"))
-            info = {"data_files": [str(p) for p in data_files(setup["spec"], setup["robot"], setup["overrides"])]}
+            info = {"data_files": [str(p) for p in data_files(setup["spec"], setup["robot"], setup["overrides"])],
+                    "per_run": per_run(controller)}
     except CONTROLLER_FAULTS as err:
         return ("setup_error", str(err) if isinstance(err, HarnessError) else fault_text(err))
     if "torch" in sys.modules:
@@ -113,6 +115,8 @@ def parse_scheduler(text: str) -> tuple[str, int | None]:
 
 CONNECT_TIMEOUT = 20.0  # seconds to reach a scheduler and finish its handshake
 RESULT_TIMEOUT = 600.0  # seconds for a worker to load the controller (its own time limits are shorter)
+WATCH_S = 5.0  # while tasks wait, the cluster is checked this often (DaskBackend.run)
+WORKERLESS_TIMEOUT = 60.0  # seconds a cluster may have no worker while tasks wait (a restarting worker has one)
 
 
 def _connect_within(client_cls: Any, address: str, limit: float) -> Any:
@@ -190,8 +194,17 @@ class DaskBackend:
         one-line :class:`~simulator.errors.ControllerSpecError`."""
         self._connect()
         self.setup, self.obj, self.started = setup, obj, True
+        if not self.local:
+            try:
+                self.client.wait_for_workers(1, timeout=WORKERLESS_TIMEOUT)
+            except TimeoutError:
+                raise HarnessError(f"Dask scheduler {self.address} has no workers (none joined within "
+                                   f"{WORKERLESS_TIMEOUT:g} s; start them with: dask worker {self.address})") from None
         try:
             status, info = self.client.submit(setup_task, setup, obj, pure=False).result(timeout=RESULT_TIMEOUT)
+        except TimeoutError:
+            raise ControllerSpecError(f"controller '{setup['spec']}': no Dask worker loaded it within "
+                                      f"{RESULT_TIMEOUT:g} s") from None
         except Exception as err:  # noqa: BLE001 - KilledWorker: the controller ended its process at import
             raise ControllerSpecError(f"controller '{setup['spec']}' ended its worker process while being loaded "
                                       f"({type(err).__name__})") from None
@@ -202,24 +215,63 @@ class DaskBackend:
     def run(self, tasks: dict[int, tuple[str, Any]], on_done: Callable[[int, Any], None],
             on_failed: Callable[[int, str], None], on_progress: Callable[[int], None] | None = None,
             label: Callable[[int], str] = str) -> None:
-        from distributed import as_completed
+        """Run ``tasks`` on the cluster, each result handed on as it arrives. While tasks wait, the cluster is
+        watched (:meth:`_check_alive`): a scheduler that stops answering, or a cluster without workers for
+        :data:`WORKERLESS_TIMEOUT` s, ends the wait with a one-line error (what arrived before is kept)."""
+        from distributed import wait
         from distributed.scheduler import KilledWorker
 
         futures = {self.client.submit(run_task, self.setup, self.obj, kind, payload, pure=False): tid
                    for tid, (kind, payload) in sorted(tasks.items())}
-        for fut in as_completed(list(futures)):
-            tid = futures[fut]
+        pending, self._no_workers_since = set(futures), None
+        while pending:
             try:
-                status, result = fut.result()
-            except KilledWorker:
-                on_failed(tid, "worker died (its Dask workers kept dying)")
+                done = wait(list(pending), timeout=WATCH_S, return_when="FIRST_COMPLETED").done
+            except TimeoutError:
+                self._check_alive(len(pending), label(futures[min(pending, key=futures.get)]))
                 continue
-            if status == "done":
-                on_done(tid, result)
-            elif status == "fault":
-                on_failed(tid, f"controller fault outside a run: {result}")
-            else:
-                raise ControllerSpecError(result)
+            for fut in sorted(done, key=futures.get):
+                pending.discard(fut)
+                tid = futures[fut]
+                try:
+                    status, result = fut.result()
+                except KilledWorker:
+                    on_failed(tid, "worker died (its Dask workers kept dying)")
+                    continue
+                if status == "done":
+                    on_done(tid, result)
+                elif status == "fault":
+                    on_failed(tid, f"controller fault outside a run: {result}")
+                else:
+                    raise ControllerSpecError(result)
+
+    def _check_alive(self, waiting: int, first: str) -> None:
+        """Raise a one-line :class:`HarnessError` if the scheduler gives no answer within
+        :data:`CONNECT_TIMEOUT` s or has had no worker for :data:`WORKERLESS_TIMEOUT` s."""
+        out: list[Any] = []
+
+        def ask() -> None:
+            try:
+                out.append(len(self.client.scheduler_info(n_workers=-1)["workers"]))
+            except Exception as err:  # noqa: BLE001 - reported below, in one line
+                out.append(err)
+
+        thread = threading.Thread(target=ask, name="dpbench-dask-watch", daemon=True)
+        thread.start()
+        thread.join(CONNECT_TIMEOUT)
+        where = f"Dask scheduler {self.address}" if not self.local else "the local Dask cluster"
+        if not out or isinstance(out[0], Exception):
+            why = f"no answer within {CONNECT_TIMEOUT:g} s" if not out else type(out[0]).__name__
+            raise HarnessError(f"lost {where} ({why}) with {waiting} task(s) waiting, e.g. {first}; finished chunks "
+                               "are kept: rerun to resume")
+        if out[0] > 0:
+            self._no_workers_since = None
+            return
+        now = time.monotonic()
+        self._no_workers_since = self._no_workers_since or now
+        if now - self._no_workers_since >= WORKERLESS_TIMEOUT:
+            raise HarnessError(f"{where} has had no workers for {WORKERLESS_TIMEOUT:g} s with {waiting} task(s) "
+                               f"waiting, e.g. {first}; finished chunks are kept: rerun to resume")
 
     def worker_pids(self) -> list[int]:
         return sorted(self.client.run(os.getpid).values())

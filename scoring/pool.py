@@ -95,7 +95,7 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
     from controllers.registry import data_files, load_controller_spec
     from scoring.jobs import Job, build_jobs
     from scoring.seeds import seed_list
-    from simulator.controller import CONTROLLER_FAULTS, fault_text
+    from simulator.controller import CONTROLLER_FAULTS, fault_text, per_run
     from simulator.parameters import ModelParameters
     from simulator.stage import load_stage, stage_from_dict
 
@@ -107,7 +107,8 @@ def _worker_main(conn: Any, setup: dict[str, Any]) -> None:
         params = ModelParameters.from_dict(setup["params"])
         controller = load_controller_spec(setup["spec"], setup["robot"], params=params, stage=stage.name,
                                           overrides=setup["overrides"], limits=setup.get("limits"))
-        info = {"data_files": [str(p) for p in data_files(setup["spec"], setup["robot"], setup["overrides"])]}
+        info = {"data_files": [str(p) for p in data_files(setup["spec"], setup["robot"], setup["overrides"])],
+                "per_run": per_run(controller)}
     except CONTROLLER_FAULTS as err:
         conn.send(("setup_error", str(err) if isinstance(err, HarnessError) else fault_text(err)))
         return

@@ -46,6 +46,7 @@ from scoring.jobs import Job, build_jobs, seed_rows
 from scoring.pool import MAX_ATTEMPTS, WorkerPool, death_text
 from scoring.seeds import seed_list
 from simulator.common import HarnessError
+from simulator.controller import per_run
 from simulator.parameters import ModelParameters
 from simulator.simulate import BatchResult
 from simulator.stage import Stage
@@ -106,6 +107,10 @@ class Benchmark:
         self.in_memory = in_memory
         self.overrides = {} if in_memory else check_overrides(spec, overrides)
         self.controller = controller
+        # a controller whose cost is the same per run gets equal chunks (scoring.chunks.chunks): known for an
+        # object given here and, once loaded, for a user's file; a registered name keeps the criteria's chunks
+        # (the same for any --jobs, without loading it)
+        self.even = controller is not None and per_run(controller)
         self.progress_bar, self.notice = progress_bar, notice
         self.isolated = is_file_spec(spec) and controller is None  # a user's file runs only in workers
         self.pool: Any = None
@@ -123,7 +128,7 @@ class Benchmark:
         self.simulated = 0
         self.robustness_runs = robustness  # False: the workers will get no chunk (they need no run list)
         self._nonce = os.urandom(8).hex() if in_memory else None
-        self._fingerprint: tuple[list[Path], dict[str, Any]] | None = None
+        self._fingerprint: tuple[list[Any], dict[str, Any]] | None = None
         self.started: Started | None = None  # the runs started by start() on the pool, until their results
 
     @property
@@ -175,6 +180,7 @@ class Benchmark:
                 info = self.dask.start(self._setup(), self.controller if self.in_memory else None)
                 if self.isolated:
                     self.data = [Path(p) for p in info["data_files"]]
+                    self.even = bool(info.get("per_run"))
             return self.dask
         if self.pool is None:
             tasks = len(chunks(self.runs, self.chunk_runs)) + 1  # the chunks and the nominal run: more workers would idle
@@ -184,6 +190,7 @@ class Benchmark:
             info = self.pool.wait_ready()
             if self.isolated:
                 self.data = [Path(p) for p in info["data_files"]]
+                self.even = bool(info.get("per_run"))
         return self.pool
 
     def prepare(self, in_process: bool = True) -> None:
@@ -209,12 +216,13 @@ class Benchmark:
             self._backend()
 
     def fingerprint(self) -> dict[str, Any]:
-        if self._fingerprint is None or self._fingerprint[0] != self.data:  # hashing the code takes a while
+        key = [*self.data, self.even]
+        if self._fingerprint is None or self._fingerprint[0] != key:  # hashing the code takes a while
             fp = run_fingerprint(self.spec, self.robot, self.params, self.stage, self.seeds, self.overrides,
-                                 self.data, self.chunk_runs)
+                                 self.data, self.chunk_runs, self.even)
             if self._nonce is not None:  # an in-memory object's code is not known: its checkpoints never resume
                 fp["object"] = self._nonce
-            self._fingerprint = (list(self.data), fp)
+            self._fingerprint = (key, fp)
         return dict(self._fingerprint[1])
 
     def nominal(self) -> tuple[BatchResult | None, str | None]:
@@ -250,7 +258,7 @@ class _Robustness:
 
     def __init__(self, bench: Benchmark, checkpoint: Path):
         self.bench = bench
-        self.runs, self.parts = bench.runs, chunks(bench.runs, bench.chunk_runs)
+        self.runs, self.parts = bench.runs, chunks(bench.runs, bench.chunk_runs, bench.even)
         self.store = Checkpoints(checkpoint, bench.fingerprint(), self.parts, self.runs, None, bench.notice)
         self.done = self.store.load()
         self.todo = [k for k in range(len(self.parts)) if k not in self.done]

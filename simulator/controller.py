@@ -81,6 +81,13 @@ def has_batch(controller: Any) -> bool:
     )
 
 
+def per_run(controller: Any) -> bool:
+    """True if the controller's cost is the same for every run it steps, one call per run (no batch methods;
+    a sandboxed user file says so for the controller in its process): its benchmark's runs are then split into
+    equal chunks (:func:`scoring.chunks.chunks`), not by criterion."""
+    return bool(getattr(controller, "per_run", not has_batch(controller)))
+
+
 class BatchController:
     """Base class for controllers written for batches: implement ``get_control_batch`` and ``reset_batch``;
     ``get_control``/``reset`` are derived (a batch of one). ``pause_kind``: see :data:`PAUSE_KINDS`."""

@@ -9,6 +9,7 @@ import time
 
 import pytest
 
+from scoring.chunks import chunks
 from tests.cli import FIXTURES, assert_complete, assert_one_line_error, cli, popen, read_rows, sigint_state
 
 QUICK = ("--no-plots", "--quiet")
@@ -37,15 +38,18 @@ def test_sys_exit_in_get_control_fails_those_runs_and_the_benchmark_completes(tm
 
 @pytest.mark.parametrize("jobs", ["1", "2"])
 def test_os_exit_in_get_control_kills_only_its_worker(tmp_path, jobs):
-    """Chunk 1 (runs 0-209, the model sweep, undisturbed) finishes and is kept; in the other three chunks the
-    controller's process ends (behind the trust boundary: the harness's worker lives on); their runs fail with the
-    reason, and the next chunk gets a fresh controller process."""
+    """Chunk 1 (a plain controller's chunks are equal: runs 0-179, all of the undisturbed model sweep) finishes and
+    is kept; in the other three chunks the controller's process ends at the first disturbed run (behind the trust
+    boundary: the harness's worker lives on); their runs fail with the reason, and the next chunk gets a fresh
+    controller process."""
     proc = cli("--controller", spec("exit_in_control.py", "KILLER"), "--robot", "pendubot", "--jobs", jobs,
                "--out", str(tmp_path), *QUICK)
     assert_complete(proc, tmp_path)
     rows = read_rows(tmp_path)
-    assert all(not r["failure"] for r in rows[:210])
-    assert all(r["failure"].endswith("the controller's process ended (exit 3)") for r in rows[210:])
+    first = len(chunks(rows, even=True)[0])
+    assert first == 180 and all(r["criterion"] == "model" for r in rows[: first + 1])
+    assert all(not r["failure"] for r in rows[:first])
+    assert all(r["failure"].endswith("the controller's process ended (exit 3)") for r in rows[first:])
     assert "BrokenProcessPool" not in proc.stderr
 
 

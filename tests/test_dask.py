@@ -130,3 +130,80 @@ def test_remote_path_sends_the_stage_file_and_file_specs_and_records_dying_worke
     assert all(r["failure"].endswith("the controller's process ended (exit 5)") and not r["success"]
                for r in dying.rows)
     assert dying.robustness["overall"] == 0.0
+
+
+SLOW = """import time
+import numpy as np
+
+class Slow:
+    def get_control(self, t, x):
+        time.sleep(0.005)
+        return np.zeros(2)
+
+CONTROLLER = Slow()
+"""
+
+
+def _dask_process(*args: str, **kw):
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_" + args[0], *args[1:]],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **kw)
+
+
+def test_a_cluster_without_workers_is_a_one_line_error_before_and_during_the_runs(tmp_path, monkeypatch):
+    """A real scheduler (``dask scheduler``) with no worker: a one-line error instead of waiting for ever; then a
+    worker (no nanny) killed while it computes the chunks: a one-line error once the cluster has had no worker for
+    WORKERLESS_TIMEOUT (patched to 2 s)."""
+    from scoring import dask_backend
+
+    monkeypatch.setattr(dask_backend, "WORKERLESS_TIMEOUT", 2.0)
+    monkeypatch.setattr(dask_backend, "WATCH_S", 0.5)
+    info = tmp_path / "scheduler.json"
+    scheduler = _dask_process("scheduler", "--host", "127.0.0.1", "--port", "0", "--dashboard-address", ":0",
+                              "--scheduler-file", str(info))
+    worker = None
+    try:
+        for _ in range(300):
+            if info.exists() and info.read_text().strip():
+                break
+            time.sleep(0.1)
+        import json
+
+        address = json.loads(info.read_text())["address"]
+        stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+        (tmp_path / "slow.py").write_text(SLOW)
+        spec = f"{tmp_path / 'slow.py'}:CONTROLLER"
+        t0 = time.monotonic()
+        with pytest.raises(HarnessError, match="has no workers") as err:
+            scoring.evaluate(spec, "pendubot", stage=stage, scheduler=address, progress=False, criteria="robustness")
+        assert "\n" not in str(err.value) and time.monotonic() - t0 < 30
+        worker = _dask_process("worker", address, "--no-nanny", "--nthreads", "1", "--dashboard-address", ":0")
+
+        def kill_when_busy() -> None:
+            client = distributed.Client(address, timeout="20s")
+            try:
+                for _ in range(600):
+                    if any(client.processing().values()):
+                        break
+                    time.sleep(0.1)
+                time.sleep(1.0)
+                worker.kill()
+            finally:
+                client.close()
+
+        killer = threading.Thread(target=kill_when_busy, daemon=True)
+        killer.start()
+        t0 = time.monotonic()
+        with pytest.raises(HarnessError, match="has had no workers for 2 s") as err:
+            scoring.evaluate(spec, "pendubot", stage=stage, scheduler=address, progress=False, criteria="robustness",
+                             out=tmp_path / "o")
+        assert "\n" not in str(err.value) and "rerun to resume" in str(err.value)
+        assert time.monotonic() - t0 < 120
+        killer.join(5)
+    finally:
+        for proc in (worker, scheduler):
+            if proc is not None:
+                proc.kill()
+                proc.wait(10)

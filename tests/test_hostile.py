@@ -337,3 +337,28 @@ def test_a_controller_file_imports_the_module_beside_it_and_faults_are_warnings(
     with pytest.warns(ControllerFaultWarning, match=r"ValueError: too late \(at .*ctl\.py:7\)"):
         ev = scoring.evaluate(spec, "pendubot", criteria="performance", progress=False, plots=False)
     assert ev.scores["nominal_failure"].startswith("t=0.50") and "ValueError: too late" in ev.scores["nominal_failure"]
+
+
+ONCE = """
+CALLS = [0]
+
+class Once:
+    def get_control(self, t, x):
+        CALLS[0] += 1
+        if CALLS[0] == 30000:
+            raise RuntimeError("once")
+        return np.zeros(2)
+
+CONTROLLER = Once()
+"""
+
+
+def test_an_error_raised_once_fails_one_run(tmp_path):
+    """A RuntimeError raised in one call (a module-level counter: module state lives in the controller's process,
+    so with --jobs N each of the N processes counts for itself) fails that one run, with its line."""
+    stage = str(small_stage_file(tmp_path, reps=2, profiles=2))
+    proc = hostile("--controller", controller_file(tmp_path, ONCE), "--robot", "pendubot", "--stage", stage,
+                   "--out", str(tmp_path / "o"), "--jobs", "1", *QUICK)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    failed = [r["failure"] for r in read_rows(tmp_path / "o") if r["failure"]]
+    assert len(failed) == 1 and "RuntimeError: once" in failed[0] and "ctl.py:9)" in failed[0], failed
