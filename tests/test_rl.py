@@ -87,8 +87,9 @@ def float32_torch():
     torch.set_default_dtype(old)
 
 
-def test_stable_baselines3_model_scored_with_the_full_benchmark(float32_torch):
+def test_stable_baselines3_model_scored_with_the_full_benchmark(float32_torch, tmp_path, monkeypatch):
     sb3 = pytest.importorskip("stable_baselines3")
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path))  # its logger's folder, else one per run under /tmp
     model = sb3.PPO("MlpPolicy", gym.make("scoring.gym_env:dpbench/Pendubot-v0"), seed=0, n_steps=64,
                     batch_size=64, device="cpu")
     model.learn(total_timesteps=64)  # a real (barely) trained policy: scoring it, not its quality, is tested
