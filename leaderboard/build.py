@@ -8,15 +8,14 @@
 A user's controller (``path/file.py:NAME`` among ``--controllers``, named ``--label`` or ``file.NAME`` in the
 tables) is scored afresh on every build into ``<out>/results/<robot>/<label>/`` and joins the tables, charts and
 site beside the stored results of the registered controllers (read from ``<out>``, else from the repository's
-``leaderboard/results``); README.md is then left as it is.
+``leaderboard/results``).
 
 For each (robot, controller) it scores the controller (:func:`scoring.evaluate`, over ``--seeds`` when given: the
 tables then rank by the mean and show mean ± std) into ``<out>/results/<robot>/<controller>/`` unless the stored
 result's inputs (stage, seeds, and a hash of the harness code and of the input files the controller declares in
 the registry, ``controllers.registry.INPUTS``) are unchanged, in which case it is reused. With ``--scheduler`` all
 the (robot, controller, seed) evaluations are spread over one Dask cluster at once. Then it writes the tables
-(``<out>/tables/*.md|csv``), the comparison charts (``<out>/charts``) and the site (``<out>/site/index.html``), and
-refreshes the tables in README.md (default ``--out`` only).
+(``<out>/tables/*.md|csv``), the comparison charts (``<out>/charts``) and the site (``<out>/site/index.html``).
 """
 
 from __future__ import annotations
@@ -29,10 +28,10 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
-from leaderboard.store import COMMON, README_END, README_START, ROOT, input_fingerprint, update_readme
+from leaderboard.store import COMMON, ROOT, input_fingerprint
 from simulator.common import HarnessError, one_line, write_atomic
 
-__all__ = ["COMMON", "README_END", "README_START", "input_fingerprint", "main", "score_one", "update_readme"]
+__all__ = ["COMMON", "input_fingerprint", "main", "score_one"]
 
 
 def score_one(name: str, robot: str, folder: Path, seeds: list[int], jobs: int, stage: str, force: bool,
@@ -119,11 +118,11 @@ class _Parser(argparse.ArgumentParser):
 
 def main(argv: list[str] | None = None) -> int:
     from controllers.registry import CONTROLLERS, is_available
-    from leaderboard import compare
     from leaderboard.charts import performance_vs_robustness, robustness_bars
     from leaderboard.site import build_site
-    from leaderboard.tables import all_tables, csv_text, markdown, seeds_note
+    from leaderboard.tables import all_tables, csv_text, markdown
     from scoring.api import parse_seeds
+    from scoring.board import published as published_rows
 
     ap = _Parser(prog="python -m leaderboard.build", description=__doc__,
                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -191,9 +190,8 @@ def main(argv: list[str] | None = None) -> int:
               "registered controllers' results only)", file=sys.stderr)
         return 2
     if stage.kind != "v2":  # v3 / hw: leaderboard/stages.py
-        return stages.build_stage(stage, args.robots, names, out, seeds, runs, args.force,
-                                  readme=out.resolve() == (ROOT / "leaderboard").resolve(), users=users)
-    published = compare.published()
+        return stages.build_stage(stage, args.robots, names, out, seeds, runs, args.force, users=users)
+    published = published_rows("v2")
     results: dict[str, dict[str, dict]] = {robot: {} for robot in args.robots}
     todo: list[tuple[str, str, Path]] = []
     for robot in args.robots:
@@ -243,24 +241,17 @@ def main(argv: list[str] | None = None) -> int:
             if scored[order[(robot, label)]] is not None:
                 res[label] = scored[order[(robot, label)]]
         results[robot] = {n: res[n] for n in [*CONTROLLERS, *users] if n in res}
-    md_parts = []
     for robot, res in results.items():
         tables = all_tables(res, published.get(robot, {}))
-        md_parts.append(f"### {robot.capitalize()}\n")
-        if seeds_note(res):
-            md_parts.append(seeds_note(res) + "\n")
         for kind, (header, rows) in tables.items():
             write_atomic(out / "tables" / f"{robot}_{kind}.md", markdown(header, rows))
             write_atomic(out / "tables" / f"{robot}_{kind}.csv", csv_text(header, rows))
-            md_parts.append(markdown(header, rows))
         robustness_bars(robot, res, out / "charts" / f"{robot}_robustness_bars.png")
         performance_vs_robustness(robot, res, published.get(robot, {}), out / "charts" / f"{robot}_perf_vs_rob.png")
     pages = build_site(out / "site", out / "results", out / "charts", results, published)
     from leaderboard.site import refresh_other_pages
 
     pages += refresh_other_pages(out, "v2")  # the v3 / hw pages from their stored results
-    if out.resolve() == (ROOT / "leaderboard").resolve() and not users:
-        update_readme("\n".join(md_parts))
     print(f"wrote {len(pages)} pages; open {out / 'site' / 'index.html'}")
     return 0
 

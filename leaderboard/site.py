@@ -15,9 +15,10 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from leaderboard.stage_tables import stage_table
-from leaderboard.store import read_runs, results_root, stored_results
+from leaderboard.store import read_runs
 from leaderboard.tables import MARKED, all_tables, seeds_note
+from scoring.board import results_root, stored_results
+from scoring.comparison import stage_table
 from simulator.common import write_atomic
 from simulator.stage import Stage
 
@@ -210,7 +211,7 @@ def refresh_other_pages(out: Path, current: str) -> list[Path]:
     import json
 
     from controllers.registry import CONTROLLERS
-    from leaderboard.compare import published
+    from scoring.board import published
     from simulator.stage import load_stage
 
     pages: list[Path] = []

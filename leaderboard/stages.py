@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Any
 
 from leaderboard.site import build_stage_site, refresh_other_pages
-from leaderboard.stage_tables import chart_bars, stage_table
-from leaderboard.store import input_fingerprint, read_json, results_root, stored_results, update_readme
+from leaderboard.store import input_fingerprint
 from leaderboard.tables import csv_text, markdown
+from scoring.board import published, read_json, results_root, stored_results
+from scoring.comparison import stage_table
 from simulator.common import HarnessError, one_line, write_atomic
 from simulator.stage import Stage
 
@@ -100,6 +101,25 @@ def _evaluated(spec: str, name: str, robot: str, folder: Path, stage: Stage, see
         return scores
 
 
+def chart_bars(stage: Stage, robot: str, results: dict[str, dict]) -> list[tuple[str, float, float | None, str, bool]]:
+    """(label, value, error, note, published) of each bar: ours (v3: mean score and std; hw: mean score, the success
+    count as the note) in registry order, then the published rows."""
+    pub = published(stage.kind).get(robot, {})
+    bars: list[tuple[str, float, float | None, str, bool]] = []
+    for name, s in results.items():
+        p = s[stage.kind]
+        if stage.kind == "v3":
+            bars.append((name, p["score_mean"], p["score_std"], "", False))
+        else:
+            bars.append((name, p["mean"], None, f"{p['successes']}/{p['n_experiments']}", False))
+    for name, p in pub.items():
+        if stage.kind == "v3":
+            bars.append((name + " (published)", float(p["score"]), None, "", True))
+        else:
+            bars.append((name + " (robot)", float(p["mean"]), None, f"{p['successes']}/{p['experiments']}", True))
+    return bars
+
+
 def scores_chart(stage: Stage, robot: str, results: dict[str, dict], path: Path) -> Path:
     fig = scores_figure(stage, robot, results)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -141,7 +161,7 @@ def scores_figure(stage: Stage, robot: str, results: dict[str, dict]) -> Any:
 
 # -------------------------------------------------------------------------------------------------------- build
 def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, seeds: list[int], runs: int | None,
-                force: bool, readme: bool, users: dict[str, str] | None = None) -> int:
+                force: bool, users: dict[str, str] | None = None) -> int:
     """Score, tabulate and publish one v3 / hw stage (module docstring). Returns the exit status. ``users``:
     {label: path/file.py:NAME} of a user's controllers, scored afresh beside the stored rows (those of ``out``,
     else the repository's)."""
@@ -168,23 +188,15 @@ def build_stage(stage: Stage, robots: list[str], names: list[str], out: Path, se
             folder = results_root(out, stage) / robot / label
             results[robot][label] = score_one(label, robot, folder, stage, seeds, runs, force, spec=spec)
         results[robot] = {n: results[robot][n] for n in [*CONTROLLERS, *users] if n in results[robot]}
-    md_parts = []
     for robot, res in results.items():
         header, rows = stage_table(stage, res, robot)
         write_atomic(out / "tables" / f"{stage.name}_{robot}.md", markdown(header, rows))
         write_atomic(out / "tables" / f"{stage.name}_{robot}.csv", csv_text(header, rows))
-        md_parts.append(f"#### {robot.capitalize()} ({stage.name})\n\n" + markdown(header, rows))
         scores_chart(stage, robot, res, out / "charts" / f"{stage.name}_{robot}_scores.png")
     pages = build_stage_site(out / "site", results_root(out, stage), out / "charts", stage, results)
     pages += refresh_other_pages(out, stage.name)
-    if readme and not users:
-        update_readme("\n".join(md_parts), markers=readme_markers(stage.name))
     print(f"wrote {len(pages)} pages; open {out / 'site' / f'{stage.name}.html'}")
     return 0
-
-
-def readme_markers(stage_name: str) -> tuple[str, str]:
-    return f"<!-- leaderboard-{stage_name}:start -->", f"<!-- leaderboard-{stage_name}:end -->"
 
 
 def check_runs(stage: Stage, repetitions: int | None, experiments: int | None) -> int | None:

@@ -1,5 +1,6 @@
-"""The leaderboard's stored results: where each lives, what its inputs are (a stored result is reused while the
-fingerprint of its inputs is unchanged), reading them back, and the README's copy of the tables.
+"""The leaderboard's stored results: what their inputs are (a stored result is reused while the fingerprint of its
+inputs is unchanged) and the per-run tables of the site's pages (reading the stored ``scores.json`` files back:
+:mod:`scoring.board`).
 
 A v2 result lives in ``<out>/results/<robot>/<controller>/``, a v3 or hw one in
 ``<out>/results/<stage>/<robot>/<controller>/``; beside its ``scores.json`` an ``inputs.json`` records the
@@ -13,11 +14,7 @@ import hashlib
 import json
 from pathlib import Path
 
-from simulator.common import write_atomic
-from simulator.stage import Stage
-
 ROOT = Path(__file__).resolve().parents[1]
-README_START, README_END = "<!-- leaderboard:start -->", "<!-- leaderboard:end -->"
 #: what every result depends on (the gymnasium env, scoring/policy.py and the simulator CLI do not enter any score)
 COMMON = ["simulator/parameters.py", "simulator/plant.py", "simulator/integrators.py", "simulator/disturbances.py",
           "simulator/simulate.py", "simulator/kernels.py", "simulator/stage.py", "simulator/trajectory.py",
@@ -46,48 +43,6 @@ def input_fingerprint(name: str, robot: str, stage: str, seed: int | list[int], 
                 h.update(str(p.relative_to(ROOT)).encode())
                 h.update(p.read_bytes())
     return h.hexdigest()
-
-
-def update_readme(tables_md: str, readme: Path | None = None,
-                  markers: tuple[str, str] = (README_START, README_END)) -> None:
-    """Put ``tables_md`` between the ``markers`` of README.md (or ``readme``); nothing without them."""
-    readme = readme or ROOT / "README.md"
-    if not readme.is_file():  # an installed package has no README beside it
-        return
-    text = readme.read_text()
-    start, end = markers
-    if start in text and end in text:
-        head, rest = text.split(start, 1)
-        _, tail = rest.split(end, 1)
-        write_atomic(readme, head + start + "\n" + tables_md + end + tail)
-
-
-def results_root(out: Path, stage: Stage) -> Path:
-    """The folder of a v3 / hw stage's results under ``out``."""
-    return out / "results" / stage.name
-
-
-def read_json(path: Path) -> dict | None:
-    """A stored JSON object, or None when the file is missing or unreadable (then it is rescored / left out)."""
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
-
-
-def stored_results(out: Path, stage: Stage, robots: list[str]) -> dict[str, dict[str, dict]]:
-    """``{robot: {controller: scores}}`` of the stored results of a stage, in registry order."""
-    from controllers.registry import CONTROLLERS
-
-    res: dict[str, dict[str, dict]] = {}
-    for robot in robots:
-        res[robot] = {}
-        for name in CONTROLLERS:
-            scores = read_json(results_root(out, stage) / robot / name / "scores.json")
-            if scores and isinstance(scores.get(stage.kind), dict):
-                res[robot][name] = scores
-    return res
 
 
 def read_runs(folder: Path, kind: str) -> tuple[list[str], list[list[str]]]:

@@ -8,12 +8,12 @@ import io
 from collections.abc import Sequence
 from typing import Any
 
+from scoring.comparison import MEASURED, PUBLISHED_V3
+
 ROB_CRITERIA = ("model", "measurement_noise", "u_noise", "u_responsiveness", "delay", "perturbation")
 ROB_HEADERS = ("Model [%]", "Velocity Noise [%]", "Torque Noise [%]", "Torque Step Response [%]", "Time delay [%]",
                "Perturbations [%]")
 PUBLISHED = " (published v2)"
-PUBLISHED_V3 = " (published v3)"
-MEASURED = " (measured on the robot)"
 #: the suffixes of reference rows (not ours) in any stage's table: v2, v3, and the real-robot results
 MARKED = (PUBLISHED, PUBLISHED_V3, MEASURED)
 

@@ -226,6 +226,13 @@ class Evaluation:
         return (f"<div><b>{esc(self.controller)}</b> on {esc(self.robot)}, stage {esc(self.stage)} "
                 f"(seeds {esc(seeds)})<table>{rows}</table>" + (f"<ul>{notes}</ul>" if notes else "") + "</div>")
 
+    def compare(self) -> Any:
+        """A pandas DataFrame of this result next to the stored results and the published rows of the same robot
+        and stage (any kind): the rows of the table ``python -m scoring.run`` prints (:func:`scoring.compare`)."""
+        from scoring.comparison import compare
+
+        return compare(self)
+
     # ---------------------------------------------------------------------------------------------- files
     def to_json(self) -> str:
         """The text of ``scores.json``."""

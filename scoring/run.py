@@ -11,7 +11,7 @@
 Writes into ``--out`` (default ``results/<robot>/<controller>``): ``trajectory.csv`` (reference layout),
 ``scores.json``, ``robustness_runs.csv``, the robustness plots, ``timeseries.png`` and ``swingup.gif`` (stages v3
 and hw: their own tables and plots); prints this controller's scores next to the stored results and the published
-rows of the same stage (``leaderboard.compare``), on every stage. Bad input: one-line error, exit status 2. A thin layer
+rows of the same stage (``scoring.comparison``), on every stage. Bad input: one-line error, exit status 2. A thin layer
 over :func:`scoring.evaluate` and :func:`scoring.score_trajectory`.
 """
 
@@ -131,8 +131,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def score_stage(args: argparse.Namespace, stage: Stage, out: Path) -> int:
     """Stages v3 and hw (no robustness sweeps): scoring/stages_cli.py."""
-    from leaderboard.compare import comparison_table
     from scoring.api import evaluate
+    from scoring.comparison import comparison_table
 
     if args.params:
         raise HarnessError(f"--params does not apply to stage {stage.name} (kind {stage.kind}): its plant is "
@@ -163,8 +163,8 @@ def score_stage(args: argparse.Namespace, stage: Stage, out: Path) -> int:
 
 
 def score_controller(args: argparse.Namespace) -> int:
-    from leaderboard.compare import comparison_table
     from scoring.api import ROB_KEYS, controller_label, evaluate
+    from scoring.comparison import comparison_table
     from simulator.stage import load_stage
 
     label = controller_label(args.controller)

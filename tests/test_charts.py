@@ -10,7 +10,7 @@ import pytest
 from matplotlib.text import Text
 
 from leaderboard.charts import performance_figure, robustness_figure
-from leaderboard.compare import published
+from scoring.board import published
 from tests.cli import ROOT
 
 
@@ -47,7 +47,7 @@ def test_stored_charts_have_no_clipped_or_overprinted_text(robot):
 @pytest.mark.parametrize("kind", ["v3", "hw"])
 def test_stage_charts_have_no_clipped_or_overprinted_text(kind):
     from leaderboard.stages import scores_figure
-    from leaderboard.store import stored_results
+    from scoring.board import stored_results
     from simulator.stage import load_stage
 
     stage = load_stage(kind)

@@ -217,8 +217,6 @@ def test_the_registry_builds_deployment_code_only():
     ("scoring.runner", "WorkerPool", "scoring.pool"),
     ("scoring.api", "parse_seeds", "scoring.seeds"),
     ("scoring.api", "open_out", "scoring.outputs"),
-    ("leaderboard.build", "update_readme", "leaderboard.store"),
-    ("leaderboard.stages", "chart_bars", "leaderboard.stage_tables"),
 ])
 def test_the_old_import_paths_still_work(old, name, new):
     import importlib

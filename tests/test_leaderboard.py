@@ -136,11 +136,6 @@ def test_several_seeds_rank_by_the_mean_and_show_mean_and_std(tmp_path):
     pages = build_site(tmp_path / "site", tmp_path / "results", tmp_path / "charts", {"pendubot": res}, {})
     index = pages[0].read_text()
     assert "over 3 seeds" in index and "±" in index
-    readme = tmp_path / "README.md"
-    readme.write_text(f"head\n{build.README_START}\nold\n{build.README_END}\ntail\n")
-    build.update_readme(note + "\n" + markdown(*tables["summary"]), readme=readme)
-    text = readme.read_text()
-    assert "old" not in text and "over 3 seeds" in text and "0.600 ± 0.000" in text and text.endswith("tail\n")
 
 
 def test_build_with_seeds_and_a_scheduler(tmp_path):

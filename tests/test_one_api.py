@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import json
 
+import pandas as pd
 import pytest
+import yaml
 
 import scoring
-from leaderboard.compare import compare
 from scoring.evaluation import Evaluation
 from simulator.common import HarnessError
-from tests.cli import FIXTURES, cli
+from tests.cli import FIXTURES, ROOT, cli
 from tests.small_stage import small_stage_file
 
 HEAD = ["robot", "controller", "stage", "stage_sha256", "kind", "seeds"]
@@ -40,8 +41,9 @@ def test_every_stage_gives_one_type_and_one_head(small, tmp_path):
     assert len(evs["hw"].runs) == 2 and list(evs["hw"].runs.columns)[:3] == ["experiment", "success", "score"]
     on_disk = json.loads((tmp_path / "hw" / "scores.json").read_text())
     assert on_disk == json.loads(evs["hw"].to_json())
-    table = compare(evs["hw"])
+    table = evs["hw"].compare()
     assert "tvlqr (this run)" in set(table["Controller"]) and table["Where"].str.contains("robot").any()
+    assert table.equals(scoring.compare(evs["hw"]))
 
 
 def test_sub_scores_follow_the_rule_of_the_scores(small):
@@ -98,3 +100,59 @@ def test_save_into_a_file_or_a_bad_path_is_a_harness_error(small, tmp_path):
         assert len(str(err.value).splitlines()) == 1
     assert a_file.read_text() == "x"
     assert (ev.save(tmp_path / "ok", plots=False) / "scores.json").is_file()
+
+
+def _cell(v: object) -> str:
+    """A DataFrame cell as the CLI's table shows it: numbers to 3 decimals, a missing one as '-'."""
+    return "-" if v is None or (isinstance(v, float) and pd.isna(v)) else f"{v:.3f}" if isinstance(v, float) else str(v)
+
+
+@pytest.mark.parametrize("stage", ["v2", "hw"])
+def test_compare_is_the_table_the_cli_prints(stage, small, tmp_path):
+    """``Evaluation.compare()`` and ``scoring.compare(ev)`` give one DataFrame: this result's row, our stored rows of
+    the robot and stage (read here from leaderboard/results) and the published ones (from the published_*.yml),
+    cell for cell what ``python -m scoring.run`` prints for the same controller and stage (v2: a small v2-kind
+    stage file, compared with the stored v2 results; hw: the hw stage, its 10 experiments)."""
+    from controllers.registry import BASELINES
+
+    stage_arg = small if stage == "v2" else "hw"
+    ev = scoring.evaluate(ZERO, "pendubot", stage=stage_arg, progress=False, plots=False, jobs=1)
+    table = ev.compare()
+    assert isinstance(table, pd.DataFrame) and table.equals(scoring.compare(ev)) and table.equals(scoring.compare(ev.scores))
+    results = ROOT / "leaderboard" / "results"
+    published = yaml.safe_load((ROOT / "leaderboard" / f"published_{stage}.yml").read_text())["pendubot"]
+    names = list(table.iloc[:, 0])
+    if stage == "v2":
+        assert list(table.columns) == ["controller", "perf.", "rob.", "avg.", "source"]
+        this = table.iloc[0]
+        assert this["controller"] == "zero_batch.CONTROLLER" and this["source"] == "this run"
+        assert (this["perf."], this["rob."], this["avg."]) == (ev.performance["realai_score"],
+                                                               ev.robustness["overall"], ev.average)
+        stored = {n: json.loads((results / "pendubot" / n / "scores.json").read_text()) for n in BASELINES
+                  if (results / "pendubot" / n / "scores.json").is_file()}
+        assert len(stored) >= 4 and names[1:1 + len(BASELINES)] == list(BASELINES)
+        for n, s in stored.items():
+            row = table.iloc[names.index(n)]
+            assert row["source"].startswith("ours (stored") and row["avg."] == s["average"]
+            assert row["perf."] == s["performance"]["realai_score"] and row["rob."] == s["robustness"]["overall"]
+        assert names[1 + len(BASELINES):] == [f"{n} (published)" for n in published]
+    else:
+        assert list(table.columns) == ["Controller", "Successes", "Best score", "Mean score", "Where"]
+        this = table[table["Controller"] == "zero_batch.CONTROLLER (this run)"]
+        assert len(this) == 1 and this.iloc[0]["Mean score"] == f"{ev.hw['mean']:.3f}"
+        assert this.iloc[0]["Successes"] == f"{ev.hw['successes']}/{ev.hw['n_experiments']}"
+        stored = {p.parent.name: json.loads(p.read_text()) for p in (results / "hw" / "pendubot").glob("*/scores.json")}
+        assert len(stored) >= 4 and set(stored) | {"zero_batch.CONTROLLER (this run)"} == {
+            n for n in names if not n.endswith("(measured on the robot)")}
+        for n, s in stored.items():
+            assert table.iloc[names.index(n)]["Mean score"] == f"{s['hw']['mean']:.3f}"
+        assert sorted(n for n in names if n.endswith("(measured on the robot)")) == sorted(
+            f"{n} (measured on the robot)" for n in published)
+    done = cli("--controller", ZERO, "--robot", "pendubot", "--stage", stage_arg, "--jobs", "1", "--no-plots",
+               "--quiet", "--out", str(tmp_path / "cli"), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = done.stdout.splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.split()[:1] == [table.columns[0]])
+    printed = lines[start:start + 1 + len(table)]
+    assert [ln.split() for ln in printed] == [" ".join(table.columns).split()] + [
+        " ".join(_cell(v) for v in row).split() for row in table.itertuples(index=False)]
