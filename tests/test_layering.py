@@ -28,7 +28,7 @@ LAYERS: dict[str, int] = {
     "controllers.mcpilco.train": 4,  # MC-PILCO's training command (python -m controllers.mcpilco.train)
     "controllers.ilqr.validate_mpc": 4,  # the iLQR MPC's selection of its options on validation runs
     "leaderboard": 5,  # tables, charts, the static site
-    "scoring.run": 5,  # the scoring CLI (it prints the stored leaderboard results beside a user's)
+    "scoring.run": 5,  # the scoring CLI
 }
 LAYER_NAMES = {1: "simulator", 2: "controllers", 3: "scoring", 4: "learning", 5: "leaderboard and CLIs"}
 

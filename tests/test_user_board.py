@@ -1,6 +1,6 @@
 """A user's controller joins the leaderboard: ``leaderboard.build --controllers path.py:NAME --label NAME`` scores
-it and puts it in the tables and the site beside the stored rows (real build, real scoring, headless chromium),
-and the API's :func:`leaderboard.compare.compare` gives the same comparison as the CLI's table."""
+it and puts it in the tables and the site beside the stored rows (real build, real scoring, headless chromium).
+The API's ``Evaluation.compare()`` beside the CLI's table: tests/test_one_api.py."""
 
 from __future__ import annotations
 
