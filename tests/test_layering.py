@@ -28,7 +28,7 @@ LAYERS: dict[str, int] = {
     "controllers.mcpilco.train": 4,  # MC-PILCO's training command (python -m controllers.mcpilco.train)
     "controllers.ilqr.validate_mpc": 4,  # the iLQR MPC's selection of its options on validation runs
     "leaderboard": 5,  # tables, charts, the static site
-    "scoring.run": 5,  # the scoring CLI (it prints the stored leaderboard results beside a user's)
+    "scoring.run": 5,  # the scoring CLI
 }
 LAYER_NAMES = {1: "simulator", 2: "controllers", 3: "scoring", 4: "learning", 5: "leaderboard and CLIs"}
 
@@ -217,8 +217,6 @@ def test_the_registry_builds_deployment_code_only():
     ("scoring.runner", "WorkerPool", "scoring.pool"),
     ("scoring.api", "parse_seeds", "scoring.seeds"),
     ("scoring.api", "open_out", "scoring.outputs"),
-    ("leaderboard.build", "update_readme", "leaderboard.store"),
-    ("leaderboard.stages", "chart_bars", "leaderboard.stage_tables"),
 ])
 def test_the_old_import_paths_still_work(old, name, new):
     import importlib
