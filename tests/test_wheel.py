@@ -38,7 +38,8 @@ def test_wheel_installed_elsewhere_scores_mcpilco(tmp_path):
                    "leaderboard/published_v2.yml", "leaderboard/published_v3.yml", "leaderboard/published_hw.yml",
                    "simulator/stages/v2.yml", "controllers/data/roa_pendubot.json",
                    "controllers/mcpilco/deployment/mcpilco.yml", "controllers/ilqr/data/pendubot_trajectory.csv",
-                   "leaderboard/results/pendubot/tvlqr/scores.json"):
+                   "leaderboard/results/pendubot/tvlqr/scores.json", "leaderboard/results/hw/pendubot/mcpilco/scores.json",
+                   "leaderboard/results/v3/acrobot/mcpilco/scores.json"):
         assert needed in names, needed
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=False).create(env_dir)
