@@ -135,7 +135,7 @@ def test_jobs_and_resume_give_identical_results(tmp_path, monkeypatch):
     assert rows_to_csv(one) == rows_to_csv(two)
     # resume: drop one finished chunk, rerun -> the same bytes, only that chunk recomputed
     chunk = sorted((tmp_path / "c1").glob("chunk_*.json"))
-    assert len(chunk) == 5  # model sweep 15 + 15, noise 12, noise 12 + responsiveness 3 + delay 3, perturbation 4
+    assert len(chunk) == 4  # a plain controller's 64 runs in equal chunks of at most 20: 4 x 16 (scoring.chunks)
     chunk[2].unlink()
     again = run_robustness(spec, "pendubot", P, stage, 5, jobs=1, checkpoint=tmp_path / "c1", progress_bar=False)
     assert rows_to_csv(again) == rows_to_csv(one)
