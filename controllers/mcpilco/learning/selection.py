@@ -25,6 +25,8 @@ from controllers.mcpilco.policy.sum_of_gaussians import TorchPolicy
 
 #: the generator seed of the in-model check per stage kind
 CHECK_SEEDS = {"v2": 900_009, "v3": 900_019, "hw": 900_009}
+#: draws of the in-model check before it compares only the finite costs
+CHECK_REDRAWS = 5
 
 
 def by_real_cost(history: Sequence[dict[str, Any]]) -> int:
@@ -42,17 +44,30 @@ def model_check(model: SpeedIntegrationModel, candidates: Sequence[tuple[int, di
                 rand: dict | None, region: Any, log: Callable[[str], None]) -> tuple[float, int] | None:
     """The candidate (trial number, arrays, its history entry) with the lowest in-model cost: each rolled out with
     ``check_particles`` particles of ``starts`` from ``torch.Generator().manual_seed(seed)``, no dropout, eager;
-    writes ``model_check_cost`` into the entries. Returns (cost, trial) or None without candidates."""
+    writes ``model_check_cost`` into the entries. Returns (cost, trial) or None without candidates.
+
+    All candidates are compared on the same particles: where a particle of that draw diverges in the model for one
+    of them (a non-finite cost, which would make every comparison false and keep the first candidate), the next
+    seed's draw is taken for all, up to :data:`CHECK_REDRAWS` draws; then only the finite costs are compared (None
+    if there is none)."""
     check = dataclasses.replace(opt, n_particles=check_particles, compile=False)
+    costs: list[float] = []
+    for draw in range(CHECK_REDRAWS):
+        costs = []
+        for k, arrays, _entry in candidates:
+            pol = TorchPolicy.from_arrays(arrays, u_max)
+            with torch.no_grad():
+                J, _ = rollout_cost(model, pol, starts, check, torch.Generator().manual_seed(seed + draw), 0.0, rand,
+                                    region)
+            costs.append(float(J))
+            log(f"in-model check, trial {k}: particle cost {float(J):.2f}" + (f" (draw {draw + 1})" if draw else ""))
+        if all(math.isfinite(J) for J in costs):
+            break
     best: tuple[float, int] | None = None
-    for k, arrays, entry in candidates:
-        pol = TorchPolicy.from_arrays(arrays, u_max)
-        with torch.no_grad():
-            J, _ = rollout_cost(model, pol, starts, check, torch.Generator().manual_seed(seed), 0.0, rand, region)
-        entry["model_check_cost"] = float(J)
-        log(f"in-model check, trial {k}: particle cost {float(J):.2f}")
-        if best is None or float(J) < best[0]:
-            best = (float(J), k)
+    for (k, _arrays, entry), J in zip(candidates, costs, strict=True):
+        entry["model_check_cost"] = J
+        if math.isfinite(J) and (best is None or J < best[0]):
+            best = (J, k)
     return best
 
 
