@@ -35,7 +35,7 @@ def _recipe(case: dict, tmp_path: Path) -> Recipe:
         "randomise": None if rand is None else str(rand), "starts": s.get("starts"),
         "region_rho_factor": s.get("region_rho_factor"), "region_softness": s.get("region_softness", 0.0),
         "robot_budget_s": 60.0, "stabiliser": None,
-        "flush_subnormals": case["flush"], "balance_head": s.get("balance_head"),
+        "flush_subnormals": case["flush"], "balance_head": s.get("balance_head"), "along_policy_part": False,
         "model": {**s["model"], "prior_substeps": s.get("prior_substeps", 0)}, "opt": s["opt"],
     }
     if case["loop"] == "v2":  # the v2 loop ran an initial policy for a trial's length; the choice: see there

@@ -71,16 +71,26 @@ class Data:
 
     def __init__(self) -> None:
         self.parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.policy_steps: int | None = None  # of the last part: the transitions the policy ran (None: all)
 
-    def add(self, trial: Trial | tuple[np.ndarray, np.ndarray, np.ndarray]) -> None:
+    def add(self, trial: Trial | tuple[np.ndarray, np.ndarray, np.ndarray], policy_steps: int | None = None) -> None:
         self.parts.append(trial.transitions() if isinstance(trial, Trial) else trial)
+        self.policy_steps = policy_steps
 
     def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return tuple(np.concatenate([d[i] for d in self.parts]) for i in range(3))  # type: ignore[return-value]
 
     def last_states(self) -> np.ndarray:
-        """The states of the last trial's transitions."""
-        return self.parts[-1][0]
+        """The states of the last trial's transitions: those the policy ran, before a switch to the stabiliser (the
+        policy's part of the trial; all of it without a switch)."""
+        X = self.parts[-1][0]
+        return X if self.policy_steps is None else X[: max(1, self.policy_steps)]
+
+
+def policy_steps(fn: Any) -> int | None:
+    """How many control steps of a trial the policy ran before its switch to the stabiliser (None: no switch)."""
+    on = np.flatnonzero(np.asarray(getattr(fn, "on_steps", []), dtype=int) > 0)
+    return int(on[0]) if len(on) else None
 
 
 def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Path | None = None,
@@ -162,7 +172,7 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
         x0 = s.trial_start()
         fn, stab = _trial_policy(recipe, s, model, arrays, log)
         run = s.source.run(fn, recipe.trial_seconds, x0)
-        data.add(run)
+        data.add(run, policy_steps(fn) if recipe.along_policy_part else None)
         J = trace["J"]
         entry = {"trial": k, "seconds": float(run.U.shape[0] * recipe.model.Ts), "model": stats, "steps": len(J),
                  "J_first": J[0] if J else float("nan"), "J_last_mean10": float(np.mean(J[-10:])) if J else float("nan"),

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from controllers.mcpilco.learning.costs import saturated_cost
 from controllers.mcpilco.learning.optimise import OptConfig
 from controllers.mcpilco.learning.rollout import rollout_cost
 from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
@@ -25,8 +26,6 @@ from controllers.mcpilco.policy.sum_of_gaussians import TorchPolicy
 
 #: the generator seed of the in-model check per stage kind
 CHECK_SEEDS = {"v2": 900_009, "v3": 900_019, "hw": 900_009}
-#: draws of the in-model check before it compares only the finite costs
-CHECK_REDRAWS = 5
 
 
 def by_real_cost(history: Sequence[dict[str, Any]]) -> int:
@@ -46,29 +45,38 @@ def model_check(model: SpeedIntegrationModel, candidates: Sequence[tuple[int, di
     ``check_particles`` particles of ``starts`` from ``torch.Generator().manual_seed(seed)``, no dropout, eager;
     writes ``model_check_cost`` into the entries. Returns (cost, trial) or None without candidates.
 
-    All candidates are compared on the same particles: where a particle of that draw diverges in the model for one
-    of them (a non-finite cost, which would make every comparison false and keep the first candidate), the next
-    seed's draw is taken for all, up to :data:`CHECK_REDRAWS` draws; then only the finite costs are compared (None
-    if there is none)."""
+    A particle that diverges in the model (a non-finite state: the GP mean far from its data, or a randomised plant)
+    makes that candidate's mean cost NaN, and every comparison with NaN is false, so the first candidate would be
+    kept whatever the others do. Where the saturated cost is the whole cost (no score terms, no absorbing region),
+    such a candidate's cost is then the saturated cost with a diverged particle at the cost's maximum, 1, from its
+    first non-finite state on (:func:`diverged_cost`); otherwise only finite costs are compared (None if none)."""
     check = dataclasses.replace(opt, n_particles=check_particles, compile=False)
-    costs: list[float] = []
-    for draw in range(CHECK_REDRAWS):
-        costs = []
-        for k, arrays, _entry in candidates:
-            pol = TorchPolicy.from_arrays(arrays, u_max)
-            with torch.no_grad():
-                J, _ = rollout_cost(model, pol, starts, check, torch.Generator().manual_seed(seed + draw), 0.0, rand,
-                                    region)
-            costs.append(float(J))
-            log(f"in-model check, trial {k}: particle cost {float(J):.2f}" + (f" (draw {draw + 1})" if draw else ""))
-        if all(math.isfinite(J) for J in costs):
-            break
+    plain = region is None and (rand is None or not any(rand["cost"].values()))
     best: tuple[float, int] | None = None
-    for (k, _arrays, entry), J in zip(candidates, costs, strict=True):
-        entry["model_check_cost"] = J
-        if math.isfinite(J) and (best is None or J < best[0]):
-            best = (J, k)
+    for k, arrays, entry in candidates:
+        pol = TorchPolicy.from_arrays(arrays, u_max)
+        with torch.no_grad():
+            J, states = rollout_cost(model, pol, starts, check, torch.Generator().manual_seed(seed), 0.0, rand,
+                                     region, return_states=True)
+        cost, note = float(J), ""
+        if not math.isfinite(cost) and plain and states is not None:
+            cost, n_bad = diverged_cost(states, opt.cost_lc)
+            note = f" ({n_bad} of {states.shape[1]} particles diverged, at cost 1)"
+        entry["model_check_cost"] = cost
+        log(f"in-model check, trial {k}: particle cost {cost:.2f}{note}")
+        if math.isfinite(cost) and (best is None or cost < best[0]):
+            best = (cost, k)
     return best
+
+
+def diverged_cost(states: torch.Tensor, lc: float) -> tuple[float, int]:
+    """The saturated cost summed over the steps of the particles' mean, states [H, N, 4], a particle costing 1 from
+    its first non-finite state on; and how many particles diverged."""
+    H, N, _ = states.shape
+    c = saturated_cost(states.reshape(H * N, 4), lc).reshape(H, N)
+    bad = torch.cummax((~torch.isfinite(states).all(-1)).to(torch.int8), 0).values.bool()
+    c = torch.where(bad, torch.ones_like(c), c)
+    return float(c.mean(1).sum()), int(bad[-1].sum())
 
 
 def reached_the_top(entry: dict[str, Any]) -> bool:

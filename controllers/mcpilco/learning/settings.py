@@ -61,6 +61,8 @@ class Recipe:
     region_softness: float  # 0: a hard mask of that region; s > 0: a sigmoid mask of width s x its level
     flush_subnormals: bool  # torch flushes subnormal floats (the hw recipe's files were trained without)
     balance_head: dict | None  # a balance head (head.py's settings, from --balance-head); null: none
+    along_policy_part: bool  # the particles' 'along' starts from the last trial's states before its switch to the
+    #                          stabiliser only (the policy's part); false: from all its states
     model: ModelConfig
     opt: OptConfig
 
