@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmarks.bench_scoring import machine, plain_against_ideal
+from benchmarks.bench_scoring import machine, plain_ratios
 from benchmarks.plain_controller import plain_mcpilco
 from scoring.robustness import noise_rngs, run_definitions
 from simulator.stage import load_stage
@@ -66,21 +66,12 @@ def plain(robot: str, repeat: int) -> None:
     params = stage.robot_parameters(robot)
     runs = run_definitions(stage, params, 0)
     rngs = noise_rngs(runs, 0)
-    run_steps = len(runs) * (len(stage.time_grid()) - 1)
     controller = plain_mcpilco(robot)
     sample = [int(i) for i in np.linspace(0, len(runs) - 1, 4).round()]
     base = ["--controller", PLAIN, "--robot", robot]
     perf = min(cli(ROOT, base + ["--criteria", "performance"]) for _ in range(repeat))
-    ratios = []
-    for _ in range(repeat):
-        full, ideal, call = plain_against_ideal(controller, runs, rngs, stage, sample[:3],
-                                                lambda: cli(ROOT, base + ["--jobs", "2"]), perf)
-        ratios.append(full / ideal)
-        print(f"plain controller file behind the boundary: full run --jobs 2 {full:.1f} s; ideal {ideal:.1f} s = "
-              f"{call * 1e6:.1f} us x {run_steps / 1e6:.2f} M calls / 2 cores + nominal run {perf:.1f} s -> ratio "
-              f"{full / ideal:.2f}", flush=True)
-    print(f"plain-controller ratio over {len(ratios)} full runs: median {float(np.median(ratios)):.2f}, range "
-          f"{min(ratios):.2f}-{max(ratios):.2f} (target <= 1.3)")
+    plain_ratios(controller, runs, rngs, stage, sample[:3], lambda: cli(ROOT, base + ["--jobs", "2"]), perf, repeat,
+                 "plain controller file behind the boundary")
 
 
 def main() -> None:

@@ -151,6 +151,22 @@ def plain_against_ideal(controller, runs, rngs, stage: Stage, sample: list[int],
     return full, call * len(runs) * (len(stage.time_grid()) - 1) / 2 + perf, call
 
 
+def plain_ratios(controller, runs, rngs, stage: Stage, sample: list[int], full_run, perf: float, repeat: int,
+                 label: str) -> list[float]:
+    """``repeat`` x :func:`plain_against_ideal`, each printed, then their median and range (target <= 1.3)."""
+    ratios = []
+    run_steps = len(runs) * (len(stage.time_grid()) - 1)
+    for _ in range(repeat):
+        full, ideal, call = plain_against_ideal(controller, runs, rngs, stage, sample, full_run, perf)
+        ratios.append(full / ideal)
+        print(f"{label}: full run --jobs 2 {full:.1f} s; ideal {ideal:.1f} s = {call * 1e6:.1f} us (timed just "
+              f"before) x {run_steps / 1e6:.2f} M calls / 2 cores + nominal run {perf:.1f} s -> ratio "
+              f"{full / ideal:.2f}", flush=True)
+    print(f"plain-controller ratio over {len(ratios)} full runs: median {float(np.median(ratios)):.2f}, range "
+          f"{min(ratios):.2f}-{max(ratios):.2f} (target <= 1.3)")
+    return ratios
+
+
 # ------------------------------------------------------------------------------------------------ overhead
 class Trivial:
     """The cheapest possible unbatched controller."""
@@ -264,16 +280,9 @@ def main() -> None:
         spec = f"{ROOT / 'benchmarks' / 'plain_controller.py'}:plain_mcpilco"
         pbase = ["--controller", spec, "--robot", robot]
         perf = best_cli(pbase + ["--criteria", "performance"], args.repeat)
-        ratios = []
-        for _ in range(args.repeat):
-            pfull, ideal, call_r = plain_against_ideal(controller, runs, rngs, stage, sample[:: max(1, len(sample) // 3)],
-                                                       lambda: cli(pbase + ["--jobs", "2"]), perf)
-            ratios.append(pfull / ideal)
-            print(f"plain controller (mcpilco as get_control only): full run --jobs 2 {pfull:.1f} s; ideal "
-                  f"{ideal:.1f} s = {call_r * 1e6:.1f} us (timed just before) x {run_steps / 1e6:.2f} M calls / 2 "
-                  f"cores + nominal run with plots {perf:.1f} s -> ratio {pfull / ideal:.2f}", flush=True)
-        print(f"plain-controller ratio over {len(ratios)} full runs: median {float(np.median(ratios)):.2f}, "
-              f"range {min(ratios):.2f}-{max(ratios):.2f} (target <= 1.3)")
+        plain_ratios(controller, runs, rngs, stage, sample[:: max(1, len(sample) // 3)],
+                     lambda: cli(pbase + ["--jobs", "2"]), perf, args.repeat,
+                     "plain controller (mcpilco as get_control only)")
 
     # 5. per-call harness overhead of an unbatched controller
     over, total = overhead_per_call()
