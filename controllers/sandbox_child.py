@@ -123,7 +123,6 @@ class Server:
             out[i] = 0.0
         return out, faults
 
-
     def _plain_step(self, t: float, X: np.ndarray, active: np.ndarray | None, out: np.ndarray,
                     faults: dict[int, str]) -> None:
         """One call per live row of a plain controller's copies; the answers checked together when they are all
