@@ -11,7 +11,7 @@ KERNEL_SOURCES := simulator/jit.py scoring/aot.py simulator/kernels.py controlle
 
 .PHONY: run test test-generic records lint bench clean browser aot docs
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml setup.py scoring/gym_hook.py
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0

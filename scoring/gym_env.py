@@ -37,6 +37,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from scoring import gym_hook
 from simulator.errors import shown
 from simulator.integrators import INTEGRATORS
 from simulator.plant import constants
@@ -173,20 +174,10 @@ class DoublePendulumEnv(gym.Env):
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-ROBOTS = ("pendubot", "acrobot")
-VERSION = 0
-
-
 def register_envs() -> list[str]:
-    """Register ``dpbench/<Robot>-v0`` for each robot (the stage: a make argument); returns the ids."""
-    ids = []
-    for robot in ROBOTS:
-        env_id = f"dpbench/{robot.capitalize()}-v{VERSION}"
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="scoring.gym_env:DoublePendulumEnv", kwargs={"robot": robot},
-                         max_episode_steps=None, disable_env_checker=False)
-        ids.append(env_id)
-    return ids
+    """Register ``dpbench/<Robot>-v0`` for each robot (the stage: a make argument) unless registered already (by
+    the install's hook, scoring/gym_hook.py); returns the ids."""
+    return gym_hook.register(gym)
 
 
 ENV_IDS = register_envs()
