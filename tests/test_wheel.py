@@ -1,7 +1,9 @@
 """A non-editable install carries every file a command reads: build the wheel, install it into a fresh virtual
 environment and score ``mcpilco`` from another folder (its dependencies come from the project's environment through
 a .pth file, so the test needs no network and no minutes of dependency installs; the wheel itself is installed
-with --no-deps and nothing of the checkout is on the path)."""
+with --no-deps and nothing of the checkout is on the path). There a plain ``gymnasium.make("dpbench/Pendubot-v0")``
+works (the gymnasium hook at the top of site-packages, scoring/gym_hook.py), and ``pip uninstall`` removes the
+hook with the rest."""
 
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import zipfile
 from pathlib import Path
 
 from tests.cli import ROOT
+from tests import gym_probe
 from tests.small_stage import small_stage_file
 
 
@@ -39,8 +42,9 @@ def test_wheel_installed_elsewhere_scores_mcpilco(tmp_path):
                    "simulator/stages/v2.yml", "controllers/data/roa_pendubot.json",
                    "controllers/mcpilco/deployment/mcpilco.yml", "controllers/ilqr/data/pendubot_trajectory.csv",
                    "leaderboard/results/pendubot/tvlqr/scores.json", "leaderboard/results/hw/pendubot/mcpilco/scores.json",
-                   "leaderboard/results/v3/acrobot/mcpilco/scores.json"):
+                   "leaderboard/results/v3/acrobot/mcpilco/scores.json", "dpbench_gym_hook.py", "dpbench_gym_hook.pth"):
         assert needed in names, needed
+    assert sorted(n for n in names if "/" not in n) == ["dpbench_gym_hook.pth", "dpbench_gym_hook.py"]  # nothing else
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(with_pip=False).create(env_dir)
     py = env_dir / "bin" / "python"
@@ -67,3 +71,11 @@ def test_wheel_installed_elsewhere_scores_mcpilco(tmp_path):
         assert (elsewhere / "out" / name).read_bytes() == (tmp_path / "checkout" / name).read_bytes(), name
     listed = run([str(py), "-m", "scoring.run", "--list"], cwd=elsewhere, env=env)
     assert "mcpilco" in listed.stdout
+    site_dir = Path(purelib.stdout.strip())
+    gym_probe.check(gym_probe.probe(py, elsewhere, env), site_dir, site_dir)  # gymnasium.make("dpbench/...") with no import first
+    run([sys.executable, "-m", "pip", "--python", str(py), "uninstall", "-q", "-y", "dpbench"], cwd=tmp_path)
+    left = [p.name for folder in (site_dir, site_dir / "__pycache__") if folder.is_dir() for p in folder.iterdir()]
+    assert [name for name in left if "dpbench" in name] == ["_dpbench_test_deps.pth"], left
+    after = run([str(py), "-c", "import gymnasium, sys; print('dpbench' in ' '.join(gymnasium.registry), "
+                 "[m for m in sys.modules if 'dpbench' in m])"], cwd=elsewhere, env=env)
+    assert after.stdout.strip() == "False []" and after.stderr == "", after
