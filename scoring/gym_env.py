@@ -20,13 +20,14 @@ Ids: ``dpbench/Pendubot-v0`` and ``dpbench/Acrobot-v0`` (``-v0``: the version of
 convention); the stage is a make argument (``stage="v2"``, the default, or a stage file of kind v2)::
 
     import gymnasium
-    env = gymnasium.make("scoring.gym_env:dpbench/Pendubot-v0", render_mode="rgb_array")  # imports this module
-    # or: import scoring.gym_env; gymnasium.make("dpbench/Pendubot-v0", stage="v2")
+    env = gymnasium.make("dpbench/Pendubot-v0", render_mode="rgb_array")  # dpbench installed: no import first
+    env = gymnasium.make("scoring.gym_env:dpbench/Pendubot-v0", stage="v2")  # wherever scoring imports
 
 Stages v3 (resets between control segments) and hw (torque pulses, a passive motor) are not environments: a
 policy trained here is scored on them with the full benchmark, ``scoring.evaluate(from_policy(fn, robot),
-robot, stage="v3")``. (Gymnasium 1.x loads no ``gymnasium.envs`` entry points, so the module-prefixed id is what
-makes ``gymnasium.make`` work without an import.)
+robot, stage="v3")``. (Gymnasium 1.x loads no ``gymnasium.envs`` entry points: the plain id works through the
+install's import hook, :mod:`scoring.gym_hook`, which registers the ids when gymnasium is imported; the
+module-prefixed id imports this module itself, installed or not.)
 
 Version history: v0 (this one; the ids were ``-v2`` before, which gymnasium read as a version).
 """

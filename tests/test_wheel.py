@@ -16,8 +16,8 @@ import venv
 import zipfile
 from pathlib import Path
 
-from tests.cli import ROOT
 from tests import gym_probe
+from tests.cli import ROOT
 from tests.small_stage import small_stage_file
 
 
@@ -76,6 +76,6 @@ def test_wheel_installed_elsewhere_scores_mcpilco(tmp_path):
     run([sys.executable, "-m", "pip", "--python", str(py), "uninstall", "-q", "-y", "dpbench"], cwd=tmp_path)
     left = [p.name for folder in (site_dir, site_dir / "__pycache__") if folder.is_dir() for p in folder.iterdir()]
     assert [name for name in left if "dpbench" in name] == ["_dpbench_test_deps.pth"], left
-    after = run([str(py), "-c", "import gymnasium, sys; print('dpbench' in ' '.join(gymnasium.registry), "
-                 "[m for m in sys.modules if 'dpbench' in m])"], cwd=elsewhere, env=env)
+    after = run([str(py), "-c", ("import gymnasium, sys; print('dpbench' in ' '.join(gymnasium.registry), "
+                 "[m for m in sys.modules if 'dpbench' in m])")], cwd=elsewhere, env=env)
     assert after.stdout.strip() == "False []" and after.stderr == "", after
