@@ -20,13 +20,14 @@ Ids: ``dpbench/Pendubot-v0`` and ``dpbench/Acrobot-v0`` (``-v0``: the version of
 convention); the stage is a make argument (``stage="v2"``, the default, or a stage file of kind v2)::
 
     import gymnasium
-    env = gymnasium.make("scoring.gym_env:dpbench/Pendubot-v0", render_mode="rgb_array")  # imports this module
-    # or: import scoring.gym_env; gymnasium.make("dpbench/Pendubot-v0", stage="v2")
+    env = gymnasium.make("dpbench/Pendubot-v0", render_mode="rgb_array")  # dpbench installed: no import first
+    env = gymnasium.make("scoring.gym_env:dpbench/Pendubot-v0", stage="v2")  # wherever scoring imports
 
 Stages v3 (resets between control segments) and hw (torque pulses, a passive motor) are not environments: a
 policy trained here is scored on them with the full benchmark, ``scoring.evaluate(from_policy(fn, robot),
-robot, stage="v3")``. (Gymnasium 1.x loads no ``gymnasium.envs`` entry points, so the module-prefixed id is what
-makes ``gymnasium.make`` work without an import.)
+robot, stage="v3")``. (Gymnasium 1.x loads no ``gymnasium.envs`` entry points: the plain id works through the
+install's import hook, :mod:`scoring.gym_hook`, which registers the ids when gymnasium is imported; the
+module-prefixed id imports this module itself, installed or not.)
 
 Version history: v0 (this one; the ids were ``-v2`` before, which gymnasium read as a version).
 """
@@ -37,6 +38,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from scoring import gym_hook
 from simulator.errors import shown
 from simulator.integrators import INTEGRATORS
 from simulator.plant import constants
@@ -173,20 +175,10 @@ class DoublePendulumEnv(gym.Env):
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
-ROBOTS = ("pendubot", "acrobot")
-VERSION = 0
-
-
 def register_envs() -> list[str]:
-    """Register ``dpbench/<Robot>-v0`` for each robot (the stage: a make argument); returns the ids."""
-    ids = []
-    for robot in ROBOTS:
-        env_id = f"dpbench/{robot.capitalize()}-v{VERSION}"
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="scoring.gym_env:DoublePendulumEnv", kwargs={"robot": robot},
-                         max_episode_steps=None, disable_env_checker=False)
-        ids.append(env_id)
-    return ids
+    """Register ``dpbench/<Robot>-v0`` for each robot (the stage: a make argument) unless registered already (by
+    the install's hook, scoring/gym_hook.py); returns the ids."""
+    return gym_hook.register(gym)
 
 
 ENV_IDS = register_envs()
