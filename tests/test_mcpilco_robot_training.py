@@ -4,6 +4,7 @@ score the deployment it wrote), the stabiliser learnt on the model, and bad inpu
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import shutil
@@ -227,3 +228,42 @@ def test_the_same_seed_gives_the_same_files(tmp_path):
     b = run_train(tmp_path / "b", "--budget", "2.2", "--seed", "3")
     for name in ("policy.npz", "transitions.npz", "deployment.yml", "trials/trial_2.npz"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def test_the_learnt_stabilisers_region_absorbing_in_the_randomised_particle_cost():
+    """Recipe keys region_rho_factor / region_softness on a robot: the switch region of the stabiliser learnt with
+    it (its S and level x the factor) is absorbing in the randomised rollout, as in the nominal one: with every
+    family of the distribution off the two give the same cost; a particle at the goal costs 0 throughout; the soft
+    mask has a gradient; and the region is refused with score-following cost terms."""
+    from controllers.mcpilco.learning import randomise
+    from controllers.mcpilco.learning.costs import AbsorbingRegion
+    from controllers.mcpilco.learning.rollout import particle_costs, rollout_cost
+    from controllers.mcpilco.learning.settings import base_model, base_opt
+    from controllers.mcpilco.learning.starts import GivenStates
+    from controllers.mcpilco.policy.sum_of_gaussians import TorchPolicy
+
+    st = load_stage(VAL01)
+    model = SpeedIntegrationModel(st.controller_parameters("pendubot"), base_model())  # no GP: the prior mean
+    cfg = recipe("hw", "pendubot").stabiliser
+    stab = stabiliser.learnt_stabiliser(model, [6.0, 0.5], dataclasses.replace(cfg, n_starts=4, seconds=0.5))
+    region = AbsorbingRegion.of_stabiliser(stab, 2.0, 0.5)
+    assert region.level == 2.0 * stab.level and np.allclose(region.S.numpy(), stab.S)
+    policy = TorchPolicy.random(20, 3.0, torch.Generator().manual_seed(1))
+    opt = base_opt(horizon=15, compile=False)
+    rng = np.random.default_rng(3)
+    x = torch.as_tensor(np.r_[[[np.pi, 0, 0, 0]], np.c_[np.pi + rng.normal(0, 0.3, (40, 2)) * [1, 0.5],
+                                                        rng.normal(0, 1.0, (40, 2))]])
+    off = randomise.all_off(recipe("hw", "pendubot").particle_distribution())
+    J_nom, _ = rollout_cost(model, policy, GivenStates(x), opt, torch.Generator().manual_seed(2), 0.0, None, region)
+    J_rand, _ = rollout_cost(model, policy, GivenStates(x), opt, torch.Generator().manual_seed(2), 0.0, off, region)
+    J_none, _ = rollout_cost(model, policy, GivenStates(x), opt, torch.Generator().manual_seed(2), 0.0, off)
+    j_rand, j_nom, j_none = (float(J.detach()) for J in (J_rand, J_nom, J_none))
+    assert j_rand == pytest.approx(j_nom, rel=1e-12) and 0.0 < j_rand < j_none
+    costs, _ = particle_costs(model, policy, x, opt, torch.Generator().manual_seed(2), 0.0, region)
+    assert float(costs.detach()[:, 0].abs().max()) < 1e-6  # the goal at rest: inside from the start
+    J_rand.backward()
+    assert all(torch.isfinite(q.grad).all() for q in policy.parameters())
+    assert any(float(q.grad.abs().max()) > 0.0 for q in policy.parameters())
+    scored = {**off, "cost": {**off["cost"], "torque": 1.0}}
+    with pytest.raises(ValueError, match="saturated cost alone"):
+        rollout_cost(model, policy, GivenStates(x), opt, torch.Generator().manual_seed(2), 0.0, scored, region)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 import torch
 
@@ -80,6 +81,13 @@ class AbsorbingRegion:
         rho = float(region_of_attraction(robot, params=params))
         return cls(torch.as_tensor(lqr.S, dtype=torch.float64), torch.as_tensor(lqr.goal, dtype=torch.float64),
                    float(rho_factor) * rho, float(softness))
+
+    @classmethod
+    def of_stabiliser(cls, stab: Any, rho_factor: float, softness: float = 0.0) -> AbsorbingRegion:
+        """The switch region of a stabiliser learnt with the robot (:mod:`.stabiliser`: its S and switch level,
+        the level times ``rho_factor``)."""
+        return cls(torch.as_tensor(stab.S, dtype=torch.float64), torch.tensor([math.pi, 0.0, 0.0, 0.0],
+                   dtype=torch.float64), float(rho_factor) * float(stab.level), float(softness))
 
     def value(self, x: torch.Tensor) -> torch.Tensor:
         """(y-g)^T S (y-g) [N] of x [N, 4]."""
