@@ -168,7 +168,7 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
         region_k = region if stab is None else AbsorbingRegion.of_stabiliser(stab, recipe.region_rho_factor,
                                                                                recipe.region_softness)
         t0 = time.perf_counter()
-        if k == 1 and recipe.n_starts > 1 and init is None:
+        if k == 1 and recipe.n_starts > 1:  # (from an initial policy: it is the first start)
             policy = _multi_start(recipe, s, model, policy, r, along, region_k, gen, log, prog)
         trace = optimise_policy(policy, _rollout(model, s, opt, r, along, region_k), opt, gen, prog)
         t_opt = time.perf_counter() - t0
@@ -246,8 +246,9 @@ def _init_head_gain(policy: TorchPolicy, model: SpeedIntegrationModel, s: StageS
 def _multi_start(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel, first: TorchPolicy,
                  rand: dict | None, along: np.ndarray | None, region: Any, gen: torch.Generator,
                  log: Callable[[str], None], prog: Callable[[int, float, float], None]) -> TorchPolicy:
-    """``n_starts`` random policies (``first`` and new ones) each optimised for ``start_steps``; the best (mean
-    cost of its last 10 steps) is kept."""
+    """``n_starts`` policies (``first``: the random or initial policy, then new random ones) each optimised for
+    ``start_steps``; the best (mean cost of its last 10 steps) is kept, so a random start replaces an initial
+    policy only where it does better in the learnt model."""
     short = dataclasses.replace(recipe.opt, max_steps=recipe.start_steps, min_step=recipe.start_steps)
     head = recipe.balance_head
     best: tuple[float, TorchPolicy] | None = None

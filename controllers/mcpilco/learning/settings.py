@@ -48,7 +48,8 @@ class Recipe:
     trial_seconds: float  # each trial's run of the optimised policy
     n_trials: int  # model fit -> policy optimisation -> trial, this many times
     steps: tuple[int, ...]  # optimisation steps per trial (the last entry repeats)
-    n_starts: int  # from a random policy: this many random policies optimised in the model first, the best kept
+    n_starts: int  # before the first trial: the random (or initial) policy and n_starts - 1 random ones optimised
+    #                in the model, the best kept
     start_steps: int  # optimisation steps of each of those starts
     curriculum_trials: int  # the first trials with every disturbance probability halved and no score-cost terms
     choice: Literal["real_cost", "model_check"]  # which trial's policy is kept (selection.py)
