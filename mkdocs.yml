@@ -41,6 +41,7 @@ nav:
       - notebook/2026-12-24-hw-passive-motor.md
       - notebook/2026-12-24-learning-through-the-robot.md
       - notebook/2026-12-24-acrobot-recipe-attempts.md
+      - notebook/2026-12-24-acrobot-faster-swing-up.md
       - notebook/2026-12-24-one-api.md
 
 markdown_extensions:

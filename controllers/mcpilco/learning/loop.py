@@ -9,7 +9,8 @@
 3. the kept policy: the recipe's ``choice`` (:mod:`.selection`);
 4. with the recipe's ``stabiliser`` (stage hw): the stabiliser designed on the model of all data
    (:mod:`.stabiliser`); with ``in_trials`` every trial runs the policy switched to the stabiliser of that trial's
-   model, so the data reach the top.
+   model, so the data reach the top; with ``region_rho_factor`` that stabiliser is designed before the trial's
+   optimisation and its switch region is absorbing in the particle cost (off in every recipe).
 
 On a robot (:class:`~.data.RobotTrials`) the budget stops the run: the trial that does not fit is cut to what is
 left, and with nothing left the loop ends with the trials it has.
