@@ -267,3 +267,30 @@ def test_the_learnt_stabilisers_region_absorbing_in_the_randomised_particle_cost
     scored = {**off, "cost": {**off["cost"], "torque": 1.0}}
     with pytest.raises(ValueError, match="saturated cost alone"):
         rollout_cost(model, policy, GivenStates(x), opt, torch.Generator().manual_seed(2), 0.0, scored, region)
+
+
+def test_trial_level_makes_the_trials_switch_earlier_and_leaves_the_deployment_the_models(tmp_path):
+    """Recipe key stabiliser.trial_level: the trials switch to their stabiliser at the larger of it and the model's
+    level (recorded per trial); the deployment keeps the level the model of all data validates. Off (null) in the
+    recipe: the trials switch at the model's level."""
+    import yaml
+
+    assert recipe("hw", "pendubot").stabiliser.trial_level is None
+    base = run_train(tmp_path / "off", "--budget", "3.5")
+    tmp = tmp_path / "on"
+    tmp.mkdir()
+    settings = yaml.safe_load(tiny(tmp).read_text())
+    settings["common"]["stabiliser"]["trial_level"] = 50.0
+    (tmp / "tiny.yml").write_text(yaml.safe_dump(settings))
+    out = tmp / "out"
+    train.main(["--robot", "pendubot", "--stage", str(user_stage(tmp)), "--out", str(out), "--settings",
+                str(tmp / "tiny.yml"), "--no-compile", "--budget", "3.5"])
+    hist_off = json.loads((base / "policy.json").read_text())["history"]
+    hist_on = json.loads((out / "policy.json").read_text())["history"]
+    trials_off = [e for e in hist_off if e["trial"] >= 1]
+    trials_on = [e for e in hist_on if e["trial"] >= 1]
+    assert len(trials_on) == len(trials_off) == 2
+    assert all(e["stabiliser_level"] <= 1.0 for e in trials_off)  # the tiny recipe's levels: 0.5, 1
+    assert all(e["stabiliser_level"] == 50.0 for e in trials_on)
+    assert "rho: 50" not in (out / "deployment.yml").read_text()
+    assert json.loads((out / "deployment.json").read_text())["stabiliser"]["level"] <= 1.0

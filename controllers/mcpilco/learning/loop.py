@@ -290,6 +290,9 @@ def _trial_policy(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel
         return fn, None
     stab = stab if stab is not None else learnt_stabiliser(model, s.source.torque_limit, cfg)
     log(f"  the trial's stabiliser: switch level {stab.level:g}")
+    if cfg.trial_level is not None and cfg.trial_level > stab.level:  # the trial switches earlier (data at the top)
+        stab = dataclasses.replace(stab, level=float(cfg.trial_level))
+        log(f"  the trial switches at level {stab.level:g} (recipe stabiliser.trial_level)")
     return SwitchedPolicy(fn, stab, model.active), stab
 
 

@@ -51,6 +51,7 @@ class StabiliserConfig:
     n_starts: int  # states drawn on each level's boundary
     seconds: float  # the model's closed loop from each of them [s]
     in_trials: bool  # the trials run the policy switched to the stabiliser of that trial's model (data at the top)
+    trial_level: float | None  # in the trials: switch at the larger of this and the model's level (null: the model's)
 
 
 @dataclasses.dataclass(frozen=True)
