@@ -100,6 +100,8 @@ def recipe_matches_record(robot: str, name: str, recorded: dict) -> None:
     for key in ("randomise", "init_policy", "balance_head", "hold_mode"):
         recorded.pop(key, None)
         ours.pop(key, None)
+    if recorded.get("stabiliser") and "trial_level" not in recorded["stabiliser"]:  # added later, off
+        assert ours["stabiliser"].pop("trial_level") is None
     assert {k: ours.get(k) for k in recorded} == recorded
 
 
