@@ -48,7 +48,8 @@ class Recipe:
     trial_seconds: float  # each trial's run of the optimised policy
     n_trials: int  # model fit -> policy optimisation -> trial, this many times
     steps: tuple[int, ...]  # optimisation steps per trial (the last entry repeats)
-    n_starts: int  # from a random policy: this many random policies optimised in the model first, the best kept
+    n_starts: int  # before the first trial: the random (or initial) policy and n_starts - 1 random ones optimised
+    #                in the model, the best kept
     start_steps: int  # optimisation steps of each of those starts
     curriculum_trials: int  # the first trials with every disturbance probability halved and no score-cost terms
     choice: Literal["real_cost", "model_check"]  # which trial's policy is kept (selection.py)
@@ -57,7 +58,8 @@ class Recipe:
     check_particles: int  # particles of the in-model check (choice model_check)
     randomise: str | None  # the particle distribution: a file of particles/ (or a path); null: nominal particles
     starts: StartMixture | None  # stage v3: the particles' and the trials' start mixture; null: from rest
-    region_rho_factor: float | None  # the deployment's switch region, absorbing in the particle cost; null: off
+    region_rho_factor: float | None  # the switch region (v3: the deployment's; a robot: the learnt stabiliser's,
+    #                                   per trial) x this, absorbing in the particle cost; null: off
     region_softness: float  # 0: a hard mask of that region; s > 0: a sigmoid mask of width s x its level
     flush_subnormals: bool  # torch flushes subnormal floats (the hw recipe's files were trained without)
     balance_head: dict | None  # a balance head (head.py's settings, from --balance-head); null: none
