@@ -17,6 +17,7 @@ from typing import Any
 import torch
 
 from controllers.lqr import LQRController
+from controllers.mcpilco.learning.stabiliser import GOAL
 from controllers.registry import controller_config
 from controllers.roa import region_of_attraction
 from simulator.stage import load_stage
@@ -86,8 +87,8 @@ class AbsorbingRegion:
     def of_stabiliser(cls, stab: Any, rho_factor: float, softness: float = 0.0) -> AbsorbingRegion:
         """The switch region of a stabiliser learnt with the robot (:mod:`.stabiliser`: its S and switch level,
         the level times ``rho_factor``)."""
-        return cls(torch.as_tensor(stab.S, dtype=torch.float64), torch.tensor([math.pi, 0.0, 0.0, 0.0],
-                   dtype=torch.float64), float(rho_factor) * float(stab.level), float(softness))
+        return cls(torch.as_tensor(stab.S, dtype=torch.float64), torch.as_tensor(GOAL, dtype=torch.float64),
+                   float(rho_factor) * float(stab.level), float(softness))
 
     def value(self, x: torch.Tensor) -> torch.Tensor:
         """(y-g)^T S (y-g) [N] of x [N, 4]."""
