@@ -61,10 +61,13 @@ def test_killing_a_worker_process_mid_benchmark_still_gives_identical_results(cl
         thread = threading.Thread(target=run)
         thread.start()
         deadline = time.monotonic() + 60
-        while not any(client.processing().values()):  # a chunk is being simulated
-            assert time.monotonic() < deadline
+        busy = None
+        while busy is None:  # a worker simulating a chunk (run_task; not setup_task, the controller's loading),
+            #                  taken from one snapshot of the scheduler's tasks
+            assert time.monotonic() < deadline, "no chunk started within 60 s"
+            busy = next((addr for addr, keys in client.processing().items()
+                         if any(str(key).startswith("run_task") for key in keys)), None)
             time.sleep(0.02)
-        busy = next(addr for addr, tasks in client.processing().items() if tasks)
         victim = client.run(os.getpid, workers=[busy])[busy]
         os.kill(victim, signal.SIGKILL)
         killed_while_running = thread.is_alive()
