@@ -294,3 +294,38 @@ def test_trial_level_makes_the_trials_switch_earlier_and_leaves_the_deployment_t
     assert all(e["stabiliser_level"] == 50.0 for e in trials_on)
     assert "rho: 50" not in (out / "deployment.yml").read_text()
     assert json.loads((out / "deployment.json").read_text())["stabiliser"]["level"] <= 1.0
+
+
+def test_held_level_is_the_largest_level_a_trial_held_below_every_level_a_trial_lost():
+    """stabiliser.held_level: a trial held the robot from its switch level if it stayed on the stabiliser at least
+    held_seconds and ended inside the level; one that switched and ended outside lost it; trials that never switched
+    say nothing."""
+    def e(level, on, end):
+        return {"stabiliser_level": level, "stabilised_s": on, "end_value": end}
+
+    assert stabiliser.held_level([e(8.0, 3.4, 0.2), e(8.0, 3.0, 1.0), e(1.0, 0.0, 90.0)], 1.0) == 8.0
+    assert stabiliser.held_level([e(2.0, 3.0, 0.1), e(8.0, 3.0, 9.0)], 1.0) == 2.0  # lost at 8
+    assert stabiliser.held_level([e(8.0, 3.0, 0.1), e(4.0, 2.0, 5.0)], 1.0) is None  # lost at 4: 8 is not below it
+    assert stabiliser.held_level([e(8.0, 0.5, 0.1)], 1.0) is None  # on the stabiliser too short to count
+    assert stabiliser.held_level([e(8.0, 0.0, 0.1), {"trial": 1}], 1.0) is None  # never switched
+
+
+def test_held_seconds_deploys_where_the_trials_held_and_records_the_models_level(tmp_path):
+    """Recipe key stabiliser.held_seconds: each trial records e^T S e at its end; the deployment's level is the
+    larger of the model's (recorded as model_level) and held_level of the trials' records. Off (null) in the
+    recipe: no end_value, no model_level."""
+    import yaml
+
+    assert recipe("hw", "pendubot").stabiliser.held_seconds is None
+    settings = yaml.safe_load(tiny(tmp_path).read_text())
+    settings["common"]["stabiliser"].update(trial_level=50.0, held_seconds=0.1)
+    (tmp_path / "tiny.yml").write_text(yaml.safe_dump(settings))
+    out = tmp_path / "out"
+    train.main(["--robot", "pendubot", "--stage", str(user_stage(tmp_path)), "--out", str(out), "--settings",
+                str(tmp_path / "tiny.yml"), "--no-compile", "--budget", "3.5"])
+    trials = [e for e in json.loads((out / "policy.json").read_text())["history"] if e["trial"] >= 1]
+    assert len(trials) == 2 and all("end_value" in e and e["stabiliser_level"] == 50.0 for e in trials)
+    rec = json.loads((out / "deployment.json").read_text())["stabiliser"]
+    held = stabiliser.held_level(trials, 0.1)
+    assert rec["level"] == max(rec["model_level"], held or 0.0) and rec["model_level"] <= 1.0
+    assert f"rho: {json.dumps(rec['level'])}" in (out / "deployment.yml").read_text()

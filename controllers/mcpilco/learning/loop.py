@@ -8,7 +8,8 @@
    on the plant for ``trial_seconds`` (:mod:`.data`); every trial's data are kept;
 3. the kept policy: the recipe's ``choice`` (:mod:`.selection`);
 4. with the recipe's ``stabiliser`` (stage hw): the stabiliser designed on the model of all data
-   (:mod:`.stabiliser`); with ``in_trials`` every trial runs the policy switched to the stabiliser of that trial's
+   (:mod:`.stabiliser`), with ``held_seconds`` switching where the robot's trials held the top if the model
+   validates less; with ``in_trials`` every trial runs the policy switched to the stabiliser of that trial's
    model, so the data reach the top; with ``region_rho_factor`` that stabiliser is designed before the trial's
    optimisation and its switch region is absorbing in the particle cost (off in every recipe).
 
@@ -40,7 +41,7 @@ from controllers.mcpilco.learning.optimise import OptConfig, Rollout, optimise_p
 from controllers.mcpilco.learning.rollout import rollout_cost
 from controllers.mcpilco.learning.selection import by_real_cost, model_check
 from controllers.mcpilco.learning.settings import Recipe
-from controllers.mcpilco.learning.stabiliser import SwitchedPolicy, learnt_stabiliser
+from controllers.mcpilco.learning.stabiliser import SwitchedPolicy, held_level, learnt_stabiliser
 from controllers.mcpilco.learning.stages import StageStrategy, strategy
 from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 from controllers.mcpilco.policy.files import load_policy, save_policy
@@ -184,7 +185,8 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
                  "lr_final": trace["lr"][-1] if J else float("nan"),
                  **({} if x0 is None else {"x0": [float(v) for v in x0]}),
                  **({} if stab is None else {"stabiliser_level": stab.level,
-                                             "stabilised_s": float(np.sum(fn.on_steps) * recipe.model.Ts)}),
+                                             "stabilised_s": float(np.sum(fn.on_steps) * recipe.model.Ts),
+                                             **_end_value(recipe, stab, run)}),
                  "real_cost": real_cost(run.X, recipe.opt.cost_lc, recipe.opt.horizon),
                  **trial_summary(run, s.source.params), "fit_seconds": t_fit, "opt_seconds": t_opt,
                  "wall_s_so_far": time.perf_counter() - t_start, "interaction_s_so_far": s.source.seconds}
@@ -205,8 +207,14 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
         if recipe.choice != "model_check":  # (the check fitted the model of all data)
             model.fit(*data.stacked(), s.streams.model)
         stab = learnt_stabiliser(model, s.source.torque_limit, recipe.stabiliser)
-        result["stabiliser"] = stab
         log(f"stabiliser of the model of all data: K {np.round(stab.K, 3).tolist()}, switch level {stab.level:g}")
+        if recipe.stabiliser.held_seconds is not None:
+            result["model_level"] = stab.level
+            held = held_level([e for e in history if e.get("trial", 0) >= 1], recipe.stabiliser.held_seconds)
+            if held is not None and held > stab.level:
+                stab = dataclasses.replace(stab, level=held)
+                log(f"the deployment switches at level {held:g}, where the robot's trials held the top")
+        result["stabiliser"] = stab
     if hasattr(s.source, "record"):  # a robot: its clock's record, and all data the model was learnt from
         result["robot"] = s.source.record()
         X, U, Xn = data.stacked()
@@ -215,6 +223,13 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
         write_atomic(Path(out) / "transitions.npz", buf.getvalue())
     return {**result, "arrays": arrays, "chosen_trial": chosen, "history": history,
             "interaction_seconds": s.source.seconds, "wall_seconds": time.perf_counter() - t_start}
+
+
+def _end_value(recipe: Recipe, stab: Any, run: Trial) -> dict[str, float]:
+    """With ``held_seconds``: e^T S e of the trial's stabiliser at its last state (``held_level``'s evidence)."""
+    if recipe.stabiliser is None or recipe.stabiliser.held_seconds is None:
+        return {}
+    return {"end_value": float(stab.value(run.X[-1:])[0])}
 
 
 def _trial_meta(recipe: Recipe, k: int, seed: int) -> dict[str, Any]:

@@ -67,4 +67,4 @@ hw:
     flush_subnormals: false
     stabiliser: {Q: [0.97, 0.93, 0.39, 0.26], R: [0.11, 0.11], dx: [0.05, 0.05, 0.3, 0.3], du: 0.2,
                  levels: [0.25, 0.5, 1.0, 2.0, 4.0, 8.0], n_starts: 32, seconds: 2.0, in_trials: true,
-                 trial_level: null}
+                 trial_level: null, held_seconds: null}

@@ -172,5 +172,7 @@ def write_deployment(out: Path, robot: str, result: dict[str, Any], meta: dict[s
     record = {"command": meta["training_command"], "seed": meta["seed"], "commit": meta["commit"],
               "wall_time_s": round(result["wall_seconds"], 1), "robot_time_s": result["interaction_seconds"],
               "robot": result.get("robot"), "chosen_trial": result["chosen_trial"],
-              "stabiliser": None if stab is None else {"level": stab.level, "A": stab.A.tolist(), "B": stab.B.tolist()}}
+              "stabiliser": None if stab is None else {"level": stab.level, "A": stab.A.tolist(), "B": stab.B.tolist(),
+                                                       **({"model_level": result["model_level"]}
+                                                          if "model_level" in result else {})}}
     write_atomic(Path(out) / "deployment.json", json.dumps(record, indent=2) + "\n")

@@ -11,6 +11,11 @@ region from the same model (issue 29, deliverable 3).
   learnt shows as a slope, as an identified model's arctan does), A [4, 4], B [4, 2].
 * **The gain** (:func:`design`): the discrete-time LQR of (A, B) with ``Q Ts`` and ``R Ts`` (the continuous weights
   of ``controllers/lqr.yml`` over a period); S = P / Ts, the cost-to-go in the continuous LQR's units.
+* **The deployment's level from the robot** (:func:`held_level`, with ``held_seconds``): a trial that switched to
+  its stabiliser at level L, stayed on it at least ``held_seconds`` and ended inside e^T S e < L *held* the robot
+  from L; one that switched and ended outside *lost* it. The deployment switches at the largest level a trial held
+  below every level a trial lost, where that is above the model's level: what the robot did outranks the model's
+  check (a learnt Coulomb friction makes that check reject levels the robot holds).
 * **The switch level** (:func:`switch_level`): the largest of ``levels`` from which the model's closed loop (the
   nonlinear GP-mean step less its value at the goal at rest, which is an equilibrium of every double pendulum: far
   from the data the GP's mean extrapolates a bias there; the torques clipped to the robot's limits) brings every one of ``n_starts`` states drawn
@@ -52,6 +57,7 @@ class StabiliserConfig:
     seconds: float  # the model's closed loop from each of them [s]
     in_trials: bool  # the trials run the policy switched to the stabiliser of that trial's model (data at the top)
     trial_level: float | None  # in the trials: switch at the larger of this and the model's level (null: the model's)
+    held_seconds: float | None = None  # the deployment: at the largest level the robot's trials held (held_level)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,6 +155,16 @@ def switch_level(model: SpeedIntegrationModel, K: np.ndarray, S: np.ndarray, lim
     level if none holds)."""
     held = [c for c in levels if closed_loop_holds(model, K, S, limit, c, n_starts, seconds) == 1.0]
     return float(max(held) if held else min(levels))
+
+
+def held_level(trials: Sequence[dict[str, Any]], held_seconds: float) -> float | None:
+    """The largest level a trial held below every level a trial lost (module docstring), from the trials' records
+    (``stabiliser_level``, ``stabilised_s``, ``end_value``: e^T S e at the trial's end); None if none held."""
+    on = [e for e in trials if e.get("stabilised_s", 0.0) > 0.0 and "end_value" in e]
+    lost = min((e["stabiliser_level"] for e in on if e["end_value"] >= e["stabiliser_level"]), default=math.inf)
+    held = [e["stabiliser_level"] for e in on if e["end_value"] < e["stabiliser_level"]
+            and e["stabilised_s"] >= held_seconds and e["stabiliser_level"] < lost]
+    return float(max(held)) if held else None
 
 
 def learnt_stabiliser(model: SpeedIntegrationModel, limit: Sequence[float], cfg: Any) -> Stabiliser:
