@@ -4,7 +4,6 @@ score the deployment it wrote), the stabiliser learnt on the model, and bad inpu
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import shutil
@@ -230,45 +229,6 @@ def test_the_same_seed_gives_the_same_files(tmp_path):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
-def test_the_learnt_stabilisers_region_absorbing_in_the_randomised_particle_cost():
-    """Recipe keys region_rho_factor / region_softness on a robot: the switch region of the stabiliser learnt with
-    it (its S and level x the factor) is absorbing in the randomised rollout, as in the nominal one: with every
-    family of the distribution off the two give the same cost; a particle at the goal costs 0 throughout; the soft
-    mask has a gradient; and the region is refused with score-following cost terms."""
-    from controllers.mcpilco.learning import randomise
-    from controllers.mcpilco.learning.costs import AbsorbingRegion
-    from controllers.mcpilco.learning.rollout import particle_costs, rollout_cost
-    from controllers.mcpilco.learning.settings import base_model, base_opt
-    from controllers.mcpilco.learning.starts import GivenStates
-    from controllers.mcpilco.policy.sum_of_gaussians import TorchPolicy
-
-    st = load_stage(VAL01)
-    model = SpeedIntegrationModel(st.controller_parameters("pendubot"), base_model())  # no GP: the prior mean
-    cfg = recipe("hw", "pendubot").stabiliser
-    stab = stabiliser.learnt_stabiliser(model, [6.0, 0.5], dataclasses.replace(cfg, n_starts=4, seconds=0.5))
-    region = AbsorbingRegion.of_stabiliser(stab, 2.0, 0.5)
-    assert region.level == 2.0 * stab.level and np.allclose(region.S.numpy(), stab.S)
-    policy = TorchPolicy.random(20, 3.0, torch.Generator().manual_seed(1))
-    opt = base_opt(horizon=15, compile=False)
-    rng = np.random.default_rng(3)
-    x = torch.as_tensor(np.r_[[[np.pi, 0, 0, 0]], np.c_[np.pi + rng.normal(0, 0.3, (40, 2)) * [1, 0.5],
-                                                        rng.normal(0, 1.0, (40, 2))]])
-    off = randomise.all_off(recipe("hw", "pendubot").particle_distribution())
-    J_nom, _ = rollout_cost(model, policy, GivenStates(x), opt, torch.Generator().manual_seed(2), 0.0, None, region)
-    J_rand, _ = rollout_cost(model, policy, GivenStates(x), opt, torch.Generator().manual_seed(2), 0.0, off, region)
-    J_none, _ = rollout_cost(model, policy, GivenStates(x), opt, torch.Generator().manual_seed(2), 0.0, off)
-    j_rand, j_nom, j_none = (float(J.detach()) for J in (J_rand, J_nom, J_none))
-    assert j_rand == pytest.approx(j_nom, rel=1e-12) and 0.0 < j_rand < j_none
-    costs, _ = particle_costs(model, policy, x, opt, torch.Generator().manual_seed(2), 0.0, region)
-    assert float(costs.detach()[:, 0].abs().max()) < 1e-6  # the goal at rest: inside from the start
-    J_rand.backward()
-    assert all(torch.isfinite(q.grad).all() for q in policy.parameters())
-    assert any(float(q.grad.abs().max()) > 0.0 for q in policy.parameters())
-    scored = {**off, "cost": {**off["cost"], "torque": 1.0}}
-    with pytest.raises(ValueError, match="saturated cost alone"):
-        rollout_cost(model, policy, GivenStates(x), opt, torch.Generator().manual_seed(2), 0.0, scored, region)
-
-
 def test_trial_level_makes_the_trials_switch_earlier_and_leaves_the_deployment_the_models(tmp_path):
     """Recipe key stabiliser.trial_level: the trials switch to their stabiliser at the larger of it and the model's
     level (recorded per trial); the deployment keeps the level the model of all data validates. Off (null) in the
@@ -329,3 +289,12 @@ def test_held_seconds_deploys_where_the_trials_held_and_records_the_models_level
     held = stabiliser.held_level(trials, 0.1)
     assert rec["level"] == max(rec["model_level"], held or 0.0) and rec["model_level"] <= 1.0
     assert f"rho: {json.dumps(rec['level'])}" in (out / "deployment.yml").read_text()
+
+
+def test_the_absorbing_switch_region_is_refused_on_a_robot():
+    """region_rho_factor is stage v3's (on a robot the learnt stabiliser's region absorbing in the cost was tried and
+    removed: docs/notebook/2026-12-24-acrobot-faster-swing-up.md)."""
+    from controllers.mcpilco.learning.settings import SettingsError
+
+    with pytest.raises(SettingsError, match="region_rho_factor must be null on stage hw"):
+        recipe("hw", "acrobot", {"region_rho_factor": 1.0})

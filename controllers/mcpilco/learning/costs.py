@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
 
 import torch
 
 from controllers.lqr import LQRController
-from controllers.mcpilco.learning.stabiliser import GOAL
 from controllers.registry import controller_config
 from controllers.roa import region_of_attraction
 from simulator.stage import load_stage
@@ -82,13 +80,6 @@ class AbsorbingRegion:
         rho = float(region_of_attraction(robot, params=params))
         return cls(torch.as_tensor(lqr.S, dtype=torch.float64), torch.as_tensor(lqr.goal, dtype=torch.float64),
                    float(rho_factor) * rho, float(softness))
-
-    @classmethod
-    def of_stabiliser(cls, stab: Any, rho_factor: float, softness: float = 0.0) -> AbsorbingRegion:
-        """The switch region of a stabiliser learnt with the robot (:mod:`.stabiliser`: its S and switch level,
-        the level times ``rho_factor``)."""
-        return cls(torch.as_tensor(stab.S, dtype=torch.float64), torch.as_tensor(GOAL, dtype=torch.float64),
-                   float(rho_factor) * float(stab.level), float(softness))
 
     def value(self, x: torch.Tensor) -> torch.Tensor:
         """(y-g)^T S (y-g) [N] of x [N, 4]."""

@@ -10,8 +10,7 @@
 4. with the recipe's ``stabiliser`` (stage hw): the stabiliser designed on the model of all data
    (:mod:`.stabiliser`), with ``held_seconds`` switching where the robot's trials held the top if the model
    validates less; with ``in_trials`` every trial runs the policy switched to the stabiliser of that trial's
-   model, so the data reach the top; with ``region_rho_factor`` that stabiliser is designed before the trial's
-   optimisation and its switch region is absorbing in the particle cost (off in every recipe).
+   model, so the data reach the top.
 
 On a robot (:class:`~.data.RobotTrials`) the budget stops the run: the trial that does not fit is cut to what is
 left, and with nothing left the loop ends with the trials it has.
@@ -34,7 +33,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from controllers.mcpilco.learning.costs import AbsorbingRegion
 from controllers.mcpilco.learning.data import Trial, exploration, real_cost, trial_summary
 from controllers.mcpilco.learning.head import freeze_flags, model_lqr_gain, with_balance_head
 from controllers.mcpilco.learning.optimise import OptConfig, Rollout, optimise_policy
@@ -166,17 +164,14 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
 
         along = data.last_states() if rand is not None else None
         r = curriculum(rand) if rand is not None and k <= recipe.curriculum_trials else rand
-        stab = _learnt_region_stabiliser(recipe, s, model, log)
-        region_k = region if stab is None else AbsorbingRegion.of_stabiliser(stab, recipe.region_rho_factor,
-                                                                               recipe.region_softness)
         t0 = time.perf_counter()
         if k == 1 and recipe.n_starts > 1:  # (from an initial policy: it is the first start)
-            policy = _multi_start(recipe, s, model, policy, r, along, region_k, gen, log, prog)
-        trace = optimise_policy(policy, _rollout(model, s, opt, r, along, region_k), opt, gen, prog)
+            policy = _multi_start(recipe, s, model, policy, r, along, region, gen, log, prog)
+        trace = optimise_policy(policy, _rollout(model, s, opt, r, along, region), opt, gen, prog)
         t_opt = time.perf_counter() - t0
         arrays = policy.arrays()
         x0 = s.trial_start()
-        fn, stab = _trial_policy(recipe, s, model, arrays, log, stab)
+        fn, stab = _trial_policy(recipe, s, model, arrays, log)
         run = s.source.run(fn, recipe.trial_seconds, x0)
         data.add(run, policy_steps(fn) if recipe.along_policy_part else None)
         J = trace["J"]
@@ -281,29 +276,15 @@ def _multi_start(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel,
     return best[1]
 
 
-def _learnt_region_stabiliser(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel,
-                              log: Callable[[str], None]) -> Any:
-    """With a stabiliser learnt with the robot and ``region_rho_factor``: the stabiliser of this trial's model,
-    designed before the policy's optimisation, whose switch region (its level x the factor) is absorbing in the
-    particle cost (the particles that enter it are taken to be held); else None."""
-    if recipe.stabiliser is None or recipe.region_rho_factor is None:
-        return None
-    stab = learnt_stabiliser(model, s.source.torque_limit, recipe.stabiliser)
-    log(f"  absorbing region in the particle cost: the stabiliser's, level {stab.level:g} x "
-        f"{recipe.region_rho_factor:g}, softness {recipe.region_softness:g}")
-    return stab
-
-
 def _trial_policy(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel, arrays: dict[str, np.ndarray],
-                  log: Callable[[str], None], stab: Any = None) -> tuple[Any, Any]:
+                  log: Callable[[str], None]) -> tuple[Any, Any]:
     """The controller a trial runs: the policy, or with the recipe's stabiliser ``in_trials`` the policy switched to
-    the stabiliser of this trial's model (``stab`` if already designed; returns it as the second value, else
-    None)."""
+    the stabiliser of this trial's model (returns it as the second value, else None)."""
     fn = NumpyPolicy.from_arrays(arrays, recipe.u_max)
     cfg = recipe.stabiliser
     if cfg is None or not cfg.in_trials:
         return fn, None
-    stab = stab if stab is not None else learnt_stabiliser(model, s.source.torque_limit, cfg)
+    stab = learnt_stabiliser(model, s.source.torque_limit, cfg)
     log(f"  the trial's stabiliser: switch level {stab.level:g}")
     if cfg.trial_level is not None and cfg.trial_level > stab.level:  # the trial switches earlier (data at the top)
         stab = dataclasses.replace(stab, level=float(cfg.trial_level))

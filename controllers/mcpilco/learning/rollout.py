@@ -27,15 +27,15 @@ def rollout_cost(model: SpeedIntegrationModel, policy: TorchPolicy, starts, cfg:
                  return_states: bool = False) -> tuple[torch.Tensor, torch.Tensor | None]:
     """J over ``cfg.horizon`` states of the particles ``starts`` draws (``sample(cfg.n_particles, gen)``,
     :mod:`.starts`). ``rand``: a particle distribution (:mod:`.randomise`; None: the nominal particles and the
-    saturated cost); ``region``: the absorbing switch region (with a particle distribution: the saturated cost alone). Returns (J, states
+    saturated cost); ``region``: the absorbing switch region (nominal particles only). Returns (J, states
     [H, N, 4] if requested)."""
     x = starts.sample(cfg.n_particles, gen)
     N, H = x.shape[0], cfg.horizon
     eps, masks = _model_noise_and_masks(N, H, policy.linear_weights.shape[0], p_drop, gen, x.dtype)
     if rand is not None:
-        if region is not None and any(rand["cost"].values()):
-            raise ValueError("an absorbing region needs the saturated cost alone (no score-following terms)")
-        return _randomised(model, policy, x, eps, masks, cfg, gen, return_states, rand, region)
+        if region is not None:
+            raise ValueError("an absorbing region needs the nominal particles (no particle distribution)")
+        return _randomised(model, policy, x, eps, masks, cfg, gen, return_states, rand)
     if cfg.hold_mode != "zoh":
         raise ValueError("hold_mode ramp needs a particle distribution (randomise.all_off for none)")
     if region is not None:
@@ -111,10 +111,8 @@ def _model_noise_and_masks(N: int, H: int, nb: int, p_drop: float, gen: torch.Ge
     return eps, torch.ones(H - 1, N, nb, dtype=dt)
 
 
-def _randomised(model, policy, x, eps, masks, cfg, gen, return_states, rand, region=None):
-    """The rollout with per-particle disturbances and score-following cost terms (:func:`rollout_cost`); with
-    ``region`` (the saturated cost alone) each state's cost times the particle's weight of not yet having entered
-    it, as :func:`particle_costs`."""
+def _randomised(model, policy, x, eps, masks, cfg, gen, return_states, rand):
+    """The rollout with per-particle disturbances and score-following cost terms (:func:`rollout_cost`)."""
     N, H = x.shape[0], cfg.horizon
     dt = x.dtype
     d = randomise.draw(rand, model.params, N, H, model.config.Ts, gen)
@@ -127,8 +125,7 @@ def _randomised(model, policy, x, eps, masks, cfg, gen, return_states, rand, reg
     step = make_robust_step(model, policy.u_max, cfg.cost_lc, rand["cost"], pattern, cfg.compile, cfg.hold_mode,
                             len(head))
     gpt = model.gp.tensors() if model.gp is not None else ()
-    outside = None if region is None else 1.0 - region.inside(x)  # [N]: not yet absorbed
-    cost = (saturated_cost(x, cfg.cost_lc) * (1.0 if outside is None else outside)).mean()
+    cost = saturated_cost(x, cfg.cost_lc).mean()
     states = [x] if return_states else None
     xh1 = xh2 = x
     zero = torch.zeros(N, dtype=dt)
@@ -141,9 +138,6 @@ def _randomised(model, policy, x, eps, masks, cfg, gen, return_states, rand, reg
             ll, c, w, *head, *gpt,
         )
         xh2, xh1, x = xh1, x, xn
-        if outside is not None:
-            outside = outside * (1.0 - region.inside(x))
-            ct = (saturated_cost(x, cfg.cost_lc) * outside).mean()
         cost = cost + ct
         if states is not None:
             states.append(x)

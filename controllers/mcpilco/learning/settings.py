@@ -58,8 +58,8 @@ class Recipe:
     check_particles: int  # particles of the in-model check (choice model_check)
     randomise: str | None  # the particle distribution: a file of particles/ (or a path); null: nominal particles
     starts: StartMixture | None  # stage v3: the particles' and the trials' start mixture; null: from rest
-    region_rho_factor: float | None  # the switch region (v3: the deployment's; a robot: the learnt stabiliser's,
-    #                                   per trial) x this, absorbing in the particle cost; null: off
+    region_rho_factor: float | None  # stage v3: the deployment's switch region x this, absorbing in the particle
+    #                                   cost; null: off
     region_softness: float  # 0: a hard mask of that region; s > 0: a sigmoid mask of width s x its level
     flush_subnormals: bool  # torch flushes subnormal floats (the hw recipe's files were trained without)
     balance_head: dict | None  # a balance head (head.py's settings, from --balance-head); null: none
@@ -179,6 +179,8 @@ def _check(r: Recipe) -> None:
             bad("starts.reset_sigma", "4 numbers >= 0")
     if r.region_rho_factor is not None and not r.region_rho_factor > 0.0:
         bad("region_rho_factor", f"positive or null, got {r.region_rho_factor}")
+    if r.region_rho_factor is not None and r.stage != "v3":
+        bad("region_rho_factor", f"null on stage {r.stage} (the absorbing switch region is stage v3's)")
     if r.region_softness < 0.0:
         bad("region_softness", f">= 0, got {r.region_softness}")
     if not r.robot_budget_s > 0.0:

@@ -139,11 +139,6 @@ class HWStage(StageStrategy):
 
     draws_random_policy = False
 
-    def region(self) -> AbsorbingRegion | None:
-        """None: on a robot the absorbing region (``region_rho_factor``) is the switch region of the stabiliser
-        learnt with it, designed per trial on that trial's model (:mod:`.loop`)."""
-        return None
-
     def make_source(self) -> Any:
         return RobotTrials(Robot(self.stage, self.recipe.robot, budget_s=self.recipe.robot_budget_s,
                                  control_dt=self.recipe.model.Ts, seed=self.seed))
