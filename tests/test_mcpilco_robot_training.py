@@ -298,3 +298,62 @@ def test_the_absorbing_switch_region_is_refused_on_a_robot():
 
     with pytest.raises(SettingsError, match="region_rho_factor must be null on stage hw"):
         recipe("hw", "acrobot", {"region_rho_factor": 1.0})
+
+
+def test_wrapped_cost_is_zero_at_the_goal_whatever_the_turns_and_largest_hanging():
+    from controllers.mcpilco.learning.selection import wrapped_cost
+
+    up = np.array([[math.pi, 0.0, 0.0, 0.0], [3 * math.pi, 2 * math.pi, 1.0, 1.0], [-math.pi, -2 * math.pi, 0.0, 0.0]])
+    assert wrapped_cost(up, 3.0) == pytest.approx(0.0, abs=1e-12)
+    down = np.zeros((2, 4))
+    assert wrapped_cost(down, 3.0) == pytest.approx(2 * (1 - math.exp(-math.pi ** 2 / 3.0)), rel=1e-12)
+
+
+def test_robot_check_shares_the_budget_left_runs_with_pulses_on_the_clock_and_keeps_the_cheapest():
+    """selection.robot_check on a real Robot: 8 s left, two candidates -> 4 s each (whole periods), with the
+    stage's pulses, both on the clock; the kept candidate is the one whose measured run costs least (a constant
+    2 Nm on the active joint lifts the link towards the top: cheaper than hanging still); under a second per
+    candidate nothing runs."""
+    from controllers.mcpilco.learning.selection import robot_check, wrapped_cost
+
+    src = RobotTrials(Robot(VAL01, "pendubot", budget_s=10.0, seed=4))
+    src.run(lambda X: np.zeros(len(X)), 2.0)
+    kept, recs = robot_check(src, [(1, lambda X: np.zeros(len(X))), (2, lambda X: np.full(len(X), 2.0))], 3.0,
+                             lambda m: None)
+    assert kept == 2 and [r["trial"] for r in recs] == [1, 2]
+    assert [r["seconds"] for r in recs] == pytest.approx([4.0, 4.0]) and src.seconds == pytest.approx(10.0)
+    assert [run["pulses"] for run in src.robot.log] == [False, True, True]
+    assert recs[1]["cost"] == wrapped_cost(src.trials[-1].x[0], 3.0) < recs[0]["cost"]
+    src2 = RobotTrials(Robot(VAL01, "pendubot", budget_s=3.5, seed=4))
+    src2.run(lambda X: np.zeros(len(X)), 2.0)
+    assert robot_check(src2, [(1, lambda X: np.zeros(len(X))), (2, lambda X: np.zeros(len(X)))], 3.0,
+                       lambda m: None) is None
+    assert src2.seconds == pytest.approx(2.0)
+
+
+def test_robot_check_in_the_loop_keeps_the_checked_trial_and_records_the_check(tmp_path):
+    """Recipe key robot_check (off in the recipe; refused outside stage hw): after the trials, every trial's policy
+    switched to the deployment's stabiliser is tried on the robot in the budget left (6 s budget, 3 s used: 1.5 s
+    each); the deployment keeps the cheapest, recorded in deployment.json; the clock counts the check."""
+    import yaml
+
+    from controllers.mcpilco.learning.settings import SettingsError
+    from controllers.mcpilco.policy.files import load_policy
+
+    assert recipe("hw", "pendubot").robot_check is False
+    with pytest.raises(SettingsError, match="robot_check must be false outside stage hw"):
+        recipe("robust", "pendubot", {"robot_check": True})
+    settings = yaml.safe_load(tiny(tmp_path).read_text())
+    settings["common"]["robot_check"] = True
+    (tmp_path / "tiny.yml").write_text(yaml.safe_dump(settings))
+    out = tmp_path / "out"
+    train.main(["--robot", "pendubot", "--stage", str(user_stage(tmp_path)), "--out", str(out), "--settings",
+                str(tmp_path / "tiny.yml"), "--no-compile", "--budget", "6.0"])
+    dep = json.loads((out / "deployment.json").read_text())
+    check = dep["robot_check"]
+    assert [r["trial"] for r in check] == [1, 2] and [r["seconds"] for r in check] == pytest.approx([1.5, 1.5])
+    assert dep["chosen_trial"] == min(check, key=lambda r: r["cost"])["trial"]
+    assert dep["robot_time_s"] == pytest.approx(6.0) and [r["pulses"] for r in dep["robot"]["runs"]][-2:] == [True] * 2
+    kept, _ = load_policy(out / "policy.npz")
+    trial, _ = load_policy(out / "trials" / f"trial_{dep['chosen_trial']}.npz")
+    assert all(np.array_equal(kept[k], trial[k]) for k in trial)

@@ -24,6 +24,7 @@ base:
   flush_subnormals: true
   balance_head: null
   along_policy_part: false
+  robot_check: false
   model: {Ts: 0.02, n_inducing: 100, hyper_max_points: 500, hyper_steps: 200, hyper_lr: 0.05,
           inducing_threshold: 0.0, prior_substeps: 0}
   opt: {n_particles: 200, horizon: 100, x0_var: 1.0e-4, cost_lc: 3.0, lr: 0.01, max_steps: 600, p_drop: 0.25,
@@ -52,7 +53,8 @@ global:
     model: {prior_substeps: 2}
 # stage hw or a user's stage file: a robot learnt through simulator.robot.Robot (every second on its clock, at most
 # robot_budget_s), from --init or a random policy; the kept trial chosen in the learnt model; the stabiliser (both
-# motors) and its switch level designed on the learnt model (learning/stabiliser.py), in the trials too
+# motors) and its switch level designed on the learnt model (learning/stabiliser.py), in the trials too, where it
+# takes over from level 8 at least; the deployment switches at the largest level the trials held (held_seconds)
 hw:
   common:
     stage: hw
@@ -67,4 +69,4 @@ hw:
     flush_subnormals: false
     stabiliser: {Q: [0.97, 0.93, 0.39, 0.26], R: [0.11, 0.11], dx: [0.05, 0.05, 0.3, 0.3], du: 0.2,
                  levels: [0.25, 0.5, 1.0, 2.0, 4.0, 8.0], n_starts: 32, seconds: 2.0, in_trials: true,
-                 trial_level: null, held_seconds: null}
+                 trial_level: 8.0, held_seconds: 1.0}
