@@ -229,31 +229,41 @@ def test_the_same_seed_gives_the_same_files(tmp_path):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
 
 
-def test_trial_level_makes_the_trials_switch_earlier_and_leaves_the_deployment_the_models(tmp_path):
-    """Recipe key stabiliser.trial_level: the trials switch to their stabiliser at the larger of it and the model's
-    level (recorded per trial); the deployment keeps the level the model of all data validates. Off (null) in the
-    recipe: the trials switch at the model's level."""
+def _tiny_with(tmp: Path, **stab: object) -> Path:
+    """The tiny settings with the stabiliser keys ``stab`` (tmp/tiny.yml)."""
     import yaml
 
-    assert recipe("hw", "pendubot").stabiliser.trial_level is None
-    base = run_train(tmp_path / "off", "--budget", "3.5")
-    tmp = tmp_path / "on"
-    tmp.mkdir()
+    tmp.mkdir(parents=True, exist_ok=True)
     settings = yaml.safe_load(tiny(tmp).read_text())
-    settings["common"]["stabiliser"]["trial_level"] = 50.0
+    settings["common"]["stabiliser"].update(stab)
     (tmp / "tiny.yml").write_text(yaml.safe_dump(settings))
+    return tmp / "tiny.yml"
+
+
+def _train_with(tmp: Path, budget: str, **stab: object) -> Path:
+    settings = _tiny_with(tmp, **stab)
     out = tmp / "out"
     train.main(["--robot", "pendubot", "--stage", str(user_stage(tmp)), "--out", str(out), "--settings",
-                str(tmp / "tiny.yml"), "--no-compile", "--budget", "3.5"])
-    hist_off = json.loads((base / "policy.json").read_text())["history"]
-    hist_on = json.loads((out / "policy.json").read_text())["history"]
-    trials_off = [e for e in hist_off if e["trial"] >= 1]
-    trials_on = [e for e in hist_on if e["trial"] >= 1]
+                str(settings), "--no-compile", "--budget", budget])
+    return out
+
+
+def test_trial_level_makes_the_trials_switch_earlier_and_leaves_the_deployment_the_models(tmp_path):
+    """Recipe key stabiliser.trial_level (the recipe's: 8): the trials switch to their stabiliser at the larger of
+    it and the model's level (recorded per trial); without held_seconds the deployment keeps the level the model of
+    all data validates. Off (null): the trials switch at the model's level."""
+    assert recipe("hw", "pendubot").stabiliser.trial_level == 8.0
+    off = _train_with(tmp_path / "off", "3.5", trial_level=None, held_seconds=None)
+    out = _train_with(tmp_path / "on", "3.5", trial_level=50.0, held_seconds=None)
+    trials_off = [e for e in json.loads((off / "policy.json").read_text())["history"] if e["trial"] >= 1]
+    trials_on = [e for e in json.loads((out / "policy.json").read_text())["history"] if e["trial"] >= 1]
     assert len(trials_on) == len(trials_off) == 2
     assert all(e["stabiliser_level"] <= 1.0 for e in trials_off)  # the tiny recipe's levels: 0.5, 1
     assert all(e["stabiliser_level"] == 50.0 for e in trials_on)
+    assert not any("end_value" in e for e in trials_on)
     assert "rho: 50" not in (out / "deployment.yml").read_text()
-    assert json.loads((out / "deployment.json").read_text())["stabiliser"]["level"] <= 1.0
+    rec = json.loads((out / "deployment.json").read_text())["stabiliser"]
+    assert rec["level"] <= 1.0 and "model_level" not in rec
 
 
 def test_held_level_is_the_largest_level_a_trial_held_below_every_level_a_trial_lost():
@@ -271,18 +281,11 @@ def test_held_level_is_the_largest_level_a_trial_held_below_every_level_a_trial_
 
 
 def test_held_seconds_deploys_where_the_trials_held_and_records_the_models_level(tmp_path):
-    """Recipe key stabiliser.held_seconds: each trial records e^T S e at its end; the deployment's level is the
-    larger of the model's (recorded as model_level) and held_level of the trials' records. Off (null) in the
-    recipe: no end_value, no model_level."""
-    import yaml
-
-    assert recipe("hw", "pendubot").stabiliser.held_seconds is None
-    settings = yaml.safe_load(tiny(tmp_path).read_text())
-    settings["common"]["stabiliser"].update(trial_level=50.0, held_seconds=0.1)
-    (tmp_path / "tiny.yml").write_text(yaml.safe_dump(settings))
-    out = tmp_path / "out"
-    train.main(["--robot", "pendubot", "--stage", str(user_stage(tmp_path)), "--out", str(out), "--settings",
-                str(tmp_path / "tiny.yml"), "--no-compile", "--budget", "3.5"])
+    """Recipe key stabiliser.held_seconds (the recipe's: 1 s): each trial records e^T S e at its end; the
+    deployment's level is the larger of the model's (recorded as model_level) and held_level of the trials'
+    records."""
+    assert recipe("hw", "pendubot").stabiliser.held_seconds == 1.0
+    out = _train_with(tmp_path, "3.5", trial_level=50.0, held_seconds=0.1)
     trials = [e for e in json.loads((out / "policy.json").read_text())["history"] if e["trial"] >= 1]
     assert len(trials) == 2 and all("end_value" in e and e["stabiliser_level"] == 50.0 for e in trials)
     rec = json.loads((out / "deployment.json").read_text())["stabiliser"]
