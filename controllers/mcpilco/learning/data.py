@@ -119,8 +119,7 @@ class RobotTrials:
 
     ``run(fn, seconds)``: ``fn(X [n, 4]) -> [n]`` the active joint's torque, or, for a callable with
     ``two_inputs = True``, ``fn(X) -> [n, 2]`` both joints' torques (a stabiliser driving the passive joint's motor
-    too, within the robot's limit for it); ``fn`` may have ``reset()``, called before the trial; ``pulses``: with
-    the stage's torque pulses (paid for like any trial)."""
+    too, within the robot's limit for it); ``fn`` may have ``reset()``, called before the trial."""
 
     def __init__(self, robot: Robot):
         self.robot = robot
@@ -147,7 +146,7 @@ class RobotTrials:
         return {"stage": r.stage_name, "stage_sha256": r.stage_sha256, "robot_time_s": r.used_s,
                 "budget_s": r.budget_s, "trials": r.n_trials, "runs": list(r.log)}
 
-    def run(self, fn: PolicyFn, seconds: float, x0: np.ndarray | None = None, pulses: bool = False) -> Trial:
+    def run(self, fn: PolicyFn, seconds: float, x0: np.ndarray | None = None) -> Trial:
         if x0 is not None:
             raise ValueError("a trial on the robot starts where the robot is (at rest), not at a chosen state")
         dt = self.robot.control_dt
@@ -168,7 +167,7 @@ class RobotTrials:
             U[:, active] = np.asarray(fn(X), dtype=float)
             return U
 
-        tr = self.robot.run(policy, periods * dt, pulses=pulses)
+        tr = self.robot.run(policy, periods * dt)
         self.trials.append(tr)
         X, U2 = tr.x[0], tr.u[0]
         return RobotTrial(X, U2[:, active].copy(), tr.t, X, U2, self.design, dt)

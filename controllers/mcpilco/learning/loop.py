@@ -10,8 +10,7 @@
 4. with the recipe's ``stabiliser`` (stage hw): the stabiliser designed on the model of all data
    (:mod:`.stabiliser`), with ``held_seconds`` switching where the robot's trials held the top if the model
    validates less; with ``in_trials`` every trial runs the policy switched to the stabiliser of that trial's
-   model, so the data reach the top; with ``robot_check`` every trial's policy, switched to that stabiliser, is
-   then tried on the robot in the budget left (:func:`.selection.robot_check`) and the best kept.
+   model, so the data reach the top.
 
 On a robot (:class:`~.data.RobotTrials`) the budget stops the run: the trial that does not fit is cut to what is
 left, and with nothing left the loop ends with the trials it has.
@@ -38,7 +37,7 @@ from controllers.mcpilco.learning.data import Trial, exploration, real_cost, tri
 from controllers.mcpilco.learning.head import freeze_flags, model_lqr_gain, with_balance_head
 from controllers.mcpilco.learning.optimise import OptConfig, Rollout, optimise_policy
 from controllers.mcpilco.learning.rollout import rollout_cost
-from controllers.mcpilco.learning.selection import by_real_cost, model_check, robot_check
+from controllers.mcpilco.learning.selection import by_real_cost, model_check
 from controllers.mcpilco.learning.settings import Recipe
 from controllers.mcpilco.learning.stabiliser import SwitchedPolicy, held_level, learnt_stabiliser
 from controllers.mcpilco.learning.stages import StageStrategy, strategy
@@ -211,14 +210,6 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
                 stab = dataclasses.replace(stab, level=held)
                 log(f"the deployment switches at level {held:g}, where the robot's trials held the top")
         result["stabiliser"] = stab
-        if recipe.robot_check and hasattr(s.source, "robot"):
-            cands = [(k, SwitchedPolicy(NumpyPolicy.from_arrays(a, recipe.u_max), stab, model.active))
-                     for k, a in enumerate(trial_arrays, 1)]
-            checked = robot_check(s.source, cands, recipe.opt.cost_lc, log)
-            if checked is not None:
-                chosen, result["robot_check"] = checked
-                arrays = trial_arrays[chosen - 1]
-                log(f"robot check: trial {chosen} kept")
     if hasattr(s.source, "record"):  # a robot: its clock's record, and all data the model was learnt from
         result["robot"] = s.source.record()
         X, U, Xn = data.stacked()

@@ -24,7 +24,6 @@ base:
   flush_subnormals: true
   balance_head: null
   along_policy_part: false
-  robot_check: false
   model: {Ts: 0.02, n_inducing: 100, hyper_max_points: 500, hyper_steps: 200, hyper_lr: 0.05,
           inducing_threshold: 0.0, prior_substeps: 0}
   opt: {n_particles: 200, horizon: 100, x0_var: 1.0e-4, cost_lc: 3.0, lr: 0.01, max_steps: 600, p_drop: 0.25,

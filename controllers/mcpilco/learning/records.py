@@ -174,6 +174,5 @@ def write_deployment(out: Path, robot: str, result: dict[str, Any], meta: dict[s
               "robot": result.get("robot"), "chosen_trial": result["chosen_trial"],
               "stabiliser": None if stab is None else {"level": stab.level, "A": stab.A.tolist(), "B": stab.B.tolist(),
                                                        **({"model_level": result["model_level"]}
-                                                          if "model_level" in result else {})},
-              **({"robot_check": result["robot_check"]} if "robot_check" in result else {})}
+                                                          if "model_level" in result else {})}}
     write_atomic(Path(out) / "deployment.json", json.dumps(record, indent=2) + "\n")

@@ -4,10 +4,8 @@
 * ``model_check``: every candidate policy rolled out in the model learnt from all data, from the same particles of a
   fixed generator (:data:`CHECK_SEEDS`, not a benchmark stream), no interaction; the lowest mean cost is kept.
 
-There is no choice by uncounted runs on the true plant: on a robot (stage hw, a user's stage file) that would be
-robot time its clock does not count (the issue-29 rule); the in-model check runs on the learnt model alone. On a
-robot the recipe's ``robot_check`` then tries the candidates on the robot itself, on its clock
-(:func:`robot_check`): the budget the trials left, shared equally, each candidate once with the stage's pulses.
+There is no choice by simulated runs on the true plant: on a robot (stage hw, a user's stage file) that would be
+robot time its clock does not count (the issue-29 rule); the in-model check runs on the learnt model alone.
 """
 
 from __future__ import annotations
@@ -85,34 +83,3 @@ def reached_the_top(entry: dict[str, Any]) -> bool:
     """Whether a trial's run got the end effector above 0.9 (l1 + l2) (a swing-up candidate of stage v2)."""
     return math.isfinite(entry["t_up"])
 
-
-def wrapped_cost(X: np.ndarray, lc: float) -> float:
-    """The saturated cost of the positions, the angles wrapped to the goal (a turn of a link costs nothing), summed
-    over the control instants of a run: X [K, 4]."""
-    e1 = np.remainder(X[:, 0], 2.0 * math.pi) - math.pi
-    e2 = np.remainder(X[:, 1] + math.pi, 2.0 * math.pi) - math.pi
-    return float((1.0 - np.exp(-(e1 ** 2 + e2 ** 2) / lc)).sum())
-
-
-def robot_check(source: Any, candidates: Sequence[tuple[int, Any]], lc: float,
-                log: Callable[[str], None]) -> tuple[int, list[dict[str, float]]] | None:
-    """On a robot (:class:`~.data.RobotTrials`): each candidate (trial number, controller) run once with the stage's
-    torque pulses, for an equal share of the robot time left (whole control periods, at most the stage's
-    experiment), on the robot's clock; the one with the lowest :func:`wrapped_cost` of its measured states is kept
-    (the first of equals). Returns (trial, the check's records) or None where the share is under a second."""
-    dt = source.robot.control_dt
-    share = math.floor(source.remaining_s / max(1, len(candidates)) / dt + 1e-9) * dt
-    seconds = min(source.robot.task_seconds, share)
-    if not candidates or seconds < 1.0:
-        log(f"robot check: {source.remaining_s:g} s of robot time left, under a second per candidate: not run")
-        return None
-    records, best = [], None
-    for k, fn in candidates:
-        run = source.run(fn, seconds, pulses=True)
-        cost = wrapped_cost(run.X, lc)
-        records.append({"trial": k, "seconds": float(run.U.shape[0] * dt), "cost": cost})
-        log(f"robot check, trial {k}: {records[-1]['seconds']:.2f} s with the stage's pulses, cost {cost:.2f}")
-        if best is None or cost < best[0]:
-            best = (cost, k)
-    assert best is not None
-    return best[1], records

@@ -63,8 +63,6 @@ class Recipe:
     region_softness: float  # 0: a hard mask of that region; s > 0: a sigmoid mask of width s x its level
     flush_subnormals: bool  # torch flushes subnormal floats (the hw recipe's files were trained without)
     balance_head: dict | None  # a balance head (head.py's settings, from --balance-head); null: none
-    robot_check: bool  # on a robot, with a stabiliser: the kept trial tried against the others on the robot, in the
-    #                    budget the trials left (selection.robot_check); false: the choice's trial
     along_policy_part: bool  # the particles' 'along' starts from the last trial's states before its switch to the
     #                          stabiliser only (the policy's part); false: from all its states
     model: ModelConfig
@@ -181,8 +179,6 @@ def _check(r: Recipe) -> None:
             bad("starts.reset_sigma", "4 numbers >= 0")
     if r.region_rho_factor is not None and not r.region_rho_factor > 0.0:
         bad("region_rho_factor", f"positive or null, got {r.region_rho_factor}")
-    if r.robot_check and (r.stage != "hw" or r.stabiliser is None):
-        bad("robot_check", "false outside stage hw and without a stabiliser (it tries the deployment on the robot)")
     if r.region_rho_factor is not None and r.stage != "v3":
         bad("region_rho_factor", f"null on stage {r.stage} (the absorbing switch region is stage v3's)")
     if r.region_softness < 0.0:
