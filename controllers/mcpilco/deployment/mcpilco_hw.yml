@@ -1,17 +1,17 @@
 # MC-PILCO trained through the robot on stage hw (registry name mcpilco_hw): the output of
 #   python -m controllers.mcpilco.train --robot R --stage hw --seed 0 --out runs/hw_R
-# (22.5 s of robot time counted by simulator.robot.Robot, the recipe 'hw' of learning/recipes.yml, the same for both
-# robots): the kept policy, the LQR of the learnt GP model on both motors (the passive one within 0.5 Nm) and its
+# (22.5 s of robot time counted by simulator.robot.Robot, the recipe 'hw' (v3) of learning/recipes.yml, the same for
+# both robots): the kept policy, the LQR of the learnt GP model on both motors (the passive one within 0.5 Nm) and its
 # switch level, as the run's deployment.yml wrote them. Records: docs/notebook/mcpilco/records/<robot>/hw_robot_seed0/;
 # how the recipe was chosen (on validation plants): docs/learning.md. Options: controllers/mcpilco/deployment/options.py.
 pendubot:
   policy: trained_policies/pendubot/mcpilco_hw/policy.npz
   u_max: 3.0
   hold_mode: "zoh"
-  stabiliser_K: [5.558359091712048, 2.8829829904637623, 1.7307877091233783, 0.7460595709012001, 1.493449802976856, 3.171205500450917, 0.507402717587456, 0.6736234340595662]
-  stabiliser_S: [50.11591794874618, 11.158425435156794, 4.471242991928653, 2.175022726361298, 11.158425435156794, 35.819244552491014, 2.794941869278087, 1.8545021094020793, 4.471242991928653, 2.794941869278087, 1.6849008259877296, 0.678168418088554, 2.175022726361298, 1.8545021094020793, 0.678168418088554, 0.6414597973425273]
+  stabiliser_K: [7.9216521426441835, 4.925904911395872, 1.9368457674360056, 0.7634282630314881, 2.2008702728606098, 3.522029675572929, 0.4740338427123323, 0.6841085101666219]
+  stabiliser_S: [71.66501030324117, 28.175440608515366, 7.62636267341616, 3.554792799729011, 28.175440608515366, 47.64518595878776, 5.212893703198549, 2.914172188656247, 7.62636267341616, 5.212893703198549, 2.1393610248721746, 0.8401352702795347, 3.554792799729011, 2.914172188656247, 0.8401352702795347, 0.6948219052400229]
   stabiliser_limit: [6.0, 0.5]
-  rho: 2.0
+  rho: 8.0
   rho_factor: 1.0
   use_lqr: true
 acrobot:
