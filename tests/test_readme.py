@@ -139,10 +139,10 @@ def test_the_learning_table_is_the_benchmarks_record():
     import json
 
     rows = [r for r in json.loads((ROOT / "benchmarks" / "results" / "learning.json").read_text())
-            if r["recipe"] == "v2" and not r.get("superseded")]  # (a row run again after a fix of the recipe)
+            if r["recipe"] == "v3" and not r.get("superseded")]  # (a row run again after a fix of the recipe)
     block = (ROOT / "README.md").read_text().split("<!-- readme-learning:start -->")[1].split(
         "<!-- readme-learning:end -->")[0]
     shown = [[c.strip() for c in line.strip("|").split("|")] for line in block.strip().splitlines()[2:]]
-    want = [[r["stage"], r["robot"], f"{r['successes']}/{r['n']}", f"{r['mean']:.3f}", f"{r['robot_time_s']:.1f} s",
-             f"{r['train_wall_s'] / 60:.1f} min"] for r in rows]
-    assert shown == want and any(r == ["hw", "pendubot", "9/10", "0.542", "22.5 s", "9.5 min"] for r in shown)
+    want = [[r["stage"], r["robot"], str(r["seed"]), f"{r['successes']}/{r['n']}", f"{r['mean']:.3f}",
+             f"{r['robot_time_s']:.1f} s", f"{r['train_wall_s'] / 60:.1f} min"] for r in rows]
+    assert shown == want and any(r[:5] == ["hw", "pendubot", "0", "9/10", "0.577"] for r in shown)
