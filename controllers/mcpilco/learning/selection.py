@@ -82,4 +82,3 @@ def diverged_cost(states: torch.Tensor, lc: float) -> tuple[float, int]:
 def reached_the_top(entry: dict[str, Any]) -> bool:
     """Whether a trial's run got the end effector above 0.9 (l1 + l2) (a swing-up candidate of stage v2)."""
     return math.isfinite(entry["t_up"])
-
