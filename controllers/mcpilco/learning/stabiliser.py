@@ -57,7 +57,7 @@ class StabiliserConfig:
     seconds: float  # the model's closed loop from each of them [s]
     in_trials: bool  # the trials run the policy switched to the stabiliser of that trial's model (data at the top)
     trial_level: float | None  # in the trials: switch at the larger of this and the model's level (null: the model's)
-    held_seconds: float | None = None  # the deployment: at the largest level the robot's trials held (held_level)
+    held_seconds: float | None  # the deployment: at the largest level the robot's trials held (held_level)
 
 
 @dataclasses.dataclass(frozen=True)
