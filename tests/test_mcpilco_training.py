@@ -100,9 +100,6 @@ def recipe_matches_record(robot: str, name: str, recorded: dict) -> None:
     for key in ("randomise", "init_policy", "balance_head", "hold_mode"):
         recorded.pop(key, None)
         ours.pop(key, None)
-    for key in ("trial_level", "held_seconds"):  # added later, off
-        if recorded.get("stabiliser") and key not in recorded["stabiliser"]:
-            assert ours["stabiliser"].pop(key) is None
     assert {k: ours.get(k) for k in recorded} == recorded
 
 
