@@ -185,51 +185,6 @@ def test_top_velocity_term_value_and_gradient():
     assert float(score_cost(x, far, z, z, z, {"top_velocity": k}, Ts, active=0, lc=lc)) < 0.03
 
 
-def test_wrapped_cost_is_the_raw_cost_within_a_turn_and_makes_a_full_turn_free():
-    """opt.cost_wrap: the saturated cost on angles wrapped into [-pi, pi) has the raw cost's values and gradients
-    for |q1| <= 2 pi, |q2| <= pi (the kink at the bottom included), is periodic beyond, and the trials' real cost
-    (numpy) and the particles' (torch) agree."""
-    import math
-
-    from controllers.mcpilco.learning.costs import saturated_cost
-    from controllers.mcpilco.learning.data import real_cost
-
-    lc = 3.0
-    inside = torch.tensor([[0.3, -0.4, 1.0, 2.0], [-2.5, 3.0, 0.0, 0.0], [6.0, 0.1, 0.0, 0.0],
-                           [-0.01, 0.2, 0.0, 0.0], [0.01, 0.2, 0.0, 0.0]], requires_grad=True)
-    raw, wrapped = saturated_cost(inside, lc), saturated_cost(inside, lc, wrap=True)
-    assert wrapped.tolist() == pytest.approx(raw.tolist(), rel=1e-12)
-    g_raw, = torch.autograd.grad(raw.sum(), inside)
-    g_wrap, = torch.autograd.grad(saturated_cost(inside, lc, wrap=True).sum(), inside)
-    assert g_wrap.flatten().tolist() == pytest.approx(g_raw.flatten().tolist(), rel=1e-12)
-    assert g_raw[4, 0] < 0 < g_raw[3, 0]  # the kink at the bottom: a gradient off the ground either way
-    # after full turns: the raw cost saturates, the wrapped one is the state's a turn back
-    turned = torch.tensor([[math.pi + 4 * math.pi, 2 * math.pi, 0.0, 0.0], [-3 * math.pi + 0.2, 0.3 - 6 * math.pi, 0, 0]])
-    back = torch.tensor([[math.pi, 0.0, 0.0, 0.0], [-math.pi + 0.2, 0.3, 0.0, 0.0]])
-    assert saturated_cost(turned, lc, wrap=True).tolist() == pytest.approx(saturated_cost(back, lc).tolist(), abs=1e-9)
-    assert saturated_cost(turned, lc, wrap=True)[0] == pytest.approx(0.0, abs=1e-9)
-    assert saturated_cost(turned, lc).min() > 0.99
-    X = torch.cat([inside.detach(), turned]).numpy()
-    for wrap in (False, True):
-        assert real_cost(X, lc, 4, wrap) == pytest.approx(float(saturated_cost(torch.tensor(X[:4]), lc, wrap).sum()))
-        assert real_cost(X, lc, len(X), wrap) == pytest.approx(
-            float(saturated_cost(torch.tensor(X), lc, wrap).sum()), rel=1e-12)
-
-
-def test_wrapped_cost_reaches_every_particle_step():
-    """cost_wrap goes through the nominal and the randomised particle steps: particles started a full turn from the
-    top cost about 0 at their first states with it and about 1 without."""
-    from controllers.mcpilco.learning.rollout import rollout_cost
-    from controllers.mcpilco.learning.starts import GaussianStarts
-
-    model, pol, cfg = _setup(n=8, H=3)
-    start = GaussianStarts(1e-8, (3 * torch.pi, 2 * torch.pi, 0.0, 0.0))
-    for rand in (None, randomise.all_off(randomise.default_config())):
-        J = {w: float(rollout_cost(model, pol, start, dataclasses.replace(cfg, cost_wrap=w), torch.Generator()
-                                   .manual_seed(0), 0.0, rand)[0].detach()) for w in (False, True)}
-        assert J[False] > 2.9 and J[True] < 1.5
-
-
 def test_policy_optimisation_never_runs_the_simulator(monkeypatch):
     import simulator.simulate as sim
 

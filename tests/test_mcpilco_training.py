@@ -92,8 +92,6 @@ def recipe_matches_record(robot: str, name: str, recorded: dict) -> None:
     ours = json.loads(json.dumps(recipe(name, robot).to_dict()))
     if "hold_mode" not in recorded["opt"]:  # the records of the time kept it beside opt
         ours["opt"].pop("hold_mode")
-    if "cost_wrap" not in recorded["opt"]:  # records before the key: the cost on unwrapped angles
-        assert ours["opt"].pop("cost_wrap") is False
     if "prior_substeps" in recorded:  # the v3 loop recorded the RK4 prior's steps beside the model
         assert recorded.pop("prior_substeps") == ours["model"]["prior_substeps"]
     if "prior_substeps" in recorded["model"]:  # the one loop records them in the model

@@ -2,10 +2,7 @@
 
 * the saturated distance of the report, on the positions with the unwrapped first angle,
   c(x) = 1 - exp(-((|q1| - pi)^2 + q2^2) / l_c), l_c = 3 (Sigma_c = diag(1/l_c, 1/l_c), no 1/2): the |q1| form has a
-  non-zero gradient at the hanging rest state (the cos form has none) and keeps penalising full turns; with
-  ``wrap`` (recipe key ``opt.cost_wrap``) both angles are first wrapped into [-pi, pi), which changes nothing for
-  |q1| <= 2 pi and |q2| <= pi (the same values and gradients, the kink at the bottom included) and makes a full turn
-  free: a particle that has turned the links can still come to the goal at cost 0;
+  non-zero gradient at the hanging rest state (the cos form has none) and keeps penalising full turns;
 * optionally the score-following terms of a particle distribution (:func:`score_cost`, weights in its ``cost``);
 * optionally the deployment's LQR switch region as an absorbing set (:class:`AbsorbingRegion`): from the first state
   of a particle inside it, its costs are the goal's (0), i.e. the LQR is taken to hold it.
@@ -24,22 +21,15 @@ from controllers.roa import region_of_attraction
 from simulator.stage import load_stage
 
 
-def goal_distance2(x: torch.Tensor, wrap: bool = False) -> torch.Tensor:
-    """d^2 [N] for x [N, 4]: (|q1| - pi)^2 + q2^2, the angles wrapped into [-pi, pi) first with ``wrap``."""
-    q = x[:, :2]
-    if wrap:
-        q = torch.remainder(q + math.pi, 2.0 * math.pi) - math.pi
-    return (torch.abs(q[:, 0]) - math.pi) ** 2 + q[:, 1] ** 2
-
-
-def saturated_cost(x: torch.Tensor, lc: float, wrap: bool = False) -> torch.Tensor:
-    """c(x) [N] for x [N, 4]: 1 - exp(-d^2 / lc), d^2 of :func:`goal_distance2`."""
-    return 1.0 - torch.exp(-goal_distance2(x, wrap) / lc)
+def saturated_cost(x: torch.Tensor, lc: float) -> torch.Tensor:
+    """c(x) [N] for x [N, 4]: 1 - exp(-((|q1| - pi)^2 + q2^2) / lc)."""
+    d2 = (torch.abs(x[:, 0]) - math.pi) ** 2 + x[:, 1] ** 2
+    return 1.0 - torch.exp(-d2 / lc)
 
 
 def score_cost(
     x: torch.Tensor, xn: torch.Tensor, u_cmd: torch.Tensor, u_cmd_prev: torch.Tensor, u_app: torch.Tensor,
-    weights: dict[str, float], Ts: float, active: int, lc: float = 3.0, wrap: bool = False,
+    weights: dict[str, float], Ts: float, active: int, lc: float = 3.0,
 ) -> torch.Tensor:
     """The score-following terms of one particle step [N] (RealAI criteria, benchmark.md C.7, per 50 Hz step):
 
@@ -63,7 +53,7 @@ def score_cost(
     if w.get("energy", 0.0):
         out = out + w["energy"] * torch.abs((xn[:, active] - x[:, active]) * u_app)
     if w.get("top_velocity", 0.0):
-        d2 = goal_distance2(xn, wrap)
+        d2 = (torch.abs(xn[:, 0]) - math.pi) ** 2 + xn[:, 1] ** 2
         v2 = xn[:, 2] ** 2 + xn[:, 3] ** 2
         out = out + torch.exp(-d2 / lc) - torch.exp(-(d2 + w["top_velocity"] * v2) / lc)
     return out

@@ -210,13 +210,10 @@ def passive_effect(design: ModelParameters, X: np.ndarray, U2: np.ndarray, Ts: f
     return np.concatenate([0.5 * Ts * d, d], 1)
 
 
-def real_cost(X: np.ndarray, lc: float, H: int, wrap: bool = False) -> float:
-    """The particles' saturated cost summed over the first H control-instant samples of a trial (``wrap``: on
-    angles wrapped into [-pi, pi), as :func:`controllers.mcpilco.learning.costs.goal_distance2`)."""
-    q = X[:H, :2]
-    if wrap:
-        q = np.mod(q + math.pi, 2.0 * math.pi) - math.pi
-    d2 = (np.abs(q[:, 0]) - math.pi) ** 2 + q[:, 1] ** 2
+def real_cost(X: np.ndarray, lc: float, H: int) -> float:
+    """The particles' saturated cost summed over the first H control-instant samples of a trial."""
+    Xh = X[:H]
+    d2 = (np.abs(Xh[:, 0]) - math.pi) ** 2 + Xh[:, 1] ** 2
     return float((1.0 - np.exp(-d2 / lc)).sum())
 
 

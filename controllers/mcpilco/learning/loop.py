@@ -141,7 +141,7 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
                 f"t_up {summ['t_up']:.2f} s")
             if recipe.choice == "validation":  # validated for reference as trial 0
                 history.append({"trial": 0, "seconds": recipe.init_seconds, **summ,
-                                "real_cost": real_cost(first.X, recipe.opt.cost_lc, recipe.opt.horizon, recipe.opt.cost_wrap)})
+                                "real_cost": real_cost(first.X, recipe.opt.cost_lc, recipe.opt.horizon)})
     model = s.model()
     trial_arrays: list[dict[str, np.ndarray]] = []
     initial_candidate: dict[str, np.ndarray] | None = None
@@ -182,7 +182,7 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
                  **({} if stab is None else {"stabiliser_level": stab.level,
                                              "stabilised_s": float(np.sum(fn.on_steps) * recipe.model.Ts),
                                              **_end_value(recipe, stab, run)}),
-                 "real_cost": real_cost(run.X, recipe.opt.cost_lc, recipe.opt.horizon, recipe.opt.cost_wrap),
+                 "real_cost": real_cost(run.X, recipe.opt.cost_lc, recipe.opt.horizon),
                  **trial_summary(run, s.source.params), "fit_seconds": t_fit, "opt_seconds": t_opt,
                  "wall_s_so_far": time.perf_counter() - t_start, "interaction_s_so_far": s.source.seconds}
         history.append(entry)

@@ -18,8 +18,7 @@ from controllers.mcpilco.policy.sum_of_gaussians import TorchPolicy
 class OptConfig:
     """Policy-optimisation settings (values: ``controllers/mcpilco/learning/recipes.yml``; MERL names in brackets):
     ``n_particles`` N and ``horizon`` H (states incl. x0; 50 per second at 50 Hz); ``x0_var``: the variance of the
-    hanging start states; ``cost_lc``: the saturated cost's length l_c; ``cost_wrap``: the cost on angles wrapped
-    into [-pi, pi) (a full turn free; :func:`~controllers.mcpilco.learning.costs.goal_distance2`); Adam ``lr`` and ``max_steps`` (set per
+    hanging start states; ``cost_lc``: the saturated cost's length l_c; Adam ``lr`` and ``max_steps`` (set per
     trial from the recipe's ``steps``); dropout ``p_drop`` and its reduction ``p_drop_reduction``; the EMA monitor's
     ``alpha`` [alpha_diff_cost], ``min_diff_cost`` sigma_s, ``num_min_diff_cost`` n_s; ``min_step``;
     ``lr_reduction_ratio`` and ``lr_min``; ``clip_factor`` (x the median of the last 50 gradient norms);
@@ -30,7 +29,6 @@ class OptConfig:
     horizon: int
     x0_var: float
     cost_lc: float
-    cost_wrap: bool
     lr: float
     max_steps: int
     p_drop: float

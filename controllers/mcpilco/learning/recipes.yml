@@ -26,10 +26,10 @@ base:
   along_policy_part: false
   model: {Ts: 0.02, n_inducing: 100, hyper_max_points: 500, hyper_steps: 200, hyper_lr: 0.05,
           inducing_threshold: 0.0, prior_substeps: 0}
-  opt: {n_particles: 200, horizon: 100, x0_var: 1.0e-4, cost_lc: 3.0, cost_wrap: false, lr: 0.01, max_steps: 600,
-        p_drop: 0.25, p_drop_reduction: 0.125, alpha: 0.99, min_diff_cost: 0.08, num_min_diff_cost: 100,
-        min_step: 150, lr_reduction_ratio: 0.5, lr_min: 0.0025, clip_factor: 5.0, max_nan_retries: 10,
-        compile: true, hold_mode: zoh}
+  opt: {n_particles: 200, horizon: 100, x0_var: 1.0e-4, cost_lc: 3.0, lr: 0.01, max_steps: 600, p_drop: 0.25,
+        p_drop_reduction: 0.125, alpha: 0.99, min_diff_cost: 0.08, num_min_diff_cost: 100, min_step: 150,
+        lr_reduction_ratio: 0.5, lr_min: 0.0025, clip_factor: 5.0, max_nan_retries: 10, compile: true,
+        hold_mode: zoh}
 # stage v2 from a random policy: the report's MC-PILCO (nominal particles, saturated cost; registry mcpilco_report)
 report:
   common: {n_trials: 6, opt: {lr: 0.02}}

@@ -45,9 +45,9 @@ def rollout_cost(model: SpeedIntegrationModel, policy: TorchPolicy, starts, cfg:
             cost = cost + costs[t].mean()
         return cost, (states if return_states else None)
     ll, c, w, *head = policy.parameters()
-    step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile, len(head), cfg.cost_wrap)
+    step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile, len(head))
     gpt = model.gp.tensors() if model.gp is not None else ()
-    cost = saturated_cost(x, cfg.cost_lc, cfg.cost_wrap).mean()
+    cost = saturated_cost(x, cfg.cost_lc).mean()
     states = [x] if return_states else None
     for t in range(H - 1):
         x, ct = step(x, masks[t], eps[t], ll, c, w, *head, *gpt)
@@ -67,28 +67,26 @@ def particle_costs(model: SpeedIntegrationModel, policy: TorchPolicy, x: torch.T
     eps, masks = draws if draws is not None else _model_noise_and_masks(N, H, policy.linear_weights.shape[0],
                                                                          p_drop, gen, x.dtype)
     ll, c, w, *head = policy.parameters()
-    step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile, len(head), cfg.cost_wrap)
+    step = make_step(model, policy.u_max, cfg.cost_lc, cfg.compile, len(head))
     gpt = model.gp.tensors() if model.gp is not None else ()
     outside = None if region is None else 1.0 - region.inside(x)  # [N]: not yet absorbed
-    costs = [saturated_cost(x, cfg.cost_lc, cfg.cost_wrap) * (1.0 if outside is None else outside)]
+    costs = [saturated_cost(x, cfg.cost_lc) * (1.0 if outside is None else outside)]
     states = [x]
     for t in range(H - 1):
         x, _ = step(x, masks[t], eps[t], ll, c, w, *head, *gpt)
         if outside is not None:
             outside = outside * (1.0 - region.inside(x))
-        costs.append(saturated_cost(x, cfg.cost_lc, cfg.cost_wrap) * (1.0 if outside is None else outside))
+        costs.append(saturated_cost(x, cfg.cost_lc) * (1.0 if outside is None else outside))
         states.append(x)
     return torch.stack(costs, 0), torch.stack(states, 0)
 
 
-def make_step(model: SpeedIntegrationModel, u_max: float, lc: float, compile: bool = False, n_head: int = 0,
-              wrap: bool = False) -> Callable:
+def make_step(model: SpeedIntegrationModel, u_max: float, lc: float, compile: bool = False, n_head: int = 0) -> Callable:
     """One particle time step as a pure function ``step(x, mask, eps, log_ls, centers, weights, *head,
     *gp_tensors) -> (x_next, mean cost of x_next)`` (``n_head`` balance-head tensors, 0 or 2); with ``compile`` it
     is ``torch.compile``-d once per model object and shape (about a minute; then ~4x faster than eager on the CPU).
-    The GP tensors are arguments, so refitting the GP does not recompile. ``wrap``: the saturated cost on wrapped
-    angles (:func:`.costs.goal_distance2`)."""
-    key = (u_max, lc, compile) + ((("head", n_head),) if n_head else ()) + (("wrap",) if wrap else ())
+    The GP tensors are arguments, so refitting the GP does not recompile."""
+    key = (u_max, lc, compile) + ((("head", n_head),) if n_head else ())
     cache = model.__dict__.setdefault("_step_cache", {})
     if key in cache:
         return cache[key]
@@ -97,7 +95,7 @@ def make_step(model: SpeedIntegrationModel, u_max: float, lc: float, compile: bo
         head, gp_tensors = rest[:n_head], rest[n_head:]
         u = policy_apply(x, log_ls, centers, weights, u_max, mask, head)
         xn = model.step(x, u, eps, gp_tensors if gp_tensors else None)
-        return xn, saturated_cost(xn, lc, wrap).mean()
+        return xn, saturated_cost(xn, lc).mean()
 
     fn = torch.compile(step, dynamic=False) if compile else step
     cache[key] = fn
@@ -125,9 +123,9 @@ def _randomised(model, policy, x, eps, masks, cfg, gen, return_states, rand):
                d.pulse is not None, cst is not None)
     ll, c, w, *head = policy.parameters()
     step = make_robust_step(model, policy.u_max, cfg.cost_lc, rand["cost"], pattern, cfg.compile, cfg.hold_mode,
-                            len(head), cfg.cost_wrap)
+                            len(head))
     gpt = model.gp.tensors() if model.gp is not None else ()
-    cost = saturated_cost(x, cfg.cost_lc, cfg.cost_wrap).mean()
+    cost = saturated_cost(x, cfg.cost_lc).mean()
     states = [x] if return_states else None
     xh1 = xh2 = x
     zero = torch.zeros(N, dtype=dt)
@@ -174,18 +172,16 @@ def torque_channel(
 
 
 def make_robust_step(model: SpeedIntegrationModel, u_max: float, lc: float, weights: dict[str, float],
-                     pattern: tuple[bool, ...], compile: bool = False, hold_mode: str = "zoh", n_head: int = 0,
-                     wrap: bool = False) -> Callable:
+                     pattern: tuple[bool, ...], compile: bool = False, hold_mode: str = "zoh", n_head: int = 0) -> Callable:
     """One randomised particle step as a pure function (see :func:`rollout_cost`); ``pattern`` = which optional
     inputs are present (delay, velocity noise, torque channel, per-particle constants), part of the cache key;
     ``hold_mode`` ``ramp``: the torque channel always runs, from the particle's previous command ``u_prev``;
-    ``n_head``: the number of balance-head tensors (0 or 2) that follow the policy's three arrays; ``wrap``: the
-    saturated cost (and the score terms' distance) on wrapped angles."""
+    ``n_head``: the number of balance-head tensors (0 or 2) that follow the policy's three arrays."""
     if hold_mode not in ("zoh", "ramp"):
         raise ValueError(f"hold_mode must be zoh or ramp, got {hold_mode!r}")
     ramp = hold_mode == "ramp"
     key = ("robust", u_max, lc, tuple(sorted(weights.items())), pattern, compile) + (("ramp",) if ramp else ()) + (
-        (("head", n_head),) if n_head else ()) + (("wrap",) if wrap else ())
+        (("head", n_head),) if n_head else ())
     cache = model.__dict__.setdefault("_step_cache", {})
     if key in cache:
         return cache[key]
@@ -209,9 +205,9 @@ def make_robust_step(model: SpeedIntegrationModel, u_max: float, lc: float, weig
             ua, ul = u, u
         c = None if cst is None else plant.PlantConstants(*cst)
         xn = model.step(x, ua, eps, gpt if gpt else None, c)
-        cost = saturated_cost(xn, lc, wrap)
+        cost = saturated_cost(xn, lc)
         if any(weights.values()):
-            cost = cost + score_cost(x, xn, u, u_prev, ua, weights, Ts, active, lc, wrap)
+            cost = cost + score_cost(x, xn, u, u_prev, ua, weights, Ts, active, lc)
         return xn, ul, u, cost.mean()
 
     fn = torch.compile(step, dynamic=False) if compile else step

@@ -60,7 +60,7 @@ def model_check(model: SpeedIntegrationModel, candidates: Sequence[tuple[int, di
                                      region, return_states=True)
         cost, note = float(J), ""
         if not math.isfinite(cost) and plain and states is not None:
-            cost, n_bad = diverged_cost(states, opt.cost_lc, opt.cost_wrap)
+            cost, n_bad = diverged_cost(states, opt.cost_lc)
             note = f" ({n_bad} of {states.shape[1]} particles diverged, at cost 1)"
         entry["model_check_cost"] = cost
         log(f"in-model check, trial {k}: particle cost {cost:.2f}{note}")
@@ -69,11 +69,11 @@ def model_check(model: SpeedIntegrationModel, candidates: Sequence[tuple[int, di
     return best
 
 
-def diverged_cost(states: torch.Tensor, lc: float, wrap: bool = False) -> tuple[float, int]:
+def diverged_cost(states: torch.Tensor, lc: float) -> tuple[float, int]:
     """The saturated cost summed over the steps of the particles' mean, states [H, N, 4], a particle costing 1 from
     its first non-finite state on; and how many particles diverged."""
     H, N, _ = states.shape
-    c = saturated_cost(states.reshape(H * N, 4), lc, wrap).reshape(H, N)
+    c = saturated_cost(states.reshape(H * N, 4), lc).reshape(H, N)
     bad = torch.cummax((~torch.isfinite(states).all(-1)).to(torch.int8), 0).values.bool()
     c = torch.where(bad, torch.ones_like(c), c)
     return float(c.mean(1).sum()), int(bad[-1].sum())
