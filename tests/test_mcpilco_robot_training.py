@@ -253,8 +253,8 @@ def test_trial_level_makes_the_trials_switch_earlier_and_leaves_the_deployment_t
     it and the model's level (recorded per trial); without held_seconds the deployment keeps the level the model of
     all data validates. Off (null): the trials switch at the model's level."""
     assert recipe("hw", "pendubot").stabiliser.trial_level == 8.0
-    off = _train_with(tmp_path / "off", "3.5", trial_level=None, held_seconds=None)
-    out = _train_with(tmp_path / "on", "3.5", trial_level=50.0, held_seconds=None)
+    off = _train_with(tmp_path / "off", "3.5", trial_level=None, held_seconds=None, choose_held=False)
+    out = _train_with(tmp_path / "on", "3.5", trial_level=50.0, held_seconds=None, choose_held=False)
     trials_off = [e for e in json.loads((off / "policy.json").read_text())["history"] if e["trial"] >= 1]
     trials_on = [e for e in json.loads((out / "policy.json").read_text())["history"] if e["trial"] >= 1]
     assert len(trials_on) == len(trials_off) == 2
@@ -292,6 +292,47 @@ def test_held_seconds_deploys_where_the_trials_held_and_records_the_models_level
     held = stabiliser.held_level(trials, 0.1)
     assert rec["level"] == max(rec["model_level"], held or 0.0) and rec["model_level"] <= 1.0
     assert f"rho: {json.dumps(rec['level'])}" in (out / "deployment.yml").read_text()
+
+
+def test_held_trials_are_held_levels_evidence():
+    """stabiliser.held_trials: the trials held_level takes its level from (those that held below every level a
+    trial lost), in their order."""
+    def e(k, level, on, end):
+        return {"trial": k, "stabiliser_level": level, "stabilised_s": on, "end_value": end}
+
+    trials = [e(1, 8.0, 0.0, 900.0), e(2, 8.0, 3.4, 0.2), e(3, 8.0, 0.5, 0.1), e(4, 8.0, 3.0, 1.0)]
+    assert [t["trial"] for t in stabiliser.held_trials(trials, 1.0)] == [2, 4]
+    assert stabiliser.held_trials(trials + [e(5, 8.0, 2.0, 30.0)], 1.0) == []  # trial 5 lost at 8
+    assert [t["trial"] for t in stabiliser.held_trials([e(1, 2.0, 3.0, 0.1), e(2, 8.0, 3.0, 9.0)], 1.0)] == [1]
+
+
+def test_choose_held_keeps_a_trial_that_held(tmp_path, monkeypatch):
+    """Recipe key stabiliser.choose_held (the recipe's: true): where trials held the robot (held_trials) the
+    in-model check chooses among them only; where none did, among all trials as before; without held_seconds it is
+    refused."""
+    from controllers.mcpilco.learning import loop
+    from controllers.mcpilco.learning.settings import SettingsError
+
+    assert recipe("hw", "acrobot").stabiliser.choose_held is True
+    seen = []
+
+    def only_trial_1(trials, held_seconds):
+        seen.append([t["trial"] for t in trials])
+        return [t for t in trials if t["trial"] == 1]
+
+    monkeypatch.setattr(loop, "held_trials", only_trial_1)
+    out = _train_with(tmp_path / "on", "3.5", trial_level=50.0, held_seconds=0.1, choose_held=True)
+    assert seen == [[1, 2]]
+    assert json.loads((out / "deployment.json").read_text())["chosen_trial"] == 1
+    assert "the choice among the trials that held the robot: [1]" in (out / "train.log").read_text()
+    history = json.loads((out / "policy.json").read_text())["history"]
+    assert "model_check_cost" in history[0] and "model_check_cost" not in history[1]
+    monkeypatch.setattr(loop, "held_trials", lambda trials, held_seconds: [])
+    none = _train_with(tmp_path / "none", "3.5", trial_level=50.0, held_seconds=0.1, choose_held=True)
+    assert all("model_check_cost" in e for e in json.loads((none / "policy.json").read_text())["history"]
+               if e["trial"] >= 1 and e["t_up"] == e["t_up"])
+    with pytest.raises(SettingsError, match="choose_held"):
+        recipe("hw", "pendubot", {"stabiliser": {"held_seconds": None}})
 
 
 def test_the_absorbing_switch_region_is_refused_on_a_robot():

@@ -9,8 +9,8 @@
 3. the kept policy: the recipe's ``choice`` (:mod:`.selection`);
 4. with the recipe's ``stabiliser`` (stage hw): the stabiliser designed on the model of all data
    (:mod:`.stabiliser`), with ``held_seconds`` switching where the robot's trials held the top if the model
-   validates less; with ``in_trials`` every trial runs the policy switched to the stabiliser of that trial's
-   model, so the data reach the top.
+   validates less (and with ``choose_held`` keeping one of those trials); with ``in_trials`` every trial runs the
+   policy switched to the stabiliser of that trial's model, so the data reach the top.
 
 On a robot (:class:`~.data.RobotTrials`) the budget stops the run: the trial that does not fit is cut to what is
 left, and with nothing left the loop ends with the trials it has.
@@ -39,7 +39,7 @@ from controllers.mcpilco.learning.optimise import OptConfig, Rollout, optimise_p
 from controllers.mcpilco.learning.rollout import rollout_cost
 from controllers.mcpilco.learning.selection import by_real_cost, model_check
 from controllers.mcpilco.learning.settings import Recipe
-from controllers.mcpilco.learning.stabiliser import SwitchedPolicy, held_level, learnt_stabiliser
+from controllers.mcpilco.learning.stabiliser import SwitchedPolicy, held_level, held_trials, learnt_stabiliser
 from controllers.mcpilco.learning.stages import StageStrategy, strategy
 from controllers.mcpilco.model.speed_integration import SpeedIntegrationModel
 from controllers.mcpilco.policy.files import load_policy, save_policy
@@ -301,6 +301,12 @@ def _choose(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel, data
     if recipe.choice == "real_cost":
         return fallback
     candidates = [(k, a, e) for k, (a, e) in enumerate(zip(trial_arrays, history), 1) if s.is_check_candidate(e)]
+    if recipe.stabiliser is not None and recipe.stabiliser.choose_held:
+        held = {e["trial"] for e in held_trials([e for e in history if e.get("trial", 0) >= 1],
+                                                recipe.stabiliser.held_seconds)}
+        if held:  # (a trial that held reached the top on the robot)
+            candidates = [(k, a, e) for k, (a, e) in enumerate(zip(trial_arrays, history), 1) if k in held]
+            log(f"the choice among the trials that held the robot: {sorted(held)}")
     if initial is not None:  # trial 0 first, in the candidates and in the history
         history.insert(0, {"trial": 0, "initial": True, "t_up": float("nan")})
         candidates.insert(0, (0, initial, history[0]))

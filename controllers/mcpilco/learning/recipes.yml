@@ -53,7 +53,8 @@ global:
 # stage hw or a user's stage file: a robot learnt through simulator.robot.Robot (every second on its clock, at most
 # robot_budget_s), from --init or a random policy; the kept trial chosen in the learnt model; the stabiliser (both
 # motors) and its switch level designed on the learnt model (learning/stabiliser.py), in the trials too, where it
-# takes over from level 8 at least; the deployment switches at the largest level the trials held (held_seconds)
+# takes over from level 8 at least; the deployment switches at the largest level the trials held (held_seconds),
+# with the policy of one of the trials that held (choose_held)
 hw:
   common:
     stage: hw
@@ -68,4 +69,4 @@ hw:
     flush_subnormals: false
     stabiliser: {Q: [0.97, 0.93, 0.39, 0.26], R: [0.11, 0.11], dx: [0.05, 0.05, 0.3, 0.3], du: 0.2,
                  levels: [0.25, 0.5, 1.0, 2.0, 4.0, 8.0], n_starts: 32, seconds: 2.0, in_trials: true,
-                 trial_level: 8.0, held_seconds: 1.0}
+                 trial_level: 8.0, held_seconds: 1.0, choose_held: true}

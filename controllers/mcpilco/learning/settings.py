@@ -189,5 +189,7 @@ def _check(r: Recipe) -> None:
                                      or len(r.stabiliser.dx) != 4 or not r.stabiliser.levels
                                      or r.stabiliser.n_starts < 1 or min(r.stabiliser.R) <= 0.0):
         bad("stabiliser", "Q (4), R (2, positive), dx (4), levels (at least one) and n_starts (>= 1)")
+    if r.stabiliser is not None and r.stabiliser.choose_held and r.stabiliser.held_seconds is None:
+        bad("stabiliser.choose_held", "false without held_seconds (the trials that held are held_seconds' evidence)")
     if r.randomise is not None and not particles_file(r.randomise).is_file():
         bad("randomise", f"a file of {PARTICLES} or a path, got {r.randomise!r}")

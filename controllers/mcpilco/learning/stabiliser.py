@@ -15,7 +15,9 @@ region from the same model (issue 29, deliverable 3).
   its stabiliser at level L, stayed on it at least ``held_seconds`` and ended inside e^T S e < L *held* the robot
   from L; one that switched and ended outside *lost* it. The deployment switches at the largest level a trial held
   below every level a trial lost, where that is above the model's level: what the robot did outranks the model's
-  check (a learnt Coulomb friction makes that check reject levels the robot holds).
+  check (a learnt Coulomb friction makes that check reject levels the robot holds). With ``choose_held`` the kept
+  trial is chosen among those trials (:func:`held_trials`), where any held: their policies reached the switch
+  region on the robot and the stabiliser held it there, which the in-model check's position cost does not see.
 * **The switch level** (:func:`switch_level`): the largest of ``levels`` from which the model's closed loop (the
   nonlinear GP-mean step less its value at the goal at rest, which is an equilibrium of every double pendulum: far
   from the data the GP's mean extrapolates a bias there; the torques clipped to the robot's limits) brings every one of ``n_starts`` states drawn
@@ -58,6 +60,7 @@ class StabiliserConfig:
     in_trials: bool  # the trials run the policy switched to the stabiliser of that trial's model (data at the top)
     trial_level: float | None  # in the trials: switch at the larger of this and the model's level (null: the model's)
     held_seconds: float | None  # the deployment: at the largest level the robot's trials held (held_level)
+    choose_held: bool  # the kept trial: the in-model check among the trials that held (held_trials), if any did
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,13 +160,18 @@ def switch_level(model: SpeedIntegrationModel, K: np.ndarray, S: np.ndarray, lim
     return float(max(held) if held else min(levels))
 
 
-def held_level(trials: Sequence[dict[str, Any]], held_seconds: float) -> float | None:
-    """The largest level a trial held below every level a trial lost (module docstring), from the trials' records
-    (``stabiliser_level``, ``stabilised_s``, ``end_value``: e^T S e at the trial's end); None if none held."""
+def held_trials(trials: Sequence[dict[str, Any]], held_seconds: float) -> list[dict[str, Any]]:
+    """The trials that held the robot from their switch level below every level a trial lost (module docstring),
+    from the trials' records (``stabiliser_level``, ``stabilised_s``, ``end_value``: e^T S e at the trial's end)."""
     on = [e for e in trials if e.get("stabilised_s", 0.0) > 0.0 and "end_value" in e]
     lost = min((e["stabiliser_level"] for e in on if e["end_value"] >= e["stabiliser_level"]), default=math.inf)
-    held = [e["stabiliser_level"] for e in on if e["end_value"] < e["stabiliser_level"]
-            and e["stabilised_s"] >= held_seconds and e["stabiliser_level"] < lost]
+    return [e for e in on if e["end_value"] < e["stabiliser_level"] and e["stabilised_s"] >= held_seconds
+            and e["stabiliser_level"] < lost]
+
+
+def held_level(trials: Sequence[dict[str, Any]], held_seconds: float) -> float | None:
+    """The largest level a trial held below every level a trial lost (:func:`held_trials`); None if none held."""
+    held = [e["stabiliser_level"] for e in held_trials(trials, held_seconds)]
     return float(max(held)) if held else None
 
 
