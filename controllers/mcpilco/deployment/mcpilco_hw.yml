@@ -1,6 +1,6 @@
 # MC-PILCO trained through the robot on stage hw (registry name mcpilco_hw): the output of
 #   python -m controllers.mcpilco.train --robot R --stage hw --seed 0 --out runs/hw_R
-# (22.5 s of robot time counted by simulator.robot.Robot, the recipe 'hw' (v3) of learning/recipes.yml, the same for
+# (22.5 s of robot time counted by simulator.robot.Robot, the recipe 'hw' (v4) of learning/recipes.yml, the same for
 # both robots): the kept policy, the LQR of the learnt GP model on both motors (the passive one within 0.5 Nm) and its
 # switch level, as the run's deployment.yml wrote them. Records: docs/notebook/mcpilco/records/<robot>/hw_robot_seed0/;
 # how the recipe was chosen (on validation plants): docs/learning.md. Options: controllers/mcpilco/deployment/options.py.
