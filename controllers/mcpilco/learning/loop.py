@@ -139,9 +139,6 @@ def learn(recipe: Recipe, seed: int, init: InitialPolicy | None = None, out: Pat
             summ = trial_summary(first, s.source.params)
             log(f"initial policy's run: {recipe.init_seconds:.1f} s, max height {summ['max_height']:.3f} m, "
                 f"t_up {summ['t_up']:.2f} s")
-            if recipe.choice == "validation":  # validated for reference as trial 0
-                history.append({"trial": 0, "seconds": recipe.init_seconds, **summ,
-                                "real_cost": real_cost(first.X, recipe.opt.cost_lc, recipe.opt.horizon)})
     model = s.model()
     trial_arrays: list[dict[str, np.ndarray]] = []
     initial_candidate: dict[str, np.ndarray] | None = None

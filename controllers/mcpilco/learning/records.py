@@ -144,10 +144,6 @@ def training_record(recipe: Recipe, result: dict[str, Any], command: str, seed: 
         "config": recipe.to_dict(),
         "history": result["history"],
     }
-    if "validation" in result:
-        meta.update(rho_factor=result["rho_factor"], use_lqr=result["rho_factor"] > 0.0,
-                    choice="best mean hw score over the validation runs (own seed family), not the stage's "
-                    "experiments", validation=result["validation"])
     return meta
 
 
