@@ -43,6 +43,7 @@ nav:
       - notebook/2026-12-24-acrobot-recipe-attempts.md
       - notebook/2026-12-24-acrobot-faster-swing-up.md
       - notebook/2026-12-24-switch-where-the-robot-held.md
+      - notebook/2026-12-24-keep-a-trial-that-held.md
       - notebook/2026-12-24-one-api.md
 
 markdown_extensions:

@@ -139,7 +139,7 @@ def test_the_learning_table_is_the_benchmarks_record():
     import json
 
     rows = [r for r in json.loads((ROOT / "benchmarks" / "results" / "learning.json").read_text())
-            if r["recipe"] == "v3" and not r.get("superseded")]  # (a row run again after a fix of the recipe)
+            if r["recipe"] == "v4" and not r.get("superseded")]  # (a row run again after a fix of the recipe)
     block = (ROOT / "README.md").read_text().split("<!-- readme-learning:start -->")[1].split(
         "<!-- readme-learning:end -->")[0]
     shown = [[c.strip() for c in line.strip("|").split("|")] for line in block.strip().splitlines()[2:]]
