@@ -297,12 +297,12 @@ def _choose(recipe: Recipe, s: StageStrategy, model: SpeedIntegrationModel, data
     log(f"best real trial: {fallback}")
     if recipe.choice == "real_cost":
         return fallback
-    candidates = [(k, a, e) for k, (a, e) in enumerate(zip(trial_arrays, history), 1) if s.is_check_candidate(e)]
+    trials = [(k, a, e) for k, (a, e) in enumerate(zip(trial_arrays, history), 1)]
+    candidates = [c for c in trials if s.is_check_candidate(c[2])]
     if recipe.stabiliser is not None and recipe.stabiliser.choose_held:
-        held = {e["trial"] for e in held_trials([e for e in history if e.get("trial", 0) >= 1],
-                                                recipe.stabiliser.held_seconds)}
+        held = {e["trial"] for e in held_trials([c[2] for c in trials], recipe.stabiliser.held_seconds)}
         if held:  # (a trial that held reached the top on the robot)
-            candidates = [(k, a, e) for k, (a, e) in enumerate(zip(trial_arrays, history), 1) if k in held]
+            candidates = [c for c in trials if c[0] in held]
             log(f"the choice among the trials that held the robot: {sorted(held)}")
     if initial is not None:  # trial 0 first, in the candidates and in the history
         history.insert(0, {"trial": 0, "initial": True, "t_up": float("nan")})
